@@ -1,0 +1,82 @@
+"""Bringing an arbitrary image pair to the net's input size, and the disparity back.
+
+The nets need sides that are multiples of 64 (six stride-2 levels). The DispNet
+protocol resizes both views to the next multiple of 64 and multiplies the
+predicted disparity by the width ratio, since disparity is measured in pixels
+of the image it belongs to. Padding (replicate the border, crop the
+prediction) keeps the pixel grid untouched and is offered as the alternative.
+"""
+
+import math
+from dataclasses import dataclass
+
+import torch
+import torch.nn.functional as F
+
+NET_MULTIPLE = 64
+
+
+def next_multiple(value, multiple=NET_MULTIPLE):
+    return int(math.ceil(value / multiple) * multiple)
+
+
+@dataclass(frozen=True)
+class InputFit:
+    """How a H x W pair was brought to the net's net_h x net_w input."""
+
+    height: int
+    width: int
+    net_height: int
+    net_width: int
+    mode: str  # "resize" or "pad"
+
+    @classmethod
+    def for_size(cls, height, width, mode="resize", multiple=NET_MULTIPLE):
+        if mode not in ("resize", "pad"):
+            raise ValueError(f"fit mode must be 'resize' or 'pad', got {mode!r}")
+        if height <= 0 or width <= 0:
+            raise ValueError(f"image size must be positive, got {height} x {width}")
+        return cls(height, width, next_multiple(height, multiple), next_multiple(width, multiple), mode)
+
+    def to_net(self, images):
+        """images: N x C x H x W -> N x C x net_h x net_w."""
+        if self.mode == "pad":
+            pad = (0, self.net_width - self.width, 0, self.net_height - self.height)
+            return F.pad(images, pad, mode="replicate")
+        if (self.net_height, self.net_width) == (self.height, self.width):
+            return images
+        return F.interpolate(images, size=(self.net_height, self.net_width), mode="bilinear",
+                             align_corners=False)
+
+    def from_net(self, disparity):
+        """disparity: N x 1 x h x w at any scale of the net input, in net-input pixels
+        -> N x 1 x H x W in pixels of the original image."""
+        if self.mode == "pad":
+            if disparity.shape[-2:] != (self.net_height, self.net_width):
+                disparity = F.interpolate(disparity, size=(self.net_height, self.net_width),
+                                          mode="bilinear", align_corners=False)
+            return disparity[..., : self.height, : self.width]
+        out = F.interpolate(disparity, size=(self.height, self.width), mode="bilinear",
+                            align_corners=False)
+        # Net-input pixels -> original pixels: scale by the width ratio (DispNet protocol).
+        return out * (self.width / self.net_width)
+
+
+def as_batch(image):
+    """3 x H x W or N x 3 x H x W float tensor -> N x 3 x H x W."""
+    if image.dim() == 3:
+        return image.unsqueeze(0)
+    if image.dim() == 4:
+        return image
+    raise ValueError(f"image must be 3 x H x W or N x 3 x H x W, got shape {tuple(image.shape)}")
+
+
+def fit_pair(left, right, mode="resize"):
+    """Check a pair and bring both views to net size. Returns (left, right, InputFit)."""
+    left, right = as_batch(left), as_batch(right)
+    if left.shape != right.shape:
+        raise ValueError(f"left and right images differ in shape: {tuple(left.shape)} vs "
+                         f"{tuple(right.shape)}")
+    fit = InputFit.for_size(left.shape[-2], left.shape[-1], mode)
+    with torch.no_grad():
+        return fit.to_net(left), fit.to_net(right), fit
