@@ -1,0 +1,130 @@
+"""Timing, roofline and table helpers shared by the op benchmarks in bench/<op>.py.
+
+Each bench/<op>.py defines `run(report: Report) -> None` and calls `report.compare(...)` once
+per measured case; tools/bench_ops.py builds the Report (measuring the machine's roofline
+first) and calls every module's `run`. A case is timed as the median of repeated calls after
+a warm-up, and printed with its GFLOP/s, GB/s and the share of the roofline bound it reaches:
+
+    bound_ms = max(flops / peak_flops, nbytes / peak_bandwidth)      % of bound = bound / time
+"""
+
+import statistics
+import time
+from dataclasses import asdict, dataclass
+from typing import Callable
+
+import torch
+
+
+@dataclass
+class Roofline:
+    """The machine's fp32 compute peak (a large sgemm) and memory bandwidth (a large copy)."""
+
+    gflops: float
+    gbps: float
+
+    def bound_ms(self, flops: float, nbytes: float) -> float:
+        return max(flops / (self.gflops * 1e9), nbytes / (self.gbps * 1e9)) * 1e3
+
+
+def median_ms(fn: Callable[[], object], *, warmup: int = 2, repeats: int = 9,
+              budget_s: float = 6.0) -> float:
+    """Median wall time of `fn()` in milliseconds.
+
+    Slow baselines (seconds per call) get fewer repeats so that one case stays within about
+    `budget_s`; at least 3 timed calls are always made.
+    """
+    start = time.perf_counter()
+    for _ in range(warmup):
+        fn()
+    per_call = (time.perf_counter() - start) / max(warmup, 1)
+    n = max(3, min(repeats, int(budget_s / max(per_call, 1e-9))))
+    times = []
+    for _ in range(n):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times) * 1e3
+
+
+def measure_roofline(gemm_size: int = 2048, copy_mib: int = 256) -> Roofline:
+    """fp32 peak from an n x n sgemm (2 n^3 flops) and bandwidth from a copy (read + write)."""
+    a = torch.randn(gemm_size, gemm_size)
+    b = torch.randn(gemm_size, gemm_size)
+    c = torch.empty(gemm_size, gemm_size)
+    gemm_ms = median_ms(lambda: torch.mm(a, b, out=c), repeats=7)
+    src = torch.ones(copy_mib * 2**20 // 4)
+    dst = torch.empty_like(src)
+    copy_ms = median_ms(lambda: dst.copy_(src), repeats=7)
+    return Roofline(
+        gflops=2 * gemm_size**3 / (gemm_ms * 1e-3) / 1e9,
+        gbps=2 * src.numel() * 4 / (copy_ms * 1e-3) / 1e9,
+    )
+
+
+def max_abs_diff(a: object, b: object) -> float:
+    """Largest |a - b| over a tensor or a tuple / list of tensors (None entries skipped)."""
+    if isinstance(a, torch.Tensor):
+        return (a.double() - b.double()).abs().max().item() if a.numel() else 0.0
+    return max((max_abs_diff(x, y) for x, y in zip(a, b) if x is not None), default=0.0)
+
+
+@dataclass
+class Row:
+    """One measured implementation of one case (a row of the printed table / the JSON)."""
+
+    case: str
+    impl: str
+    ms: float
+    gflops: float
+    gbps: float
+    percent_of_bound: float
+    ours_speedup: float  # baseline time / our time (1.0 on our own row)
+    max_abs_diff: float  # against our output, to show the baselines compute the same thing
+
+
+class Report:
+    """Collects and prints the comparison tables of one benchmark run."""
+
+    def __init__(self, roofline: Roofline):
+        self.roofline = roofline
+        self.rows: list[Row] = []
+
+    def compare(self, title: str, ours: Callable[[], object],
+                baselines: dict[str, Callable[[], object]], *, flops: float, nbytes: float,
+                ours_name: str = "crl") -> list[Row]:
+        """Times `ours` and each baseline, prints a table and returns its rows.
+
+        Each callable runs the whole case (forward, or forward + backward) and returns its
+        result tensors, which are compared with ours (column max|diff|). `flops` and `nbytes`
+        are the case's essential work and compulsory memory traffic, the same for every
+        implementation, so GFLOP/s and GB/s are comparable across rows.
+        """
+        reference = ours()
+        bound = self.roofline.bound_ms(flops, nbytes)
+        ours_ms = median_ms(ours)
+        rows = [self._row(title, ours_name, ours_ms, ours_ms, flops, nbytes, bound, 0.0)]
+        for name, fn in baselines.items():
+            diff = max_abs_diff(reference, fn())
+            rows.append(self._row(title, name, median_ms(fn), ours_ms, flops, nbytes, bound, diff))
+        self._print(title, bound, rows)
+        self.rows.extend(rows)
+        return rows
+
+    @staticmethod
+    def _row(case, impl, ms, ours_ms, flops, nbytes, bound, diff) -> Row:
+        return Row(case=case, impl=impl, ms=ms, gflops=flops / (ms * 1e-3) / 1e9,
+                   gbps=nbytes / (ms * 1e-3) / 1e9, percent_of_bound=100 * bound / ms,
+                   ours_speedup=ms / ours_ms, max_abs_diff=diff)
+
+    @staticmethod
+    def _print(title: str, bound: float, rows: list[Row]) -> None:
+        print(f"\n{title}   (bound {bound:.3f} ms)")
+        print(f"  {'impl':<28}{'ms':>10}{'crl speedup':>13}{'GFLOP/s':>10}{'GB/s':>8}"
+              f"{'% bound':>9}{'max|diff|':>11}")
+        for r in rows:
+            print(f"  {r.impl:<28}{r.ms:>10.3f}{r.ours_speedup:>12.2f}x{r.gflops:>10.1f}"
+                  f"{r.gbps:>8.1f}{r.percent_of_bound:>8.1f}%{r.max_abs_diff:>11.2e}")
+
+    def to_json(self) -> dict:
+        return {"roofline": asdict(self.roofline), "rows": [asdict(r) for r in self.rows]}
