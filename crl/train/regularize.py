@@ -1,0 +1,22 @@
+"""Caffe's coupled weight decay (SGDSolver::Regularize), shared by both solvers.
+
+Caffe adds the decay term to the gradient before the solver's update rule sees it, so
+Adam's moments include it (coupled L2, not AdamW). Each group's `weight_decay` is
+already the solver's weight_decay x the parameter's decay_mult.
+"""
+
+import torch
+
+
+def regularized_grad(param, group):
+    """param.grad plus the group's decay term; returns a new tensor, leaves .grad alone."""
+    decay = group["weight_decay"]
+    grad = param.grad
+    if decay == 0:
+        return grad
+    kind = group.get("regularization_type", "L2")
+    if kind == "L2":
+        return grad.add(param, alpha=decay)
+    if kind == "L1":
+        return grad.add(torch.sign(param), alpha=decay)
+    raise ValueError(f"regularization_type must be 'L2' or 'L1', got {kind!r}")

@@ -1,0 +1,168 @@
+"""Caffe solver semantics: prototxt fields, lr policies, Adam / SGD steps, lr_mult / decay_mult."""
+
+import math
+
+import pytest
+import torch
+
+from crl.proto.text_format import parse_text
+from crl.train.caffe_adam import CaffeAdam
+from crl.train.caffe_sgd import CaffeSGD
+from crl.train.lr_policy import apply_learning_rate, learning_rate
+from crl.train.optim import caffe_param_groups, make_optimizer
+from crl.train.solver_config import SolverConfig, SolverConfigError, solver_from_message
+
+DISPNET_LIKE = """
+net: "train.prototxt"
+base_lr: 1e-4
+lr_policy: "multistep"
+gamma: 0.5
+stepvalue: 100
+stepvalue: 250
+momentum: 0.9
+momentum2: 0.999
+delta: 1e-4
+weight_decay: 0.0004
+max_iter: 400
+snapshot: 50
+display: 10
+solver_mode: GPU
+type: "Adam"
+"""
+
+
+def solver(text, name="solver.prototxt"):
+    return solver_from_message(parse_text(text, name), name)
+
+
+def test_prototxt_fields_and_defaults():
+    config = solver(DISPNET_LIKE)
+    assert config.type == "ADAM"
+    assert config.stepvalue == (100, 250)
+    assert config.delta == 1e-4 and config.momentum2 == 0.999
+    assert config.iter_size == 1 and config.regularization_type == "L2"  # Caffe defaults
+
+
+def test_deprecated_solver_type_enum_is_accepted():
+    config = solver("base_lr: 0.1 max_iter: 3 solver_type: ADAM")
+    assert config.type == "ADAM"
+
+
+def test_unknown_field_names_file_line_col():
+    with pytest.raises(SolverConfigError, match=r"s\.prototxt:2:1: unknown solver field 'lr_polcy'"):
+        solver("base_lr: 0.1\nlr_polcy: \"step\"\nmax_iter: 3", "s.prototxt")
+
+
+def test_missing_and_invalid_fields_are_reported():
+    with pytest.raises(SolverConfigError, match="needs max_iter"):
+        solver("base_lr: 0.1")
+    with pytest.raises(SolverConfigError, match="needs stepvalue"):
+        solver('base_lr: 0.1 max_iter: 3 lr_policy: "multistep"')
+    with pytest.raises(SolverConfigError, match="increasing"):
+        solver('base_lr: 0.1 max_iter: 3 lr_policy: "multistep" stepvalue: 5 stepvalue: 2')
+    with pytest.raises(SolverConfigError, match="max_iter expects type int"):
+        solver('base_lr: 0.1 max_iter: "many"')
+
+
+@pytest.mark.parametrize("iteration, expected", [
+    (0, 1e-4), (99, 1e-4), (100, 5e-5), (249, 5e-5), (250, 2.5e-5), (399, 2.5e-5)])
+def test_multistep_boundaries(iteration, expected):
+    # Caffe: the decayed rate already applies at the update numbered `stepvalue`.
+    assert learning_rate(solver(DISPNET_LIKE), iteration) == pytest.approx(expected, rel=1e-12)
+
+
+def test_fixed_step_poly_policies():
+    base = SolverConfig(base_lr=0.01, max_iter=100)
+    assert learning_rate(base, 77) == 0.01
+    step = base.with_overrides(lr_policy="step", gamma=0.1, stepsize=30)
+    assert [learning_rate(step, i) for i in (0, 29, 30, 59, 60)] == pytest.approx(
+        [0.01, 0.01, 0.001, 0.001, 0.0001])
+    poly = base.with_overrides(lr_policy="poly", power=0.9)
+    assert learning_rate(poly, 0) == 0.01
+    assert learning_rate(poly, 50) == pytest.approx(0.01 * 0.5 ** 0.9)
+    assert learning_rate(poly, 100) == 0.0
+
+
+def caffe_adam_by_hand(w, grads, lr, beta1, beta2, delta, decay):
+    """Scalar re-derivation of AdamSolver::ComputeUpdateValue (t = iter + 1)."""
+    m = v = 0.0
+    for t, g in enumerate(grads, start=1):
+        g = g + decay * w
+        m = beta1 * m + (1 - beta1) * g
+        v = beta2 * v + (1 - beta2) * g * g
+        w = w - lr * math.sqrt(1 - beta2 ** t) / (1 - beta1 ** t) * m / (math.sqrt(v) + delta)
+    return w
+
+
+def test_caffe_adam_equals_hand_computed_steps():
+    w0, grads = 0.7, [0.3, -0.05, 0.002]
+    param = torch.nn.Parameter(torch.tensor([w0], dtype=torch.float64))
+    opt = CaffeAdam([param], lr=0.01, betas=(0.9, 0.999), delta=1e-4, weight_decay=4e-4)
+    for g in grads:
+        param.grad = torch.tensor([g], dtype=torch.float64)
+        opt.step()
+    expected = caffe_adam_by_hand(w0, grads, 0.01, 0.9, 0.999, 1e-4, 4e-4)
+    assert param.item() == pytest.approx(expected, rel=1e-12, abs=1e-15)
+
+
+def test_caffe_adam_differs_from_torch_adam_by_delta_placement():
+    # With a small gradient, eps inside vs outside the bias correction matters.
+    results = []
+    for make in (lambda p: CaffeAdam([p], lr=0.1, delta=1e-4),
+                 lambda p: torch.optim.Adam([p], lr=0.1, eps=1e-4)):
+        param = torch.nn.Parameter(torch.tensor([1.0], dtype=torch.float64))
+        opt = make(param)
+        param.grad = torch.tensor([1e-4], dtype=torch.float64)
+        opt.step()
+        results.append(param.item())
+    first_step_caffe = 1.0 - 0.1 * math.sqrt(0.001) / 0.1 * 1e-5 / (math.sqrt(1e-11) + 1e-4)
+    assert results[0] == pytest.approx(first_step_caffe, rel=1e-12)
+    assert abs(results[0] - results[1]) > 1e-3
+
+
+def test_caffe_sgd_keeps_lr_inside_momentum():
+    param = torch.nn.Parameter(torch.tensor([1.0], dtype=torch.float64))
+    opt = CaffeSGD([param], lr=0.1, momentum=0.9, weight_decay=0.5)
+    param.grad = torch.tensor([2.0], dtype=torch.float64)
+    opt.step()  # h = 0.1 * (2 + 0.5 * 1) = 0.25
+    assert param.item() == pytest.approx(0.75)
+    apply_learning_rate(opt, 0.01)  # lr change: Caffe's history keeps the old scale
+    param.grad = torch.tensor([2.0], dtype=torch.float64)
+    opt.step()  # h = 0.9 * 0.25 + 0.01 * (2 + 0.5 * 0.75) = 0.24875
+    assert param.item() == pytest.approx(0.75 - 0.248750)
+
+
+def test_lr_mult_and_decay_mult_groups():
+    config = solver(DISPNET_LIKE)
+    weight = torch.nn.Parameter(torch.ones(2))
+    bias = torch.nn.Parameter(torch.ones(2))
+    frozen = torch.nn.Parameter(torch.ones(2), requires_grad=False)
+    groups = caffe_param_groups([
+        {"params": [weight], "lr_mult": 1.0, "decay_mult": 1.0},
+        {"params": [bias], "lr_mult": 2.0, "decay_mult": 0.0, "lr": 123.0},  # lr recomputed
+        {"params": [frozen], "lr_mult": 1.0, "decay_mult": 1.0},
+    ], config)
+    assert len(groups) == 2  # the frozen group is dropped
+    assert groups[0]["lr"] == pytest.approx(1e-4) and groups[0]["weight_decay"] == pytest.approx(4e-4)
+    assert groups[1]["lr"] == pytest.approx(2e-4) and groups[1]["weight_decay"] == 0.0
+
+    optimizer = make_optimizer(config, [{"params": [weight], "lr_mult": 1.0, "decay_mult": 1.0},
+                                         {"params": [bias], "lr_mult": 2.0, "decay_mult": 0.0}])
+    apply_learning_rate(optimizer, learning_rate(config, 100))
+    assert [g["lr"] for g in optimizer.param_groups] == pytest.approx([5e-5, 1e-4])
+
+
+def test_decay_mult_zero_means_no_decay_and_lr_mult_zero_means_no_update():
+    config = SolverConfig(base_lr=0.1, max_iter=1, type="SGD", weight_decay=0.5)
+    decayed = torch.nn.Parameter(torch.ones(1))
+    undecayed = torch.nn.Parameter(torch.ones(1))
+    still = torch.nn.Parameter(torch.ones(1))
+    optimizer = make_optimizer(config, [{"params": [decayed]},
+                                         {"params": [undecayed], "decay_mult": 0.0},
+                                         {"params": [still], "lr_mult": 0.0}])
+    for p in (decayed, undecayed, still):
+        p.grad = torch.zeros(1)
+    optimizer.step()
+    assert decayed.item() == pytest.approx(1 - 0.1 * 0.5)
+    assert undecayed.item() == 1.0
+    assert still.item() == 1.0
