@@ -1,0 +1,26 @@
+"""Stereo data: file formats, datasets, the synthetic generator and augmentation.
+
+`make_dataset(name, root, split, **kw)` builds any registered dataset; items are
+dicts with `left`, `right` (float32 3 x H x W RGB in [0, 1]), `disparity` (float32
+1 x H x W, positive, NaN = invalid), optional masks and `name`. See docs/data.md.
+"""
+
+from crl.data import flyingthings3d, kitti2015, middlebury2014, motorcycle, synthetic  # noqa: F401 -- register
+from crl.data.augment import Compose, DispNetAugment, RandomCrop
+from crl.data.errors import StereoDataError
+from crl.data.flyingthings3d import FlyingThings3D
+from crl.data.kitti2015 import KITTI2015
+from crl.data.kitti_png import read_kitti_disparity, write_kitti_disparity
+from crl.data.middlebury2014 import Middlebury2014
+from crl.data.middlebury_calib import MiddleburyCalib, read_middlebury_calib
+from crl.data.motorcycle import Motorcycle, load_motorcycle
+from crl.data.pfm import read_pfm, write_pfm
+from crl.data.registry import dataset_names, make_dataset, register_dataset
+from crl.data.synthetic import SyntheticStereo
+
+__all__ = [
+    "Compose", "DispNetAugment", "FlyingThings3D", "KITTI2015", "Middlebury2014", "MiddleburyCalib", "Motorcycle",
+    "RandomCrop", "StereoDataError", "SyntheticStereo", "dataset_names", "load_motorcycle", "make_dataset",
+    "read_kitti_disparity", "read_middlebury_calib", "read_pfm", "register_dataset", "write_kitti_disparity",
+    "write_pfm",
+]

@@ -1,0 +1,186 @@
+"""DispNet-style augmentation of stereo samples (Mayer et al., CVPR 2016, Sec. 5).
+
+One spatial transform -- zoom, squeeze (horizontal/vertical aspect), and a
+translation that doubles as the random crop -- is applied to both views and to
+every per-pixel field, and the disparity is multiplied by the horizontal scale, so
+left x still matches right x - d. No rotation, vertical shift between the views or
+horizontal flip: each would break the epipolar geometry or the sign of d (DispNet
+Sec. 5). Then each view gets its own small chromatic change (gamma, contrast,
+brightness, colour, noise).
+
+Every random draw comes from the torch.Generator passed in (or the augmenter's own,
+seeded at construction), so a run is reproducible.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import torch
+import torch.nn.functional as F
+
+_VIEWS = ("left", "right")
+
+
+def _uniform(generator: torch.Generator, low: float, high: float, size=()) -> torch.Tensor:
+    return low + (high - low) * torch.rand(size, generator=generator)
+
+
+def _log_uniform(generator: torch.Generator, low: float, high: float) -> float:
+    return math.exp(float(_uniform(generator, math.log(low), math.log(high))))
+
+
+@dataclasses.dataclass(frozen=True)
+class SpatialParams:
+    """x_src = (u + 0.5 - tx) / sx - 0.5 (pixel centres), likewise y; output size (height, width)."""
+
+    sx: float
+    sy: float
+    tx: float
+    ty: float
+    height: int
+    width: int
+
+
+def _sampling_grid(params: SpatialParams, in_height: int, in_width: int) -> torch.Tensor:
+    """1 x H_out x W_out x 2 grid for grid_sample(align_corners=False)."""
+    u = torch.arange(params.width, dtype=torch.float32)
+    v = torch.arange(params.height, dtype=torch.float32)
+    x = (u + 0.5 - params.tx) / params.sx  # in [0, W_in] pixel-edge units
+    y = (v + 0.5 - params.ty) / params.sy
+    grid_x = (2.0 * x / in_width - 1.0)[None, :].expand(params.height, params.width)
+    grid_y = (2.0 * y / in_height - 1.0)[:, None].expand(params.height, params.width)
+    return torch.stack((grid_x, grid_y), dim=-1)[None]
+
+
+def apply_spatial(sample: dict, params: SpatialParams) -> dict:
+    """Resamples every C x H x W tensor of `sample`; views bilinear, other fields nearest.
+
+    Disparity values are multiplied by `sx` (the horizontal scale).
+    """
+    height, width = sample["left"].shape[-2:]
+    grid = _sampling_grid(params, height, width)
+    result = dict(sample)
+    for key, value in sample.items():
+        if not (torch.is_tensor(value) and value.dim() == 3 and value.shape[-2:] == (height, width)):
+            continue
+        if key in _VIEWS:
+            resampled = F.grid_sample(value[None].float(), grid, mode="bilinear", padding_mode="border", align_corners=False)
+        else:
+            resampled = F.grid_sample(value[None].float(), grid, mode="nearest", padding_mode="border", align_corners=False)
+        resampled = resampled[0]
+        if key == "disparity":
+            resampled = resampled * params.sx
+        result[key] = resampled.to(value.dtype) if value.dtype != torch.bool else resampled > 0.5
+    return result
+
+
+@dataclasses.dataclass
+class ChromaticParams:
+    """Per-view photometric change: out = clamp(colour * (contrast * (in^gamma - m) + m + brightness) + noise)."""
+
+    gamma: float
+    contrast: float
+    brightness: float
+    colour: torch.Tensor  # 3
+    noise_std: float
+
+
+def apply_chromatic(image: torch.Tensor, params: ChromaticParams, generator: torch.Generator) -> torch.Tensor:
+    """3 x H x W in [0, 1] -> the same, photometrically changed and clamped."""
+    out = image.clamp(0, 1).pow(params.gamma)
+    mean = out.mean()
+    out = params.contrast * (out - mean) + mean + params.brightness
+    out = out * params.colour[:, None, None]
+    if params.noise_std > 0:
+        out = out + params.noise_std * torch.randn(out.shape, generator=generator)
+    return out.clamp(0, 1)
+
+
+class DispNetAugment:
+    """Callable `augment(sample, generator=None) -> sample` (new dict; input untouched).
+
+    Args:
+        crop_size: (height, width) of the output, or None to keep the input size.
+        zoom: range of the common scale factor (log-uniform).
+        squeeze: range of the aspect factor sx / sy (log-uniform).
+        gamma, contrast, colour: multiplicative ranges per view; brightness: additive range;
+        noise_std: upper bound of the per-view Gaussian noise sigma.
+        seed: seeds the augmenter's own generator, used when none is passed in.
+
+    The zoom is raised where needed so the transformed image always covers the output
+    (no padding enters the sample).
+    """
+
+    def __init__(self, crop_size=None, zoom=(0.8, 1.25), squeeze=(0.9, 1.1), gamma=(0.8, 1.25),
+                 contrast=(0.8, 1.25), brightness=(-0.05, 0.05), colour=(0.9, 1.1), noise_std=0.02, seed=0):
+        self.crop_size = None if crop_size is None else (int(crop_size[0]), int(crop_size[1]))
+        self.zoom, self.squeeze = zoom, squeeze
+        self.gamma, self.contrast, self.brightness, self.colour = gamma, contrast, brightness, colour
+        self.noise_std = noise_std
+        self.generator = torch.Generator().manual_seed(seed)
+
+    def draw_spatial(self, height: int, width: int, generator: torch.Generator) -> SpatialParams:
+        out_height, out_width = self.crop_size or (height, width)
+        if out_height > height * 4 or out_width > width * 4:
+            raise ValueError(f"DispNetAugment: crop {out_height} x {out_width} is far larger than the input {height} x {width}")
+        zoom = _log_uniform(generator, *self.zoom)
+        squeeze = _log_uniform(generator, *self.squeeze)
+        sx, sy = zoom * math.sqrt(squeeze), zoom / math.sqrt(squeeze)
+        cover = max(out_width / (width * sx), out_height / (height * sy), 1.0)
+        sx, sy = sx * cover, sy * cover
+        tx = float(_uniform(generator, out_width - width * sx, 0.0))
+        ty = float(_uniform(generator, out_height - height * sy, 0.0))
+        return SpatialParams(sx, sy, tx, ty, out_height, out_width)
+
+    def draw_chromatic(self, generator: torch.Generator) -> ChromaticParams:
+        return ChromaticParams(
+            gamma=_log_uniform(generator, *self.gamma),
+            contrast=_log_uniform(generator, *self.contrast),
+            brightness=float(_uniform(generator, *self.brightness)),
+            colour=_uniform(generator, *self.colour, size=(3,)),
+            noise_std=float(_uniform(generator, 0.0, self.noise_std)),
+        )
+
+    def __call__(self, sample: dict, generator: torch.Generator | None = None) -> dict:
+        generator = self.generator if generator is None else generator
+        height, width = sample["left"].shape[-2:]
+        result = apply_spatial(sample, self.draw_spatial(height, width, generator))
+        for view in _VIEWS:
+            result[view] = apply_chromatic(result[view], self.draw_chromatic(generator), generator)
+        return result
+
+
+class RandomCrop:
+    """Callable `crop(sample, generator=None)`: the same random window of every per-pixel field."""
+
+    def __init__(self, size, seed=0):
+        self.size = (int(size[0]), int(size[1]))
+        self.generator = torch.Generator().manual_seed(seed)
+
+    def __call__(self, sample: dict, generator: torch.Generator | None = None) -> dict:
+        generator = self.generator if generator is None else generator
+        height, width = sample["left"].shape[-2:]
+        crop_height, crop_width = self.size
+        if crop_height > height or crop_width > width:
+            raise ValueError(f"RandomCrop: crop {crop_height} x {crop_width} exceeds the sample's {height} x {width}")
+        top = int(torch.randint(height - crop_height + 1, (), generator=generator))
+        left = int(torch.randint(width - crop_width + 1, (), generator=generator))
+        result = dict(sample)
+        for key, value in sample.items():
+            if torch.is_tensor(value) and value.dim() == 3 and value.shape[-2:] == (height, width):
+                result[key] = value[:, top : top + crop_height, left : left + crop_width].clone()
+        return result
+
+
+class Compose:
+    """Chains sample transforms that take (sample, generator=None)."""
+
+    def __init__(self, transforms):
+        self.transforms = list(transforms)
+
+    def __call__(self, sample: dict, generator: torch.Generator | None = None) -> dict:
+        for transform in self.transforms:
+            sample = transform(sample, generator)
+        return sample

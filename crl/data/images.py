@@ -1,0 +1,46 @@
+"""Reading stereo views from disk as the tensors the data contract promises."""
+
+from __future__ import annotations
+
+import os
+
+import cv2
+import numpy as np
+import torch
+
+from crl.data.errors import StereoDataError
+
+
+def read_rgb(path: str | os.PathLike) -> np.ndarray:
+    """Reads an 8-bit (or 16-bit, rescaled) colour or grey image as H x W x 3 uint8 RGB."""
+    path = os.fspath(path)
+    if not os.path.isfile(path):
+        raise StereoDataError(f"{path}: image file not found")
+    bgr = cv2.imread(path, cv2.IMREAD_COLOR)
+    if bgr is None:
+        raise StereoDataError(f"{path}: unreadable or truncated image file")
+    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+
+
+def write_rgb(path: str | os.PathLike, rgb: np.ndarray) -> None:
+    """Writes an H x W x 3 uint8 RGB array (PNG/WebP by extension)."""
+    if not cv2.imwrite(os.fspath(path), cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2BGR)):
+        raise StereoDataError(f"{os.fspath(path)}: could not write image")
+
+
+def rgb_to_tensor(rgb: np.ndarray) -> torch.Tensor:
+    """H x W x 3 uint8 -> float32 3 x H x W in [0, 1]."""
+    return torch.from_numpy(np.ascontiguousarray(rgb.transpose(2, 0, 1))).float().div_(255.0)
+
+
+def tensor_to_rgb(image: torch.Tensor) -> np.ndarray:
+    """float 3 x H x W in [0, 1] -> H x W x 3 uint8 (rounded, clipped)."""
+    array = image.detach().cpu().clamp(0, 1).mul(255.0).round().to(torch.uint8)
+    return np.ascontiguousarray(array.permute(1, 2, 0).numpy())
+
+
+def disparity_to_tensor(disparity: np.ndarray) -> torch.Tensor:
+    """H x W float -> float32 1 x H x W, with every non-finite value (inf = unknown) as NaN."""
+    disparity = np.asarray(disparity, dtype=np.float32).copy()
+    disparity[~np.isfinite(disparity)] = np.nan
+    return torch.from_numpy(disparity)[None]

@@ -1,0 +1,130 @@
+"""Random scene descriptions for the synthetic generator: planar textured layers.
+
+A scene is a background plane plus objects. Each layer is a planar surface seen in
+the left view: a shape (analytic, so membership can be evaluated at any real
+coordinate), a disparity plane d(x, y) = d0 + gx (x - cx) + gy (y - cy) in left-view
+pixels, and a texture attached to the surface. Because everything is analytic, the
+right view and the exact ground truth follow from geometry alone (see
+synthetic_render.py), not from warping the left image.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from crl.data.synthetic_textures import random_texture
+
+SHAPES = ("ellipse", "rectangle", "blob", "ring")
+_MAX_SLOPE = 0.15  # |gx| < 1 keeps x -> x - d(x) invertible; FlyingThings3D slants are mild
+
+
+@dataclasses.dataclass
+class Layer:
+    """One planar surface. Coordinates are left-view pixels; `x0, y0` is the texture origin.
+
+    `texture` is float32 (y1 - y0) x (x1 - x0) x 3 covering the layer's bounding box.
+    """
+
+    shape: str
+    cx: float
+    cy: float
+    radius: float  # half extent along the shape's own u axis
+    aspect: float  # half extent along v = aspect * radius
+    angle: float
+    wobble: np.ndarray  # blob: amplitudes of cos(k theta + phase), k = 2, 3, ...
+    phases: np.ndarray
+    d0: float
+    gx: float
+    gy: float
+    x0: int
+    y0: int
+    x1: int
+    y1: int
+    texture: np.ndarray
+
+    def disparity(self, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
+        """The plane's disparity at left-view coordinates."""
+        return self.d0 + self.gx * (xs - self.cx) + self.gy * (ys - self.cy)
+
+    def source_x(self, right_xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
+        """Left-view x of the surface point seen at right-view x: solves x - d(x, y) = x_r."""
+        return (right_xs + self.d0 - self.gx * self.cx + self.gy * (ys - self.cy)) / (1.0 - self.gx)
+
+    def contains(self, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
+        """Membership of left-view points in the shape (background: everything)."""
+        if self.shape == "plane":
+            return np.ones(np.broadcast(xs, ys).shape, dtype=bool)
+        cos, sin = np.cos(self.angle), np.sin(self.angle)
+        u = ((xs - self.cx) * cos + (ys - self.cy) * sin) / self.radius
+        v = (-(xs - self.cx) * sin + (ys - self.cy) * cos) / (self.radius * self.aspect)
+        if self.shape == "rectangle":
+            return (np.abs(u) <= 1.0) & (np.abs(v) <= 1.0)
+        rho2 = u * u + v * v
+        if self.shape == "ellipse":
+            return rho2 <= 1.0
+        if self.shape == "ring":
+            return (rho2 <= 1.0) & (rho2 >= 0.3)
+        theta = np.arctan2(v, u)
+        bound = 1.0 + sum(a * np.cos((k + 2) * theta + p) for k, (a, p) in enumerate(zip(self.wobble, self.phases)))
+        return rho2 <= bound * bound
+
+    def extent(self) -> float:
+        """A radius that bounds the shape around (cx, cy)."""
+        return self.radius * max(1.0, self.aspect) * (1.0 + float(np.sum(np.abs(self.wobble))))
+
+
+def _plane_gradients(rng, box, d0, cx, cy, low, high):
+    """Random slants, halved until d stays in [low, high] over the box corners."""
+    gx, gy = rng.uniform(-_MAX_SLOPE, _MAX_SLOPE, size=2) * rng.uniform(0.0, 1.0)
+    x0, y0, x1, y1 = box
+    corners_x, corners_y = np.array([x0, x1, x0, x1]), np.array([y0, y0, y1, y1])
+    for _ in range(8):
+        values = d0 + gx * (corners_x - cx) + gy * (corners_y - cy)
+        if values.min() >= low and values.max() <= high:
+            return float(gx), float(gy)
+        gx, gy = gx / 2, gy / 2
+    return 0.0, 0.0
+
+
+def _background(rng, height, width, max_disparity) -> Layer:
+    d0 = rng.uniform(1.0, 0.35 * max_disparity)
+    margin = int(np.ceil(max_disparity)) + 2  # the right view sees up to max_disparity past the edge
+    box = (0, 0, width + margin, height)
+    gx, gy = _plane_gradients(rng, box, d0, width / 2, height / 2, 0.5, 0.5 * max_disparity)
+    return Layer("plane", width / 2, height / 2, 1.0, 1.0, 0.0, np.zeros(0), np.zeros(0), d0, gx, gy,
+                 *box, texture=random_texture(rng, height, width + margin))
+
+
+def _object(rng, height, width, max_disparity, floor) -> Layer | None:
+    shape = SHAPES[int(rng.integers(len(SHAPES)))]
+    radius = float(np.exp(rng.uniform(np.log(0.03), np.log(0.3))) * width)
+    aspect = float(rng.uniform(0.02, 0.2)) if shape == "rectangle" and rng.random() < 0.3 else float(rng.uniform(0.3, 1.0))
+    wobble = rng.uniform(0.0, 0.12, size=4) if shape == "blob" else np.zeros(0)
+    phases = rng.uniform(0.0, 2 * np.pi, size=wobble.size)
+    d0 = float(rng.uniform(floor, max_disparity))
+    cx = float(rng.uniform(-0.1 * width, 1.1 * width + d0))  # some objects stick out of the left view
+    cy = float(rng.uniform(-0.1 * height, 1.1 * height))
+    layer = Layer(shape, cx, cy, radius, aspect, float(rng.uniform(0, np.pi)), wobble, phases, d0, 0.0, 0.0,
+                  0, 0, 0, 0, np.zeros((0, 0, 3), np.float32))
+    reach = layer.extent()
+    x0, x1 = int(np.floor(cx - reach)), int(np.ceil(cx + reach)) + 1
+    y0, y1 = max(int(np.floor(cy - reach)), 0), min(int(np.ceil(cy + reach)) + 1, height)
+    x0, x1 = max(x0, 0), min(x1, width + int(np.ceil(max_disparity)) + 2)
+    if x1 - x0 < 2 or y1 - y0 < 2:
+        return None
+    layer.gx, layer.gy = _plane_gradients(rng, (x0, y0, x1, y1), d0, cx, cy, 0.5, max_disparity)
+    layer.x0, layer.y0, layer.x1, layer.y1 = x0, y0, x1, y1
+    layer.texture = random_texture(rng, y1 - y0, x1 - x0)
+    return layer
+
+
+def random_scene(rng: np.random.Generator, height: int, width: int, max_disparity: float,
+                 num_objects: tuple[int, int] = (4, 12)) -> list[Layer]:
+    """A background plane and a random number (within `num_objects`, inclusive) of objects."""
+    background = _background(rng, height, width, max_disparity)
+    floor = float(background.disparity(np.array([0.0, width]), np.array([0.0, height])).min())
+    count = int(rng.integers(num_objects[0], num_objects[1] + 1))
+    objects = [_object(rng, height, width, max_disparity, floor) for _ in range(count)]
+    return [background] + [layer for layer in objects if layer is not None]
