@@ -1,0 +1,93 @@
+"""Training batches that are a pure function of (seed, iteration, rank).
+
+Which samples form the batch of iteration i, and how each is cropped, depend only on the
+run's seed, i, the rank and the slot in the batch. So a run resumed at iteration i sees
+exactly the batches the uninterrupted run saw, whatever the number of loader workers.
+Shuffling per epoch comes from torch's DistributedSampler (seeded, set_epoch), which also
+splits each epoch between DDP ranks.
+"""
+
+import torch
+from torch.utils.data import DataLoader, Dataset, DistributedSampler
+
+# Large odd multipliers spread (seed, iteration, rank, slot) over the 63-bit seed space.
+_SEED_MIX = (0x9E3779B97F4A7C15, 0xBF58476D1CE4E5B9, 0x94D049BB133111EB)
+
+
+def item_seed(seed, iteration, rank, slot):
+    """The augmentation seed of one sample of one batch."""
+    mixed = seed * _SEED_MIX[0] + iteration * _SEED_MIX[1] + rank * _SEED_MIX[2] + slot
+    return mixed % (2 ** 63 - 1)
+
+
+class ResumableBatchSampler:
+    """Yields, forever from `start_iteration` on, one batch per iteration as a list of
+    (dataset index, augmentation seed) pairs.
+
+    Each epoch is a DistributedSampler permutation (seed + epoch) cut into whole batches;
+    the incomplete tail of an epoch is dropped, as Caffe's data layers wrap around rather
+    than emit short batches.
+    """
+
+    def __init__(self, dataset, batch_size, *, seed=0, start_iteration=0, num_replicas=1, rank=0,
+                 shuffle=True):
+        if batch_size < 1:
+            raise ValueError(f"batch_size must be >= 1, got {batch_size}")
+        self.sampler = DistributedSampler(dataset, num_replicas=num_replicas, rank=rank,
+                                          shuffle=shuffle, seed=seed, drop_last=True)
+        self.batch_size = batch_size
+        self.batches_per_epoch = len(self.sampler) // batch_size
+        if self.batches_per_epoch == 0:
+            raise ValueError(f"dataset of {len(dataset)} samples gives no full batch of {batch_size} "
+                             f"per rank over {num_replicas} rank(s)")
+        self.seed, self.rank, self.start_iteration = seed, rank, start_iteration
+
+    def __iter__(self):
+        iteration = self.start_iteration
+        while True:
+            epoch, position = divmod(iteration, self.batches_per_epoch)
+            self.sampler.set_epoch(epoch)
+            order = list(self.sampler)
+            for batch in range(position, self.batches_per_epoch):
+                indices = order[batch * self.batch_size:(batch + 1) * self.batch_size]
+                yield [(index, item_seed(self.seed, iteration, self.rank, slot))
+                       for slot, index in enumerate(indices)]
+                iteration += 1
+
+
+class SeededSamples(Dataset):
+    """dataset[(index, seed)] -> dataset[index] passed through `transform(sample, generator)`
+    (a crl.data.augment callable, or None) with a torch.Generator seeded by `seed`."""
+
+    def __init__(self, dataset, transform=None):
+        self.dataset, self.transform = dataset, transform
+
+    def __len__(self):
+        return len(self.dataset)
+
+    def __getitem__(self, key):
+        index, seed = key
+        sample = self.dataset[index]
+        if self.transform is None:
+            return sample
+        return self.transform(sample, torch.Generator().manual_seed(seed))
+
+
+def collate_stereo(samples):
+    """List of sample dicts -> batch dict: left / right N x 3 x H x W, disparity
+    N x 1 x H x W, names a list."""
+    batch = {key: torch.stack([s[key] for s in samples]).contiguous()
+             for key in ("left", "right", "disparity")}
+    batch["names"] = [s.get("name", "") for s in samples]
+    return batch
+
+
+def training_batches(dataset, batch_size, *, transform=None, seed=0, start_iteration=0,
+                     num_replicas=1, rank=0, workers=0):
+    """An endless iterator over training batches from `start_iteration` on; `transform`
+    (e.g. crl.data.RandomCrop) brings every sample to the training crop."""
+    sampler = ResumableBatchSampler(dataset, batch_size, seed=seed, start_iteration=start_iteration,
+                                    num_replicas=num_replicas, rank=rank)
+    loader = DataLoader(SeededSamples(dataset, transform), batch_sampler=sampler, num_workers=workers,
+                        collate_fn=collate_stereo, persistent_workers=workers > 0)
+    return iter(loader)

@@ -1,0 +1,125 @@
+"""The networks one schedule segment runs, and which of them learn.
+
+Segment `1D` trains a single stage-1 net. Segments `2D` and `0D` run the cascade
+(stage 1 -> stage 2, wired by blob names); `2D` freezes stage 1: no gradients, its
+parameters out of the optimizer, and kept in eval mode so its input-mean layer does not
+re-estimate the mean. The loss is the Caffe net loss (sum of loss_weight x loss top) over
+the stages that learn.
+"""
+
+from pathlib import Path
+
+import torch
+from torch import nn
+
+STAGE1_PREDICTION = "pr_s1"
+STAGE2_PREDICTION = "pr_s2"
+
+
+def read_spec(spec):
+    """A prototxt path or text -> (name, text)."""
+    path = Path(spec) if isinstance(spec, (str, Path)) and "\n" not in str(spec) else None
+    if path is not None and path.is_file():
+        return path.stem, path.read_text()
+    if path is not None and str(spec).endswith(".prototxt"):
+        raise FileNotFoundError(f"net spec {spec} does not exist")
+    return "net", str(spec)
+
+
+class SegmentModel(nn.Module):
+    """Wraps a stage-1 net or a cascade for training.
+
+    Args:
+        network: a CaffeNet (one stage) or a cascade with `.stages` (two stages).
+        stages: the stage nets in order, submodules of `network`.
+        frozen: indices into `stages` that do not learn.
+        spec_text: {stage name: prototxt text}, stored in checkpoints.
+
+    forward(left, right, disparity) -> the network's output dict. left, right: N x 3 x H x W
+    RGB in [0, 1]; disparity: N x 1 x H x W, positive, NaN invalid.
+    """
+
+    def __init__(self, network, stages, frozen=(), spec_text=None):
+        super().__init__()
+        self.network = network
+        self._stages = list(stages)  # a plain list: the stages are registered under `network`
+        self.frozen = frozenset(frozen)
+        self.spec_text = dict(spec_text or {})
+        for index in self.frozen:
+            self._stages[index].requires_grad_(False)
+        self.stage_prefixes = self._find_prefixes()
+
+    @property
+    def stages(self):
+        return tuple(self._stages)
+
+    def _find_prefixes(self):
+        by_identity = {id(module): name for name, module in self.named_modules()}
+        prefixes = []
+        for stage in self._stages:
+            name = by_identity[id(stage)]
+            prefixes.append(f"{name}." if name else "")
+        return prefixes
+
+    def train(self, mode=True):
+        super().train(mode)
+        for index in self.frozen:
+            self._stages[index].eval()
+        return self
+
+    def forward(self, left, right, disparity):
+        return self.network(left=left, right=right, disp_gt=disparity)
+
+    def learning_stages(self):
+        return [s for i, s in enumerate(self._stages) if i not in self.frozen]
+
+    def loss_weights(self):
+        """{loss top: weight} of the stages that learn."""
+        weights = {}
+        for stage in self.learning_stages():
+            weights.update(stage.loss_weights)
+        return weights
+
+    def loss(self, outputs):
+        """Scalar: sum of loss_weight x loss top over the learning stages."""
+        weights = self.loss_weights()
+        missing = [name for name in weights if name not in outputs]
+        if missing:
+            raise KeyError(f"loss tops {missing} are not among the net outputs {sorted(outputs)}")
+        return sum(weight * outputs[name] for name, weight in weights.items() if weight)
+
+    def loss_terms(self, outputs):
+        """{loss top: float} for logging (unweighted), of the learning stages."""
+        return {name: float(outputs[name].detach()) for name in self.loss_weights()}
+
+    def prediction(self, outputs):
+        """The final full-resolution disparity, N x 1 x H x W."""
+        name = STAGE2_PREDICTION if len(self._stages) > 1 else STAGE1_PREDICTION
+        if name not in outputs:
+            raise KeyError(f"the net has no output blob {name!r} (outputs: {sorted(outputs)})")
+        return outputs[name]
+
+    def predict(self, left, right):
+        """Final disparity N x 1 x H x W for views N x 3 x H x W (sides multiples of 64).
+
+        The TRAIN-phase nets want a ground truth for their loss layers; an all-NaN one
+        (no valid pixel) leaves the predictions untouched and the losses unused.
+        """
+        unknown = left.new_full((left.shape[0], 1, *left.shape[-2:]), float("nan"))
+        return self.prediction(self.network(left=left, right=right, disp_gt=unknown))
+
+    def param_groups(self):
+        """Param groups (lr_mult / decay_mult carried) of the learning stages."""
+        groups = []
+        for stage in self.learning_stages():
+            groups.extend(stage.param_groups(1.0, 1.0))
+        return groups
+
+    def load_stage_weights(self, stage_states):
+        """Initialise stage i from stage_states[i] (plain state_dicts), for as many stages as
+        both sides have. Returns the number of stages loaded."""
+        count = min(len(stage_states), len(self._stages))
+        for stage, state in zip(self._stages[:count], stage_states[:count]):
+            stage.load_state_dict(state)
+        return count
+

@@ -1,0 +1,177 @@
+"""One schedule segment end to end: options -> data, model, solver, Trainer -> final weights.
+
+This is what `tools/train.py` runs; `tools/train.sh` calls it once per segment, passing the
+previous segment's `model_final.pt` as `weights`.
+"""
+
+import json
+import random
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from crl.train import checkpoint as ckpt
+from crl.train.batches import training_batches
+from crl.train.distributed import init_distributed, shutdown_distributed
+from crl.train.model import SegmentModel, read_spec
+from crl.train.run_log import NullRunLog, RunLog
+from crl.train.schedule import parse_schedule
+from crl.train.solver_config import load_solver
+from crl.train.trainer import LoopSettings, Trainer
+from crl.train.validation import Validator
+
+# The held-out split each dataset validates on (FlyingThings3D has no val split; the
+# paper reports on its test split. KITTI 2015: the 15% of SPEC §4).
+VALIDATION_SPLITS = {"flyingthings3d": "test", "kitti2015": "val", "synthetic": "val"}
+
+
+@dataclass
+class SegmentOptions:
+    """Everything one segment needs; every field is a tools/train.py flag."""
+
+    segment: str                       # "1F", "2K", ...
+    net1: str                          # stage-1 prototxt (DispNetC or DispFulNet)
+    solver: str                        # solver prototxt
+    out: str                           # output folder
+    net2: str = ""                     # stage-2 prototxt (DispResNet or DispNetS) for 2 / 0
+    schedule: str = ""                 # the whole schedule, for the record
+    data_root: str = ""                # the dataset's folder ("" for synthetic)
+    dataset_options: dict = field(default_factory=dict)  # passed to make_dataset
+    iters: int = 0                     # 0: max_iter of the solver
+    batch: int = 0                     # 0: 4 for one stage, 2 for the cascade (SPEC §4)
+    crop: tuple = (320, 768)           # training crop H, W (multiples of 64)
+    augment: str = "crop"              # "crop": random crop; "dispnet": DispNet augmentation
+    weights: str = ""                  # initialise from this checkpoint (no resume)
+    resume: str = ""                   # continue the run in this folder exactly
+    seed: int = 1
+    workers: int = 0
+    val_every: int = 0                 # 0: validate only after the last iteration
+    val_samples: int = 0               # 0: the whole held-out split
+    val_split: str = ""                # "": VALIDATION_SPLITS of the dataset
+    no_validation: bool = False
+    tensorboard: bool = True
+    progress: bool = True
+    image_every: int = 0
+    snapshot: int = -1                 # -1: the solver's
+    display: int = -1                  # -1: the solver's
+    device: str = ""                   # "" : cuda when available
+    stop_after: int = 0                # leave after N updates (tests / benchmarks)
+
+
+def set_seeds(seed):
+    random.seed(seed)
+    np.random.seed(seed % 2 ** 32)
+    torch.manual_seed(seed)
+
+
+def build_segment_model(segment, net1, net2="", phase="TRAIN"):
+    """The SegmentModel of `segment` (a schedule Segment): one net, or the cascade with
+    stage 1 frozen for stage-2 segments."""
+    from crl.net import build_cascade, build_net
+
+    name1, text1 = read_spec(net1)
+    if not segment.is_cascade:
+        network = build_net(text1, phase=phase)
+        return SegmentModel(network, [network], spec_text={name1: text1})
+    if not net2:
+        raise ValueError(f"segment {segment.code} trains a cascade and needs --net2 (the stage-2 "
+                         f"prototxt, DispResNet or DispNetS)")
+    name2, text2 = read_spec(net2)
+    network = build_cascade([text1, text2], phase=phase)
+    frozen = (0,) if segment.freezes_stage1 else ()
+    return SegmentModel(network, list(network.stages), frozen=frozen,
+                        spec_text={f"stage1:{name1}": text1, f"stage2:{name2}": text2})
+
+
+def make_training_data(options, segment):
+    from crl.data import make_dataset
+
+    root = options.data_root or None
+    train = make_dataset(segment.dataset, root, "train", **options.dataset_options)
+    validation = None
+    if not options.no_validation:
+        split = options.val_split or VALIDATION_SPLITS.get(segment.dataset, "val")
+        validation = make_dataset(segment.dataset, root, split, **options.dataset_options)
+    return train, validation
+
+
+def make_transform(options):
+    """The per-sample training transform that yields `options.crop`-sized samples."""
+    from crl.data import DispNetAugment, RandomCrop
+
+    if options.augment == "crop":
+        return RandomCrop(options.crop)
+    if options.augment == "dispnet":
+        return DispNetAugment(crop_size=options.crop)
+    raise ValueError(f"--augment must be 'crop' or 'dispnet', got {options.augment!r}")
+
+
+def load_initial_weights(model, path):
+    """--weights: copy the per-stage weights (and input means) of a checkpoint; nothing else."""
+    payload = ckpt.load_checkpoint(path)
+    stages = ckpt.split_stages(payload["model"], payload["stage_prefixes"])
+    return model.load_stage_weights(stages)
+
+
+def resolve_solver(options):
+    solver = load_solver(options.solver)
+    return solver.with_overrides(
+        max_iter=options.iters or None,
+        snapshot=None if options.snapshot < 0 else options.snapshot,
+        display=None if options.display < 0 else options.display,
+    )
+
+
+def train_segment(options):
+    """Run one segment; returns the path of its final checkpoint (None if stopped early)."""
+    (segment,) = parse_schedule(options.segment)
+    context = init_distributed(options.device or None)
+    try:
+        return _train(options, segment, context)
+    finally:
+        shutdown_distributed(context)
+
+
+def _train(options, segment, context):
+    out = Path(options.resume or options.out)
+    solver = resolve_solver(options)
+    seed = solver.random_seed if solver.random_seed >= 0 else options.seed
+    set_seeds(seed)  # before building: the MSRA initialisation draws from torch's RNG
+    model = build_segment_model(segment, options.net1, options.net2).to(context.device)
+    if options.weights:
+        load_initial_weights(model, options.weights)
+    train_data, val_data = make_training_data(options, segment)
+    batch_size = options.batch or segment.default_batch_size
+    transform = make_transform(options)
+
+    def make_batches(start):
+        return training_batches(train_data, batch_size, transform=transform, seed=seed,
+                                start_iteration=start, num_replicas=context.world_size,
+                                rank=context.rank, workers=options.workers)
+
+    run_info = {"segment": segment.code, "schedule": options.schedule, "dataset": segment.dataset,
+                "batch": batch_size, "crop": list(options.crop), "world_size": context.world_size}
+    resume_path = ckpt.latest_checkpoint(out) if options.resume else None
+    if options.resume and resume_path is None:
+        raise FileNotFoundError(f"--resume {out}: no checkpoint_iter_*.pt or model_final.pt there")
+    start = ckpt.load_checkpoint(resume_path)["iteration"] if resume_path else 0
+    run_log = NullRunLog()
+    if context.is_main:
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "options.json").write_text(json.dumps(asdict(options), indent=2, default=str))
+        run_log = RunLog(out, total=solver.max_iter, start=start, tensorboard=options.tensorboard,
+                         progress=options.progress, resume=resume_path is not None)
+    validator = Validator(val_data, options.val_samples, context.device) if val_data else None
+    trainer = Trainer(model, solver, make_batches, run_log=run_log, run_info=run_info,
+                      context=context, validator=validator,
+                      settings=LoopSettings(out_dir=out, image_every=options.image_every,
+                                            val_every=options.val_every,
+                                            stop_after=options.stop_after))
+    if resume_path is not None:
+        trainer.resume(resume_path)
+    try:
+        return trainer.train()
+    finally:
+        run_log.close()

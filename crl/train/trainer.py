@@ -1,0 +1,237 @@
+"""The training loop: plain and explicit, in the manner of detectron2's SimpleTrainer.
+
+One iteration is Caffe's Solver::Step: forward and backward over `iter_size` batches, then
+ApplyUpdate = clip gradients, normalise by iter_size, add weight decay, the solver's update
+rule at the policy's rate. `iteration` counts applied updates (Caffe's iter_); snapshots are
+taken when it reaches a multiple of `snapshot`, and the final weights after max_iter.
+"""
+
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import torch
+
+from crl.train import checkpoint as ckpt
+from crl.train.distributed import DistContext, all_ranks_sum, barrier
+from crl.train.lr_policy import apply_learning_rate, learning_rate
+from crl.train.optim import make_optimizer
+
+PHASES = ("data", "forward", "backward", "optimizer")
+
+
+class NonFiniteLossError(RuntimeError):
+    """The loss became NaN or infinite; the message names the iteration and the last good
+    checkpoint to go back to."""
+
+
+@dataclass
+class LoopSettings:
+    """What the loop does besides updating: where it writes and how often it reports."""
+
+    out_dir: Path
+    image_every: int = 0      # TensorBoard disparity images every N iterations (0: at display)
+    val_every: int = 0        # validation every N iterations (0: only at the end, if a validator)
+    stop_after: int = 0       # leave the loop after N updates of this process (tests, benchmarks)
+    extra_info: dict = field(default_factory=dict)
+
+
+@dataclass
+class StepTimes:
+    """Seconds spent per phase, summed over the iterations run so far."""
+
+    data: float = 0.0
+    forward: float = 0.0
+    backward: float = 0.0
+    optimizer: float = 0.0
+    iterations: int = 0
+
+    def add(self, **seconds):
+        for name, value in seconds.items():
+            setattr(self, name, getattr(self, name) + value)
+
+    def per_iteration(self):
+        count = max(self.iterations, 1)
+        return {name: getattr(self, name) / count for name in PHASES}
+
+
+class Trainer:
+    """Trains `model` (a crl.train.model.SegmentModel) under `solver` (a SolverConfig).
+
+    `make_batches(start_iteration)` returns an endless iterator of batch dicts (left, right,
+    disparity); it is called again with the right start when a run resumes. `run_log` is a
+    RunLog on rank 0 and a NullRunLog elsewhere; `validator(model, iteration)` returns EPE /
+    3PE on the held-out split (or is None).
+    """
+
+    def __init__(self, model, solver, make_batches, *, settings, run_log, run_info,
+                 context=DistContext(), validator=None):
+        self.model, self.solver, self.settings = model, solver, settings
+        self.make_batches, self.run_log, self.run_info = make_batches, run_log, run_info
+        self.context, self.validator = context, validator
+        self.optimizer = make_optimizer(solver, model.param_groups())
+        self.network = model
+        if context.enabled:
+            device_ids = [context.device.index] if context.device.type == "cuda" else None
+            self.network = torch.nn.parallel.DistributedDataParallel(model, device_ids=device_ids)
+        self.iteration = 0
+        self.loss_window = deque(maxlen=max(solver.average_loss, 1))
+        self.last_checkpoint = None
+        self.times = StepTimes()
+
+    # ---- state -------------------------------------------------------------------------
+    def state(self):
+        return dict(
+            model_state=self.model.state_dict(),
+            stage_prefixes=self.model.stage_prefixes,
+            optimizer_state=self.optimizer.state_dict(),
+            schedule={**self.run_info, "solver": self.solver.__dict__.copy()},
+            iteration=self.iteration,
+            spec_text=self.model.spec_text,
+            extra={"loss_window": list(self.loss_window)},
+        )
+
+    def save(self, path):
+        """Write a checkpoint (rank 0 only) and point `last_checkpoint` at it."""
+        if self.context.is_main:
+            ckpt.save_checkpoint(path, **self.state())
+            ckpt.write_last_pointer(self.settings.out_dir, path)
+        self.last_checkpoint = Path(path)
+        return path
+
+    def resume(self, path):
+        """Continue exactly from checkpoint `path`: weights, optimizer, iteration, RNG."""
+        payload = ckpt.load_checkpoint(path)
+        saved_segment = payload["schedule"].get("segment")
+        if saved_segment != self.run_info.get("segment"):
+            raise ValueError(f"--resume {path}: checkpoint is of segment {saved_segment!r}, this run "
+                             f"trains {self.run_info.get('segment')!r}")
+        self.model.load_state_dict(payload["model"])
+        self.optimizer.load_state_dict(payload["optimizer"])
+        self.iteration = payload["iteration"]
+        self.loss_window.extend(payload["extra"].get("loss_window", []))
+        ckpt.restore_rng_state(payload["rng"])
+        self.last_checkpoint = Path(path)
+
+    # ---- the loop ----------------------------------------------------------------------
+    def train(self):
+        """Run from self.iteration to solver.max_iter; returns the final checkpoint's path."""
+        batches = self.make_batches(self.iteration)
+        self.model.train()
+        done_here = 0
+        while self.iteration < self.solver.max_iter:
+            self.run_step(batches)
+            done_here += 1
+            if self.solver.snapshot and self.iteration % self.solver.snapshot == 0:
+                self.save(self.settings.out_dir / ckpt.checkpoint_name(self.iteration))
+            if self.validator is not None and self.settings.val_every and \
+                    self.iteration % self.settings.val_every == 0:
+                self.validate()
+            if self.settings.stop_after and done_here >= self.settings.stop_after:
+                return None
+        final = None
+        if self.solver.snapshot_after_train:
+            final = self.save(self.settings.out_dir / ckpt.FINAL_NAME)
+        if self.validator is not None:
+            self.validate()
+        return final
+
+    def run_step(self, batches):
+        """One update: forward/backward over iter_size batches, then the solver step."""
+        iteration, solver = self.iteration, self.solver
+        started = time.perf_counter()
+        times = dict.fromkeys(PHASES, 0.0)
+        loss_sum, terms_sum = 0.0, {}
+        for _ in range(solver.iter_size):
+            tick = self._now()
+            batch = self._to_device(next(batches))
+            times["data"] += self._now() - tick
+
+            tick = self._now()
+            outputs = self.network(batch["left"], batch["right"], batch["disparity"])
+            loss = self.model.loss(outputs)
+            times["forward"] += self._now() - tick
+            self._check_finite(loss, outputs)
+
+            tick = self._now()
+            loss.backward()
+            times["backward"] += self._now() - tick
+            loss_sum += float(loss.detach())
+            for name, value in self.model.loss_terms(outputs).items():
+                terms_sum[name] = terms_sum.get(name, 0.0) + value
+
+        tick = self._now()
+        rate = learning_rate(solver, iteration)
+        self._apply_update(rate)
+        times["optimizer"] += self._now() - tick
+
+        self.iteration += 1
+        self.times.add(iterations=1, **times)
+        loss_value = all_ranks_sum(loss_sum / solver.iter_size, self.context) / self.context.world_size
+        self.loss_window.append(loss_value)
+        self._report(iteration, loss_value, rate, terms_sum, times, time.perf_counter() - started,
+                     batch, outputs)
+
+    def _apply_update(self, rate):
+        """Caffe's ApplyUpdate: ClipGradients, Normalize (1 / iter_size), then the solver's
+        Regularize + ComputeUpdateValue inside optimizer.step()."""
+        params = [p for group in self.optimizer.param_groups for p in group["params"]
+                  if p.grad is not None]
+        if self.solver.clip_gradients >= 0:
+            torch.nn.utils.clip_grad_norm_(params, self.solver.clip_gradients)
+        if self.solver.iter_size > 1:
+            for param in params:
+                param.grad.div_(self.solver.iter_size)
+        apply_learning_rate(self.optimizer, rate)
+        self.optimizer.step()
+        self.optimizer.zero_grad(set_to_none=True)
+
+    def _check_finite(self, loss, outputs):
+        # Summed over ranks first, so that every rank stops together instead of the healthy
+        # ones waiting forever in the gradient all-reduce.
+        value = all_ranks_sum(float(loss.detach()), self.context)
+        if torch.isfinite(torch.tensor(value)):
+            return
+        terms = ", ".join(f"{k} = {v:.4g}" for k, v in self.model.loss_terms(outputs).items())
+        last = self.last_checkpoint or "none (no snapshot written yet in this run)"
+        raise NonFiniteLossError(
+            f"iteration {self.iteration}: the loss is {float(loss.detach())} on rank "
+            f"{self.context.rank} ({terms}); stopped before updating. Last good checkpoint: {last}")
+
+    def _report(self, iteration, loss_value, rate, terms, times, seconds, batch, outputs):
+        smoothed = sum(self.loss_window) / len(self.loss_window)
+        row = {"iteration": iteration, "loss": loss_value, "smoothed_loss": smoothed, "lr": rate,
+               "it_per_s": 1.0 / max(seconds, 1e-9), **{f"{k}_s": v for k, v in times.items()}}
+        count = self.solver.iter_size
+        self.run_log.train_row(row, {k: v / count for k, v in terms.items()})
+        display = self.solver.display
+        if display and iteration % display == 0:
+            self.run_log.display(f"Iteration {iteration}, loss = {smoothed:.6g}, lr = {rate:.6g}, "
+                                 f"{row['it_per_s']:.2f} it/s")
+        image_every = self.settings.image_every or display
+        if image_every and iteration % image_every == 0:
+            prediction = self.model.prediction(outputs)
+            self.run_log.disparity_images(iteration, prediction[0].detach(),
+                                          batch["disparity"][0].detach())
+
+    def validate(self):
+        if self.context.is_main:
+            self.model.eval()
+            with torch.no_grad():
+                result = self.validator(self.model, self.iteration)
+            self.model.train()
+            self.run_log.validation(self.iteration, result)
+        barrier(self.context)
+
+    # ---- helpers -----------------------------------------------------------------------
+    def _to_device(self, batch):
+        device = self.context.device
+        return {k: v.to(device, non_blocking=True) if torch.is_tensor(v) else v
+                for k, v in batch.items()}
+
+    def _now(self):
+        # CUDA work is asynchronous; synchronise so each phase is charged its own time.
+        if self.context.device.type == "cuda":
+            torch.cuda.synchronize(self.context.device)
+        return time.perf_counter()

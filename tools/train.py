@@ -1,0 +1,112 @@
+#!/usr/bin/env python
+"""Train one schedule segment (e.g. `1F`): tools/train.sh runs one of these per segment.
+
+    python tools/train.py --segment 1F --net1 prototxt/DispFulNet.prototxt \\
+        --solver prototxt/solver_dispnet.prototxt --data-root /data/FlyingThings3D --out runs/1F
+
+Multi-process / multi-GPU: launch the same command under torchrun, e.g.
+    torchrun --standalone --nproc_per_node 4 tools/train.py ...
+(gloo on CPU, NCCL on GPU; rank 0 writes logs and checkpoints).
+"""
+
+import argparse
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from crl.train.segment import SegmentOptions, train_segment  # noqa: E402
+from crl.train.trainer import NonFiniteLossError  # noqa: E402
+
+
+def parse_crop(text):
+    try:
+        height, width = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--crop expects HxW such as 320x768, got {text!r}") from None
+    if height % 64 or width % 64 or height <= 0 or width <= 0:
+        raise argparse.ArgumentTypeError(f"--crop sides must be positive multiples of 64 (six "
+                                         f"stride-2 levels), got {height}x{width}")
+    return (height, width)
+
+
+def parse_key_values(items):
+    """['length=8', 'height=128'] -> {'length': 8, 'height': 128} (ints / floats when they parse)."""
+    result = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise SystemExit(f"--data-option expects KEY=VALUE, got {item!r}")
+        for kind in (int, float):
+            try:
+                value = kind(value)
+                break
+            except ValueError:
+                continue
+        result[key] = value
+    return result
+
+
+def build_parser():
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--segment", required=True, help="one schedule segment ND, e.g. 1F, 2K, 0S")
+    p.add_argument("--schedule", default="", help="the whole schedule this segment belongs to (recorded)")
+    p.add_argument("--net1", required=True, help="stage-1 prototxt (DispNetC / DispFulNet)")
+    p.add_argument("--net2", default="", help="stage-2 prototxt (DispResNet / DispNetS), for 2 and 0")
+    p.add_argument("--solver", required=True, help="solver prototxt")
+    p.add_argument("--out", default="", help="output folder (checkpoints, logs)")
+    p.add_argument("--data-root", default="", help="dataset folder (not needed for synthetic)")
+    p.add_argument("--data-option", action="append", default=[], metavar="KEY=VALUE",
+                   help="extra make_dataset option, repeatable (e.g. length=64 for synthetic)")
+    p.add_argument("--iters", type=int, default=0, help="override the solver's max_iter")
+    p.add_argument("--batch", type=int, default=0, help="batch per process (default 4, cascade 2)")
+    p.add_argument("--crop", type=parse_crop, default=(320, 768), help="training crop HxW")
+    p.add_argument("--augment", choices=("crop", "dispnet"), default="crop",
+                   help="crop: random crop only; dispnet: DispNet's spatial + chromatic augmentation")
+    start = p.add_mutually_exclusive_group()
+    start.add_argument("--weights", default="", help="initialise from this checkpoint only")
+    start.add_argument("--resume", default="", help="continue the run in this folder exactly")
+    p.add_argument("--seed", type=int, default=1, help="used when the solver's random_seed is -1")
+    p.add_argument("--workers", type=int, default=0, help="data loader worker processes")
+    p.add_argument("--val-every", type=int, default=0, help="validate every N iterations (0: at end)")
+    p.add_argument("--val-samples", type=int, default=0, help="cap on validation samples (0: all)")
+    p.add_argument("--val-split", default="", help="held-out split (default per dataset)")
+    p.add_argument("--no-validation", action="store_true")
+    p.add_argument("--no-tensorboard", action="store_true")
+    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--image-every", type=int, default=0, help="TensorBoard images every N its")
+    p.add_argument("--snapshot", type=int, default=-1, help="override the solver's snapshot")
+    p.add_argument("--display", type=int, default=-1, help="override the solver's display")
+    p.add_argument("--device", default="", help="cpu or cuda (default: cuda when available)")
+    return p
+
+
+def options_from_args(args):
+    if not args.out and not args.resume:
+        raise SystemExit("tools/train.py: give --out DIR (or --resume DIR)")
+    return SegmentOptions(
+        segment=args.segment, schedule=args.schedule, net1=args.net1, net2=args.net2,
+        solver=args.solver, out=args.out or args.resume, data_root=args.data_root,
+        dataset_options=parse_key_values(args.data_option), iters=args.iters, batch=args.batch,
+        crop=args.crop, augment=args.augment, weights=args.weights, resume=args.resume, seed=args.seed,
+        workers=args.workers, val_every=args.val_every, val_samples=args.val_samples,
+        val_split=args.val_split, no_validation=args.no_validation,
+        tensorboard=not args.no_tensorboard, progress=not args.no_progress,
+        image_every=args.image_every, snapshot=args.snapshot, display=args.display,
+        device=args.device)
+
+
+def main(argv=None):
+    options = options_from_args(build_parser().parse_args(argv))
+    try:
+        final = train_segment(options)
+    except NonFiniteLossError as error:
+        print(f"tools/train.py: {error}", file=sys.stderr)
+        return 2
+    if final is not None:
+        print(f"segment {options.segment}: final weights {final}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
