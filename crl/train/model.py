@@ -54,7 +54,8 @@ class SegmentModel(nn.Module):
         return tuple(self._stages)
 
     def _find_prefixes(self):
-        by_identity = {id(module): name for name, module in self.named_modules()}
+        # Relative to `network`, whose state_dict is what checkpoints store.
+        by_identity = {id(module): name for name, module in self.network.named_modules()}
         prefixes = []
         for stage in self._stages:
             name = by_identity[id(stage)]

@@ -83,7 +83,7 @@ class Trainer:
     # ---- state -------------------------------------------------------------------------
     def state(self):
         return dict(
-            model_state=self.model.state_dict(),
+            model_state=self.model.network.state_dict(),
             stage_prefixes=self.model.stage_prefixes,
             optimizer_state=self.optimizer.state_dict(),
             schedule={**self.run_info, "solver": self.solver.__dict__.copy()},
@@ -107,7 +107,7 @@ class Trainer:
         if saved_segment != self.run_info.get("segment"):
             raise ValueError(f"--resume {path}: checkpoint is of segment {saved_segment!r}, this run "
                              f"trains {self.run_info.get('segment')!r}")
-        self.model.load_state_dict(payload["model"])
+        self.model.network.load_state_dict(payload["model"])
         self.optimizer.load_state_dict(payload["optimizer"])
         self.iteration = payload["iteration"]
         self.loss_window.extend(payload["extra"].get("loss_window", []))
