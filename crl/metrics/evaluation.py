@@ -1,0 +1,61 @@
+"""The evaluation loop: run a method over a dataset and pool its errors."""
+
+from __future__ import annotations
+
+import os
+
+import cv2
+import torch
+from tqdm import tqdm
+
+from crl.metrics.accumulator import MetricAccumulator
+from crl.metrics.visualize import colourise_disparity, colourise_error
+
+
+def as_disparity_map(prediction, sample: dict) -> torch.Tensor:
+    """Checks a method's output against the sample and returns it as float32 1 x H x W."""
+    if not torch.is_tensor(prediction):
+        raise TypeError(f"method returned {type(prediction).__name__} for {sample['name']!r}; expected a tensor")
+    height, width = sample["disparity"].shape[-2:]
+    if prediction.numel() != height * width or prediction.shape[-2:] != (height, width):
+        raise ValueError(
+            f"method returned shape {tuple(prediction.shape)} for {sample['name']!r}; expected 1 x {height} x {width}"
+        )
+    return prediction.detach().float().cpu().reshape(1, height, width)
+
+
+def save_maps(directory: str, sample: dict, prediction: torch.Tensor, max_disparity: float | None) -> None:
+    """Writes <name>_disp.png, <name>_gt.png and <name>_error.png (KITTI error colours)."""
+    os.makedirs(directory, exist_ok=True)
+    stem = os.path.join(directory, sample["name"].replace("/", "_"))
+    gt = sample["disparity"]
+    finite_gt = gt[torch.isfinite(gt)]
+    top = max_disparity or (float(finite_gt.max()) if finite_gt.numel() else None)
+    images = {
+        "_disp.png": colourise_disparity(prediction, top),
+        "_gt.png": colourise_disparity(gt, top),
+        "_error.png": colourise_error(prediction, gt),
+    }
+    for suffix, rgb in images.items():
+        if not cv2.imwrite(stem + suffix, rgb[:, :, ::-1]):
+            raise OSError(f"{stem + suffix}: could not write image")
+
+
+def evaluate(dataset, method, *, thresholds=(1.0, 2.0, 3.0), max_disparity=None, maps_dir=None,
+             progress=True, description="evaluating") -> MetricAccumulator:
+    """Scores `method(sample) -> disparity` on every sample of `dataset`.
+
+    Uses the sample's `noc_mask` for the "noc" region and `obj_map > 0` as the
+    foreground (KITTI D1-fg) when present. Returns the filled accumulator.
+    """
+    accumulator = MetricAccumulator(thresholds, max_disparity)
+    for index in tqdm(range(len(dataset)), desc=description, disable=not progress, unit="img"):
+        sample = dataset[index]
+        prediction = as_disparity_map(method(sample), sample)
+        foreground = sample["obj_map"] > 0 if "obj_map" in sample else None
+        accumulator.update(
+            prediction, sample["disparity"], noc_mask=sample.get("noc_mask"), fg_mask=foreground, name=sample["name"]
+        )
+        if maps_dir is not None:
+            save_maps(maps_dir, sample, prediction, max_disparity)
+    return accumulator
