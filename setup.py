@@ -31,8 +31,9 @@ def _extension():
     sources = _sources("csrc/*.cpp") + _sources("csrc/cpu/*.cpp")
     # -O3 plus OpenMP: at::parallel_for is header code that needs -fopenmp to go parallel,
     # and `#pragma omp simd` marks the inner loops for vectorisation. No -march=native: the
-    # kernels pick AVX2/AVX-512 at run time (target_clones, see csrc/macros.h).
-    cxx_flags = ["-O3", "-fopenmp", "-std=c++17"]
+    # kernels pick AVX2/AVX-512 at run time (see csrc/cpu/isa.h). ISO -std disables FMA
+    # contraction in GCC; the kernels want it.
+    cxx_flags = ["-O3", "-fopenmp", "-ffp-contract=fast"]
     common = dict(
         name="crl._C",
         include_dirs=[os.path.join(ROOT, "csrc")],

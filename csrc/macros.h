@@ -10,13 +10,3 @@
 #define CRL_HOST_DEVICE
 #define CRL_INLINE inline __attribute__((always_inline))
 #endif
-
-// CRL_TARGET_CLONES compiles a CPU hot loop for AVX-512, AVX2+FMA and baseline x86-64 and
-// picks one at load time (GCC/Clang function multi-versioning), so the wheel stays portable
-// without -march=native. Elsewhere (ARM, MSVC) it is empty and the compiler's default ISA
-// is used. Put it on non-template functions only: GCC does not clone templates reliably.
-#if defined(__x86_64__) && defined(__GNUC__) && !defined(__CUDACC__) && defined(__linux__)
-#define CRL_TARGET_CLONES __attribute__((target_clones("avx512f", "avx2,fma", "default")))
-#else
-#define CRL_TARGET_CLONES
-#endif

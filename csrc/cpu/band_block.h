@@ -1,0 +1,72 @@
+// The register-blocked inner kernel of the Correlation1D loops: a block of NA accumulator
+// rows, each NV vectors long, summing products of shifted row segments,
+//
+//   acc[a * acc_stride + v] += sum_{b < nb} s0[s_off[b] + v] * t0[t_off_a[a] + t_off_b[b] + v]
+//
+// for v < NV * lanes. The s-row is loaded once per b and reused by all NA rows, so the loop
+// issues (NA + 1) NV loads per NA NV fused multiply-adds. Vectors are GCC/Clang vector
+// extensions of `Bytes` bytes: the same source compiles to zmm, ymm or xmm code depending on
+// the target attribute of the function it is inlined into (csrc/cpu/isa.h).
+#pragma once
+
+#include <cstdint>
+#include <cstring>
+
+#include "macros.h"
+
+namespace crl {
+
+template <typename T, int Bytes>
+struct VecOf {
+  typedef T type __attribute__((vector_size(Bytes)));
+};
+
+template <typename V, typename T>
+CRL_INLINE V load_vec(const T* p) {
+  V v;
+  std::memcpy(&v, p, sizeof(V));  // an unaligned vector load
+  return v;
+}
+
+template <typename T, int Bytes, int NA, int NV>
+CRL_INLINE void band_block(T* acc, int64_t acc_stride, const T* s0, const int64_t* s_off,
+                           const T* t0, const int64_t* t_off_a, const int64_t* t_off_b,
+                           int64_t nb) {
+  using V = typename VecOf<T, Bytes>::type;
+  constexpr int kLanes = Bytes / sizeof(T);
+  int64_t off_a[NA];
+  for (int a = 0; a < NA; ++a) off_a[a] = t_off_a[a];
+  V sum[NA][NV];
+  for (int a = 0; a < NA; ++a)
+    for (int v = 0; v < NV; ++v) sum[a][v] = V{};
+  for (int64_t b = 0; b < nb; ++b) {
+    const T* s = s0 + s_off[b];
+    const T* t = t0 + t_off_b[b];
+    V sv[NV];
+    for (int v = 0; v < NV; ++v) sv[v] = load_vec<V>(s + v * kLanes);
+    for (int a = 0; a < NA; ++a)
+      for (int v = 0; v < NV; ++v) sum[a][v] += sv[v] * load_vec<V>(t + off_a[a] + v * kLanes);
+  }
+  for (int a = 0; a < NA; ++a) {
+    for (int v = 0; v < NV; ++v) {
+      T* dst = acc + a * acc_stride + v * kLanes;
+      const V total = load_vec<V>(dst) + sum[a][v];
+      std::memcpy(dst, &total, sizeof(V));
+    }
+  }
+}
+
+// band_block for a run-time row count 1 <= count <= NA (the tail of a blocked loop).
+template <typename T, int Bytes, int NA, int NV>
+CRL_INLINE void band_block_n(int64_t count, T* acc, int64_t acc_stride, const T* s0,
+                             const int64_t* s_off, const T* t0, const int64_t* t_off_a,
+                             const int64_t* t_off_b, int64_t nb) {
+  if (count == NA) {
+    band_block<T, Bytes, NA, NV>(acc, acc_stride, s0, s_off, t0, t_off_a, t_off_b, nb);
+  } else if constexpr (NA > 1) {
+    band_block_n<T, Bytes, NA - 1, NV>(count, acc, acc_stride, s0, s_off, t0, t_off_a, t_off_b,
+                                       nb);
+  }
+}
+
+}  // namespace crl

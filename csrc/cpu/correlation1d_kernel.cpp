@@ -1,0 +1,415 @@
+// Correlation1D on the CPU: forward and backward (Caffe ships a CUDA forward / backward only;
+// this is ours). Formula and shapes: csrc/correlation1d.h.
+//
+// Layout. Each task handles one image row. It first copies the row of both inputs into
+// zero-guarded "row buffers", all C channels, laid out [phase][c][m] with the padded column
+// u = m * stride_1 + phase (+ a margin): every window read of the layer then becomes a read of
+// a contiguous run of m, with no bounds checks, and out-of-image reads hit zeros. The output
+// column x is the vector lane: out[d][x .. x + V) += left_buf[c][x + qL ..] * right_buf[c][x +
+// qR_d ..], blocked over several offsets d (band_block.h). The backward gathers per input row
+// (grad_left by output column, grad_right by right column), so there are no atomics and the
+// result does not depend on the thread count.
+#include <ATen/ATen.h>
+#include <ATen/Dispatch.h>
+#include <ATen/OpMathType.h>
+#include <ATen/Parallel.h>
+#include <torch/library.h>
+
+#include <algorithm>
+#include <vector>
+
+#include "correlation1d.h"
+#include "cpu/band_block.h"
+#include "cpu/isa.h"
+
+namespace crl {
+namespace {
+
+// Widest block (in elements) of any tiling below; sizes the buffer guards.
+constexpr int64_t kMaxBlock = 64;
+
+// Where every term of the layer's sum lives in the row buffers of one row.
+struct RowPlan {
+  Correlation1DGeometry g;
+  int64_t margin;       // buffer column u = padded column + margin, so that every read is >= 0
+  int64_t phase_len;    // length of one [phase][c] row of a row buffer
+  int64_t origin;       // index of m = 0 in that row (room for negative reads of the backward)
+  int64_t out_len;      // W_out rounded up to kMaxBlock
+  int64_t grad_len;     // length of one row of the grad_output buffer
+  int64_t grad_origin;  // index of x = 0 in it
+  std::vector<int64_t> left_off;   // [i]: offset of left window column i (phase * C * len + q)
+  std::vector<int64_t> right_off;  // [i * D + d]: the same for the right read of offset d
+  std::vector<int64_t> right_q;    // [i * D + d]: q of that read
+  std::vector<int64_t> right_phase;
+  std::vector<int64_t> channel_off;  // [c]: c * phase_len
+  std::vector<int64_t> grad_off;     // [d]: d * grad_len
+
+  int64_t buffer_size() const { return g.stride_1 * g.channels * phase_len; }
+  int64_t phase_stride() const { return g.channels * phase_len; }
+};
+
+RowPlan make_row_plan(const Correlation1DGeometry& g) {
+  RowPlan p;
+  p.g = g;
+  const int64_t s1 = g.stride_1, D = g.out_channels, k = g.kernel_size;
+  const int64_t lowest_read = g.max_displacement + correlation1d_offset(g, 0);
+  p.margin = lowest_read < 0 ? (-lowest_read + s1 - 1) / s1 * s1 : 0;
+  std::vector<int64_t> left_q(k), left_phase(k);
+  for (int64_t i = 0; i < k; ++i) {
+    const int64_t u = g.max_displacement + i + p.margin;
+    left_q[i] = u / s1;
+    left_phase[i] = u % s1;
+  }
+  p.right_q.resize(k * D);
+  p.right_phase.resize(k * D);
+  for (int64_t i = 0; i < k; ++i) {
+    for (int64_t d = 0; d < D; ++d) {
+      const int64_t u = g.max_displacement + i + correlation1d_offset(g, d) + p.margin;
+      p.right_q[i * D + d] = u / s1;
+      p.right_phase[i * D + d] = u % s1;
+    }
+  }
+  const auto [q_lo, q_hi] = std::minmax_element(p.right_q.begin(), p.right_q.end());
+  const int64_t q_max = std::max(*q_hi, *std::max_element(left_q.begin(), left_q.end()));
+  const int64_t span = *q_hi - *q_lo;
+  p.out_len = (g.out_width + kMaxBlock - 1) / kMaxBlock * kMaxBlock;
+  p.origin = span + kMaxBlock;
+  p.phase_len = p.origin + q_max + p.out_len + span + 2 * kMaxBlock;
+  p.grad_origin = span + kMaxBlock;
+  p.grad_len = p.grad_origin + p.out_len + span + 2 * kMaxBlock;
+  p.left_off.resize(k);
+  for (int64_t i = 0; i < k; ++i) p.left_off[i] = left_phase[i] * p.phase_stride() + left_q[i];
+  p.right_off.resize(k * D);
+  for (int64_t t = 0; t < k * D; ++t) {
+    p.right_off[t] = p.right_phase[t] * p.phase_stride() + p.right_q[t];
+  }
+  p.channel_off.resize(g.channels);
+  for (int64_t c = 0; c < g.channels; ++c) p.channel_off[c] = c * p.phase_len;
+  p.grad_off.resize(D);
+  for (int64_t d = 0; d < D; ++d) p.grad_off[d] = d * p.grad_len;
+  return p;
+}
+
+// Copies image row `src` (C channels, strides in elements) into a row buffer, converting to
+// the accumulation type T; columns outside [0, W) stay zero (Caffe's zero padding along x).
+template <typename scalar_t, typename T>
+void fill_row_buffer(const RowPlan& p, const scalar_t* src, int64_t stride_c, int64_t stride_x,
+                     T* buf) {
+  const auto& g = p.g;
+  std::fill(buf, buf + p.buffer_size(), T(0));
+  const int64_t shift = g.pad + p.margin;
+  for (int64_t c = 0; c < g.channels; ++c) {
+    const scalar_t* row = src + c * stride_c;
+    T* dst = buf + c * p.phase_len + p.origin;
+    if (g.stride_1 == 1) {
+      for (int64_t col = 0; col < g.width; ++col) dst[col + shift] = T(row[col * stride_x]);
+    } else {
+      for (int64_t col = 0; col < g.width; ++col) {
+        const int64_t u = col + shift;
+        dst[(u % g.stride_1) * p.phase_stride() + u / g.stride_1] = T(row[col * stride_x]);
+      }
+    }
+  }
+}
+
+// Copies grad_output[n, :, y, :] into a zero-guarded D x grad_len buffer.
+template <typename scalar_t, typename T>
+void fill_grad_buffer(const RowPlan& p, const scalar_t* src, int64_t stride_d, int64_t stride_x,
+                      T* buf) {
+  std::fill(buf, buf + p.g.out_channels * p.grad_len, T(0));
+  for (int64_t d = 0; d < p.g.out_channels; ++d) {
+    T* dst = buf + d * p.grad_len + p.grad_origin;
+    for (int64_t x = 0; x < p.g.out_width; ++x) dst[x] = T(src[d * stride_d + x * stride_x]);
+  }
+}
+
+// Register tilings per instruction set: vector bytes, accumulator rows, vectors per row.
+template <int Bytes_, int Rows_, int Vectors_>
+struct Tiling {
+  static constexpr int kBytes = Bytes_, kRows = Rows_, kVectors = Vectors_;
+};
+using TilingAvx512 = Tiling<64, 8, 2>;  // 16 of the 32 zmm registers accumulate
+using TilingAvx2 = Tiling<32, 6, 2>;    // 12 of the 16 ymm registers
+using TilingDefault = Tiling<16, 4, 2>; // 8 of the 16 xmm registers (SSE2 / NEON)
+
+template <typename T, typename Tile>
+constexpr int64_t block_width() {
+  return Tile::kVectors * Tile::kBytes / static_cast<int64_t>(sizeof(T));
+}
+
+// acc[d][x] += sum_c left_buf[c][x + qL_i] * right_buf[c][x + qR_{i,d}] for window column i;
+// acc is D x out_len. `lb`, `rb` point at the buffers' origins.
+template <typename T, typename Tile>
+CRL_INLINE void forward_terms(const RowPlan& p, int64_t i, const T* lb, const T* rb, T* acc) {
+  constexpr int64_t kWidth = block_width<T, Tile>();
+  const auto& g = p.g;
+  const int64_t D = g.out_channels;
+  for (int64_t x0 = 0; x0 < g.out_width; x0 += kWidth) {
+    for (int64_t d0 = 0; d0 < D; d0 += Tile::kRows) {
+      band_block_n<T, Tile::kBytes, Tile::kRows, Tile::kVectors>(
+          std::min<int64_t>(Tile::kRows, D - d0), acc + d0 * p.out_len + x0, p.out_len,
+          lb + p.left_off[i] + x0, p.channel_off.data(), rb + x0, p.right_off.data() + i * D + d0,
+          p.channel_off.data(), g.channels);
+    }
+  }
+}
+
+// grad_left_buf[c][x + qL_i] += sum_d G[d][x] * right_buf[c][x + qR_{i,d}].
+template <typename T, typename Tile>
+CRL_INLINE void grad_left_terms(const RowPlan& p, int64_t i, const T* grad, const T* rb,
+                                T* glb) {
+  constexpr int64_t kWidth = block_width<T, Tile>();
+  const auto& g = p.g;
+  for (int64_t x0 = 0; x0 < g.out_width; x0 += kWidth) {
+    for (int64_t c0 = 0; c0 < g.channels; c0 += Tile::kRows) {
+      band_block_n<T, Tile::kBytes, Tile::kRows, Tile::kVectors>(
+          std::min<int64_t>(Tile::kRows, g.channels - c0),
+          glb + p.left_off[i] + c0 * p.phase_len + x0, p.phase_len, grad + x0,
+          p.grad_off.data(), rb + x0, p.channel_off.data() + c0,
+          p.right_off.data() + i * g.out_channels, g.out_channels);
+    }
+  }
+}
+
+// grad_right_buf[phase][c][m] += sum_d G[d][m - qR_{i,d}] * left_buf[c][m - qR_{i,d} + qL_i]
+// over the offsets d whose right read has that phase, in chunks of nearby offsets so the
+// range of m stays close to W_out.
+template <typename T, typename Tile>
+CRL_INLINE void grad_right_terms(const RowPlan& p, int64_t i, const T* grad, const T* lb,
+                                 T* grb) {
+  constexpr int64_t kWidth = block_width<T, Tile>();
+  constexpr int64_t kChunk = 16;
+  const auto& g = p.g;
+  const int64_t D = g.out_channels;
+  int64_t s_off[kChunk], t_off_b[kChunk];
+  for (int64_t phase = 0; phase < g.stride_1; ++phase) {
+    int64_t d = 0;
+    while (d < D) {
+      int64_t nb = 0, m_lo = 0, m_hi = 0;
+      for (; d < D && nb < kChunk; ++d) {
+        const int64_t t = i * D + d;
+        if (p.right_phase[t] != phase) continue;
+        const int64_t q = p.right_q[t];
+        m_lo = nb == 0 ? q : std::min(m_lo, q);
+        m_hi = nb == 0 ? q : std::max(m_hi, q);
+        s_off[nb] = p.grad_off[d] - q;
+        t_off_b[nb] = p.left_off[i] - q;
+        ++nb;
+      }
+      if (nb == 0) continue;
+      m_hi += g.out_width;
+      T* dst = grb + phase * p.phase_stride();
+      for (int64_t m0 = m_lo; m0 < m_hi; m0 += kWidth) {
+        for (int64_t c0 = 0; c0 < g.channels; c0 += Tile::kRows) {
+          band_block_n<T, Tile::kBytes, Tile::kRows, Tile::kVectors>(
+              std::min<int64_t>(Tile::kRows, g.channels - c0), dst + c0 * p.phase_len + m0,
+              p.phase_len, grad + m0, s_off, lb + m0, p.channel_off.data() + c0, t_off_b, nb);
+        }
+      }
+    }
+  }
+}
+
+// The per-row steps as one function per instruction set (isa.h); each inlines the kernels.
+template <typename T>
+struct RowKernels {
+  using Forward = void (*)(const RowPlan&, int64_t, const T*, const T*, T*);
+  using Grad = void (*)(const RowPlan&, int64_t, const T*, const T*, T*);
+  Forward forward;
+  Grad grad_left, grad_right;
+};
+
+template <typename T>
+void forward_default(const RowPlan& p, int64_t i, const T* lb, const T* rb, T* acc) {
+  forward_terms<T, TilingDefault>(p, i, lb, rb, acc);
+}
+template <typename T>
+void grad_left_default(const RowPlan& p, int64_t i, const T* grad, const T* rb, T* glb) {
+  grad_left_terms<T, TilingDefault>(p, i, grad, rb, glb);
+}
+template <typename T>
+void grad_right_default(const RowPlan& p, int64_t i, const T* grad, const T* lb, T* grb) {
+  grad_right_terms<T, TilingDefault>(p, i, grad, lb, grb);
+}
+
+#if CRL_HAS_X86_ISA_DISPATCH
+template <typename T>
+CRL_TARGET_AVX512 void forward_avx512(const RowPlan& p, int64_t i, const T* lb, const T* rb,
+                                      T* acc) {
+  forward_terms<T, TilingAvx512>(p, i, lb, rb, acc);
+}
+template <typename T>
+CRL_TARGET_AVX512 void grad_left_avx512(const RowPlan& p, int64_t i, const T* grad, const T* rb,
+                                        T* glb) {
+  grad_left_terms<T, TilingAvx512>(p, i, grad, rb, glb);
+}
+template <typename T>
+CRL_TARGET_AVX512 void grad_right_avx512(const RowPlan& p, int64_t i, const T* grad,
+                                         const T* lb, T* grb) {
+  grad_right_terms<T, TilingAvx512>(p, i, grad, lb, grb);
+}
+template <typename T>
+CRL_TARGET_AVX2 void forward_avx2(const RowPlan& p, int64_t i, const T* lb, const T* rb, T* acc) {
+  forward_terms<T, TilingAvx2>(p, i, lb, rb, acc);
+}
+template <typename T>
+CRL_TARGET_AVX2 void grad_left_avx2(const RowPlan& p, int64_t i, const T* grad, const T* rb,
+                                    T* glb) {
+  grad_left_terms<T, TilingAvx2>(p, i, grad, rb, glb);
+}
+template <typename T>
+CRL_TARGET_AVX2 void grad_right_avx2(const RowPlan& p, int64_t i, const T* grad, const T* lb,
+                                     T* grb) {
+  grad_right_terms<T, TilingAvx2>(p, i, grad, lb, grb);
+}
+#endif
+
+template <typename T>
+RowKernels<T> row_kernels() {
+#if CRL_HAS_X86_ISA_DISPATCH
+  switch (cpu_isa()) {
+    case CpuIsa::kAvx512:
+      return {&forward_avx512<T>, &grad_left_avx512<T>, &grad_right_avx512<T>};
+    case CpuIsa::kAvx2:
+      return {&forward_avx2<T>, &grad_left_avx2<T>, &grad_right_avx2<T>};
+    default:
+      break;
+  }
+#endif
+  return {&forward_default<T>, &grad_left_default<T>, &grad_right_default<T>};
+}
+
+// Forward over all N * H_out output rows. T is the accumulation type (float for half/bf16).
+template <typename scalar_t, typename T>
+void forward_cpu(const RowPlan& p, const at::Tensor& left, const at::Tensor& right,
+                 at::Tensor& out) {
+  const auto& g = p.g;
+  const auto kernels = row_kernels<T>();
+  const scalar_t* lp = left.const_data_ptr<scalar_t>();
+  const scalar_t* rp = right.const_data_ptr<scalar_t>();
+  scalar_t* op = out.mutable_data_ptr<scalar_t>();
+  const auto ls = left.strides(), rs = right.strides(), os = out.strides();
+  const T scale = static_cast<T>(correlation1d_scale(g));
+  at::parallel_for(0, left.size(0) * g.out_height, 1, [&](int64_t begin, int64_t end) {
+    std::vector<T> lbuf(p.buffer_size()), rbuf(p.buffer_size());
+    std::vector<T> acc(g.out_channels * p.out_len);
+    for (int64_t task = begin; task < end; ++task) {
+      const int64_t n = task / g.out_height, y = task % g.out_height;
+      std::fill(acc.begin(), acc.end(), T(0));
+      for (int64_t j = 0; j < g.kernel_size; ++j) {
+        const int64_t row = correlation1d_window_y(g, y) + j;
+        fill_row_buffer(p, lp + n * ls[0] + row * ls[2], ls[1], ls[3], lbuf.data());
+        fill_row_buffer(p, rp + n * rs[0] + row * rs[2], rs[1], rs[3], rbuf.data());
+        for (int64_t i = 0; i < g.kernel_size; ++i) {
+          kernels.forward(p, i, lbuf.data() + p.origin, rbuf.data() + p.origin, acc.data());
+        }
+      }
+      for (int64_t d = 0; d < g.out_channels; ++d) {
+        scalar_t* dst = op + n * os[0] + d * os[1] + y * os[2];
+        const T* src = acc.data() + d * p.out_len;
+        for (int64_t x = 0; x < g.out_width; ++x) dst[x] = static_cast<scalar_t>(src[x] * scale);
+      }
+    }
+  });
+}
+
+// Writes scale * buffer back into row `dst` of a grad tensor (inverse of fill_row_buffer).
+template <typename scalar_t, typename T>
+void store_row_buffer(const RowPlan& p, const T* buf, T scale, scalar_t* dst, int64_t stride_c) {
+  const auto& g = p.g;
+  const int64_t shift = g.pad + p.margin;
+  for (int64_t c = 0; c < g.channels; ++c) {
+    const T* src = buf + c * p.phase_len + p.origin;
+    scalar_t* row = dst + c * stride_c;
+    for (int64_t col = 0; col < g.width; ++col) {
+      const int64_t u = col + shift;
+      row[col] = static_cast<scalar_t>(
+          scale * src[(u % g.stride_1) * p.phase_stride() + u / g.stride_1]);
+    }
+  }
+}
+
+// Backward over all N * H input rows: each gathers from the output rows whose windows hold it.
+template <typename scalar_t, typename T>
+void backward_cpu(const RowPlan& p, const at::Tensor& grad_out, const at::Tensor& left,
+                  const at::Tensor& right, at::Tensor& grad_left, at::Tensor& grad_right) {
+  const auto& g = p.g;
+  const auto kernels = row_kernels<T>();
+  const scalar_t* gp = grad_out.const_data_ptr<scalar_t>();
+  const scalar_t* lp = left.const_data_ptr<scalar_t>();
+  const scalar_t* rp = right.const_data_ptr<scalar_t>();
+  scalar_t* glp = grad_left.mutable_data_ptr<scalar_t>();
+  scalar_t* grp = grad_right.mutable_data_ptr<scalar_t>();
+  const auto gs = grad_out.strides(), ls = left.strides(), rs = right.strides();
+  const auto os = grad_left.strides();  // grad_left and grad_right are contiguous, alike
+  const T scale = static_cast<T>(correlation1d_scale(g));
+  at::parallel_for(0, left.size(0) * g.height, 1, [&](int64_t begin, int64_t end) {
+    std::vector<T> lbuf(p.buffer_size()), rbuf(p.buffer_size());
+    std::vector<T> glbuf(p.buffer_size()), grbuf(p.buffer_size());
+    std::vector<T> gbuf(g.out_channels * p.grad_len);
+    for (int64_t task = begin; task < end; ++task) {
+      const int64_t n = task / g.height, row = task % g.height;
+      int64_t first = 0, last = -1;
+      correlation1d_rows_using(g, row, &first, &last);
+      std::fill(glbuf.begin(), glbuf.end(), T(0));
+      std::fill(grbuf.begin(), grbuf.end(), T(0));
+      if (first <= last) {
+        fill_row_buffer(p, lp + n * ls[0] + row * ls[2], ls[1], ls[3], lbuf.data());
+        fill_row_buffer(p, rp + n * rs[0] + row * rs[2], rs[1], rs[3], rbuf.data());
+      }
+      for (int64_t y = first; y <= last; ++y) {
+        fill_grad_buffer(p, gp + n * gs[0] + y * gs[2], gs[1], gs[3], gbuf.data());
+        const T* grad = gbuf.data() + p.grad_origin;
+        for (int64_t i = 0; i < g.kernel_size; ++i) {
+          kernels.grad_left(p, i, grad, rbuf.data() + p.origin, glbuf.data() + p.origin);
+          kernels.grad_right(p, i, grad, lbuf.data() + p.origin, grbuf.data() + p.origin);
+        }
+      }
+      store_row_buffer(p, glbuf.data(), scale, glp + n * os[0] + row * os[2], os[1]);
+      store_row_buffer(p, grbuf.data(), scale, grp + n * os[0] + row * os[2], os[1]);
+    }
+  });
+}
+
+at::Tensor correlation1d_cpu(const at::Tensor& left, const at::Tensor& right, int64_t pad,
+                             int64_t kernel_size, int64_t max_displacement, int64_t stride_1,
+                             int64_t stride_2, int64_t single_direction) {
+  const auto g = check_correlation1d_args("crl::correlation1d", left, right, pad, kernel_size,
+                                          max_displacement, stride_1, stride_2, single_direction);
+  auto out = at::empty({left.size(0), g.out_channels, g.out_height, g.out_width}, left.options());
+  if (out.numel() == 0) return out;
+  const RowPlan plan = make_row_plan(g);
+  AT_DISPATCH_FLOATING_TYPES_AND2(at::kHalf, at::kBFloat16, left.scalar_type(),
+                                  "crl::correlation1d", [&] {
+                                    using acc_t = at::opmath_type<scalar_t>;
+                                    forward_cpu<scalar_t, acc_t>(plan, left, right, out);
+                                  });
+  return out;
+}
+
+std::tuple<at::Tensor, at::Tensor> correlation1d_backward_cpu(
+    const at::Tensor& grad_output, const at::Tensor& left, const at::Tensor& right, int64_t pad,
+    int64_t kernel_size, int64_t max_displacement, int64_t stride_1, int64_t stride_2,
+    int64_t single_direction) {
+  const auto g = check_correlation1d_backward_args(grad_output, left, right, pad, kernel_size,
+                                                   max_displacement, stride_1, stride_2,
+                                                   single_direction);
+  auto grad_left = at::empty(left.sizes(), left.options().memory_format(at::MemoryFormat::Contiguous));
+  auto grad_right = at::empty(left.sizes(), left.options().memory_format(at::MemoryFormat::Contiguous));
+  if (grad_left.numel() == 0) return {grad_left, grad_right};
+  const RowPlan plan = make_row_plan(g);
+  AT_DISPATCH_FLOATING_TYPES_AND2(
+      at::kHalf, at::kBFloat16, left.scalar_type(), "crl::correlation1d_backward", [&] {
+        using acc_t = at::opmath_type<scalar_t>;
+        backward_cpu<scalar_t, acc_t>(plan, grad_output, left, right, grad_left, grad_right);
+      });
+  return {grad_left, grad_right};
+}
+
+}  // namespace
+}  // namespace crl
+
+TORCH_LIBRARY_IMPL(crl, CPU, m) {
+  m.impl("correlation1d", &crl::correlation1d_cpu);
+  m.impl("correlation1d_backward", &crl::correlation1d_backward_cpu);
+}
