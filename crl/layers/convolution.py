@@ -1,0 +1,135 @@
+"""Convolution and Deconvolution, with Caffe's parameter names and blob layout.
+
+Caffe semantics kept: several bottoms map to as many tops through one set of weights
+(DispNetC's two towers); `kernel_size`/`pad`/`stride`/`dilation` may be given once or per
+axis, or as `kernel_h`/`kernel_w` etc.; weights are (C_out, C_in/g, kh, kw) for Convolution
+and (C_in, C_out/g, kh, kw) for Deconvolution, so Caffe weights load unchanged.
+Output sides: conv (H + 2p - d(k-1) - 1) // s + 1; deconv s(H - 1) + d(k-1) + 1 - 2p.
+"""
+
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+
+from crl.layers.checks import expect_bottoms, expect_same_shapes
+from crl.layers.fillers import fill
+from crl.layers.registry import LAYERS, Built
+
+
+class Convolution(nn.Module):
+    """N x C_in x H x W -> N x C_out x Ho x Wo for each bottom, one shared weight and bias.
+
+    `transposed` makes it Caffe's Deconvolution (torch's conv_transpose2d, same layout).
+    """
+
+    def __init__(self, in_channels, out_channels, kernel, stride, pad, dilation, group, bias,
+                 transposed=False):
+        super().__init__()
+        self.in_channels, self.out_channels = in_channels, out_channels
+        self.kernel, self.stride, self.pad, self.dilation = kernel, stride, pad, dilation
+        self.group, self.transposed = group, transposed
+        shape = ((in_channels, out_channels // group) if transposed
+                 else (out_channels, in_channels // group)) + tuple(kernel)
+        self.weight = nn.Parameter(torch.empty(shape))
+        self.bias = nn.Parameter(torch.zeros(out_channels)) if bias else None
+
+    def forward(self, *bottoms):
+        if self.transposed:
+            tops = tuple(F.conv_transpose2d(x, self.weight, self.bias, self.stride, self.pad, 0,
+                                            self.group, self.dilation) for x in bottoms)
+        else:
+            tops = tuple(F.conv2d(x, self.weight, self.bias, self.stride, self.pad,
+                                  self.dilation, self.group) for x in bottoms)
+        return tops[0] if len(tops) == 1 else tops
+
+    def extra_repr(self) -> str:
+        kind = "deconv" if self.transposed else "conv"
+        return (f"{kind} {self.in_channels}->{self.out_channels}, kernel={self.kernel}, "
+                f"stride={self.stride}, pad={self.pad}, dilation={self.dilation}, "
+                f"group={self.group}, bias={self.bias is not None}")
+
+
+def _per_axis(block, layer, name: str, default: int) -> tuple:
+    """(h, w) from `name` (one value or two) or from `name_h` / `name_w` (Caffe's rules)."""
+    values = getattr(block, name)
+    has_hw = block.has(f"{name}_h") or block.has(f"{name}_w")
+    if has_hw and values:
+        raise block.error(f"layer '{layer.name}': expected {name} or {name}_h/{name}_w, "
+                          f"found both", name)
+    if has_hw:
+        h, w = getattr(block, f"{name}_h"), getattr(block, f"{name}_w")
+        if h is None or w is None:
+            raise block.error(f"layer '{layer.name}': expected both {name}_h and {name}_w",
+                              f"{name}_h" if h is None else f"{name}_w")
+        return (h, w)
+    if not values:
+        return (default, default)
+    if len(values) > 2:
+        raise block.error(f"layer '{layer.name}': expected 1 or 2 values of {name} for a "
+                          f"2-D convolution, found {len(values)}", name)
+    return (values[0], values[-1])
+
+
+def _geometry(layer, block):
+    if block.num_output is None:
+        raise block.error(f"layer '{layer.name}' ({layer.type}): expected num_output, found none")
+    if block.axis != 1:
+        raise block.error(f"layer '{layer.name}': expected axis 1 (channels), found {block.axis}",
+                          "axis")
+    kernel = _per_axis(block, layer, "kernel_size", 0)
+    if min(kernel) < 1:
+        raise block.error(f"layer '{layer.name}' ({layer.type}): expected kernel_size, found none",
+                          "kernel_size")
+    stride = _per_axis(block, layer, "stride", 1)
+    pad = _per_axis(block, layer, "pad", 0)
+    dilation = block.dilation
+    if len(dilation) > 2:
+        raise block.error(f"layer '{layer.name}': expected 1 or 2 dilation values", "dilation")
+    dilation = (dilation[0], dilation[-1]) if dilation else (1, 1)
+    return kernel, stride, pad, dilation
+
+
+def _build(layer, bottom_shapes, transposed: bool) -> Built:
+    expect_bottoms(layer, bottom_shapes, 1, 100)
+    expect_same_shapes(layer, bottom_shapes, "all bottoms (they share one set of weights)")
+    if len(layer.tops) != len(layer.bottoms):
+        raise layer.error(f"expected one top per bottom ({len(layer.bottoms)}), found "
+                          f"{len(layer.tops)}", "top")
+    block = layer.block("convolution_param")
+    kernel, stride, pad, dilation = _geometry(layer, block)
+    n, channels, height, width = bottom_shapes[0]
+    group = block.group
+    if channels % group or block.num_output % group:
+        raise block.error(f"layer '{layer.name}': expected group to divide the input channels "
+                          f"({channels}) and num_output ({block.num_output}), found {group}",
+                          "group")
+    sides = []
+    for size, k, s, p, d in zip((height, width), kernel, stride, pad, dilation):
+        extent = d * (k - 1) + 1
+        sides.append(s * (size - 1) + extent - 2 * p if transposed else (size + 2 * p - extent) // s + 1)
+    if min(sides) < 1:
+        raise layer.error(f"expected a positive output size, found {sides[0]} x {sides[1]} from "
+                          f"input {height} x {width}")
+    module = Convolution(channels, block.num_output, kernel, stride, pad, dilation, group,
+                         block.bias_term, transposed)
+    fill(module.weight, block.weight_filler, layer)
+    if module.bias is not None:
+        fill(module.bias, block.bias_filler, layer)
+    top = (n, block.num_output, sides[0], sides[1])
+    per_pixel = (channels // group) * kernel[0] * kernel[1] * block.num_output
+    pixels = height * width if transposed else sides[0] * sides[1]
+    macs = per_pixel * pixels * n * len(bottom_shapes)
+    learnable = ("weight", "bias") if block.bias_term else ("weight",)
+    return Built(module, [top] * len(layer.tops), learnable, macs)
+
+
+@LAYERS.register("Convolution")
+def build_convolution(layer, bottom_shapes) -> Built:
+    """Caffe Convolution (convolution_param)."""
+    return _build(layer, bottom_shapes, transposed=False)
+
+
+@LAYERS.register("Deconvolution")
+def build_deconvolution(layer, bottom_shapes) -> Built:
+    """Caffe Deconvolution (convolution_param): the transpose of Convolution."""
+    return _build(layer, bottom_shapes, transposed=True)
