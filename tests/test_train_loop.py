@@ -34,6 +34,7 @@ class StandInStage(nn.Module):
         self.register_buffer("mean", torch.zeros(3))
         self.pr, self.loss_top = pr, loss
         self.loss_weights = {loss: 1.0}
+        self.disparity_blob = pr
 
     def forward(self, inputs, disp_gt, base=0.0):
         out = base + 8.0 * self.conv(inputs)
@@ -49,8 +50,9 @@ class StandInNet(nn.Module):
         super().__init__()
         self.stage = StandInStage(6, "pr_s1", "loss_s1")
         self.loss_weights = self.stage.loss_weights
+        self.disparity_blob = "pr_s1"
 
-    def forward(self, left, right, disp_gt):
+    def forward(self, blobs=None, *, left, right, disp_gt):
         return self.stage(torch.cat([left, right], 1), disp_gt)
 
     def param_groups(self, base_lr, weight_decay):
@@ -62,11 +64,11 @@ class StandInCascade(nn.Module):
         super().__init__()
         self.stages = nn.ModuleList([StandInNet(), StandInStage(7, "pr_s2", "loss_s2")])
 
-    def forward(self, left, right, disp_gt):
-        first = self.stages[0](left, right, disp_gt)
+    def forward(self, blobs=None, *, left, right, disp_gt):
+        first = self.stages[0](left=left, right=right, disp_gt=disp_gt)
         pr_s1 = first["pr_s1"]
         second = self.stages[1](torch.cat([left, right, pr_s1], 1), disp_gt, base=pr_s1)
-        return {**first, **second}
+        return {**first, **second, "1:pr_s2": second["pr_s2"]}
 
 
 def standin_model(stage):

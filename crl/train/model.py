@@ -9,34 +9,38 @@ the stages that learn.
 
 from pathlib import Path
 
-import torch
 from torch import nn
+
+from crl.net.caffe_net import weighted_loss
 
 STAGE1_PREDICTION = "pr_s1"
 STAGE2_PREDICTION = "pr_s2"
 
 
 def read_spec(spec):
-    """A prototxt path or text -> (name, text)."""
-    path = Path(spec) if isinstance(spec, (str, Path)) and "\n" not in str(spec) else None
-    if path is not None and path.is_file():
-        return path.stem, path.read_text()
-    if path is not None and str(spec).endswith(".prototxt"):
-        raise FileNotFoundError(f"net spec {spec} does not exist")
-    return "net", str(spec)
+    """A prototxt path or text -> (name, text, source), `source` being what to build from
+    (the path when there is one, so that spec errors name the file)."""
+    text = str(spec)
+    if "\n" not in text and (text.endswith(".prototxt") or Path(text).is_file()):
+        path = Path(text)
+        if not path.is_file():
+            raise FileNotFoundError(f"net spec {path} does not exist")
+        return path.stem, path.read_text(), str(path)
+    return "net", text, text
 
 
 class SegmentModel(nn.Module):
     """Wraps a stage-1 net or a cascade for training.
 
     Args:
-        network: a CaffeNet (one stage) or a cascade with `.stages` (two stages).
+        network: a CaffeNet (one stage) or a crl.net.Cascade (two stages, `.stages`).
         stages: the stage nets in order, submodules of `network`.
-        frozen: indices into `stages` that do not learn.
+        frozen: indices into `stages` that do not learn (the Cascade's freeze_stage when
+            the network has one: no grad, eval mode, run under no_grad).
         spec_text: {stage name: prototxt text}, stored in checkpoints.
 
-    forward(left, right, disparity) -> the network's output dict. left, right: N x 3 x H x W
-    RGB in [0, 1]; disparity: N x 1 x H x W, positive, NaN invalid.
+    forward(left, right, disparity) -> the network's output dict plus the final prediction.
+    left, right: N x 3 x H x W RGB in [0, 1]; disparity: N x 1 x H x W, positive, NaN invalid.
     """
 
     def __init__(self, network, stages, frozen=(), spec_text=None):
@@ -46,8 +50,12 @@ class SegmentModel(nn.Module):
         self.frozen = frozenset(frozen)
         self.spec_text = dict(spec_text or {})
         for index in self.frozen:
-            self._stages[index].requires_grad_(False)
+            if hasattr(network, "freeze_stage"):
+                network.freeze_stage(index)
+            else:
+                self._stages[index].requires_grad_(False)
         self.stage_prefixes = self._find_prefixes()
+        self.prediction_blob = self._prediction_request()
 
     @property
     def stages(self):
@@ -62,6 +70,15 @@ class SegmentModel(nn.Module):
             prefixes.append(f"{name}." if name else "")
         return prefixes
 
+    def _prediction_request(self):
+        """The blob to ask the network for: the last stage's finest one-channel output. In
+        the TRAIN phase it feeds a loss layer, so it is not an output unless requested; a
+        Cascade names a stage's blob as 'k:name'."""
+        last = self._stages[-1]
+        name = getattr(last, "disparity_blob", None) or (
+            STAGE2_PREDICTION if len(self._stages) > 1 else STAGE1_PREDICTION)
+        return f"{len(self._stages) - 1}:{name}" if len(self._stages) > 1 else name
+
     def train(self, mode=True):
         super().train(mode)
         for index in self.frozen:
@@ -69,7 +86,8 @@ class SegmentModel(nn.Module):
         return self
 
     def forward(self, left, right, disparity):
-        return self.network(left=left, right=right, disp_gt=disparity)
+        return self.network(blobs=[self.prediction_blob], left=left, right=right,
+                            disp_gt=disparity)
 
     def learning_stages(self):
         return [s for i, s in enumerate(self._stages) if i not in self.frozen]
@@ -82,32 +100,27 @@ class SegmentModel(nn.Module):
         return weights
 
     def loss(self, outputs):
-        """Scalar: sum of loss_weight x loss top over the learning stages."""
-        weights = self.loss_weights()
-        missing = [name for name in weights if name not in outputs]
-        if missing:
-            raise KeyError(f"loss tops {missing} are not among the net outputs {sorted(outputs)}")
-        return sum(weight * outputs[name] for name, weight in weights.items() if weight)
+        """Scalar: sum of loss_weight x loss top over the learning stages (Caffe's net loss)."""
+        return weighted_loss(self.loss_weights(), outputs)
 
     def loss_terms(self, outputs):
         """{loss top: float} for logging (unweighted), of the learning stages."""
-        return {name: float(outputs[name].detach()) for name in self.loss_weights()}
+        return {name: float(outputs[name].detach().sum()) for name in self.loss_weights()}
 
     def prediction(self, outputs):
-        """The final full-resolution disparity, N x 1 x H x W."""
-        name = STAGE2_PREDICTION if len(self._stages) > 1 else STAGE1_PREDICTION
-        if name not in outputs:
-            raise KeyError(f"the net has no output blob {name!r} (outputs: {sorted(outputs)})")
-        return outputs[name]
+        """The final disparity, N x 1 x h x w (full resolution, or 1/2 for DispNetC)."""
+        if self.prediction_blob not in outputs:
+            raise KeyError(f"the net gave no blob {self.prediction_blob!r} (outputs: {sorted(outputs)})")
+        return outputs[self.prediction_blob]
 
     def predict(self, left, right):
-        """Final disparity N x 1 x H x W for views N x 3 x H x W (sides multiples of 64).
+        """Final disparity N x 1 x h x w for views N x 3 x H x W (sides multiples of 64).
 
         The TRAIN-phase nets want a ground truth for their loss layers; an all-NaN one
-        (no valid pixel) leaves the predictions untouched and the losses unused.
+        (no valid pixel: L1Loss gives 0) leaves the predictions untouched.
         """
         unknown = left.new_full((left.shape[0], 1, *left.shape[-2:]), float("nan"))
-        return self.prediction(self.network(left=left, right=right, disp_gt=unknown))
+        return self.prediction(self(left, right, unknown))
 
     def param_groups(self):
         """Param groups (lr_mult / decay_mult carried) of the learning stages."""
@@ -123,4 +136,3 @@ class SegmentModel(nn.Module):
         for stage, state in zip(self._stages[:count], stage_states[:count]):
             stage.load_state_dict(state)
         return count
-

@@ -71,15 +71,15 @@ def build_segment_model(segment, net1, net2="", phase="TRAIN"):
     stage 1 frozen for stage-2 segments."""
     from crl.net import build_cascade, build_net
 
-    name1, text1 = read_spec(net1)
+    name1, text1, source1 = read_spec(net1)
     if not segment.is_cascade:
-        network = build_net(text1, phase=phase)
+        network = build_net(source1, phase=phase)
         return SegmentModel(network, [network], spec_text={name1: text1})
     if not net2:
         raise ValueError(f"segment {segment.code} trains a cascade and needs --net2 (the stage-2 "
                          f"prototxt, DispResNet or DispNetS)")
-    name2, text2 = read_spec(net2)
-    network = build_cascade([text1, text2], phase=phase)
+    name2, text2, source2 = read_spec(net2)
+    network = build_cascade([source1, source2], phase=phase)
     frozen = (0,) if segment.freezes_stage1 else ()
     return SegmentModel(network, list(network.stages), frozen=frozen,
                         spec_text={f"stage1:{name1}": text1, f"stage2:{name2}": text2})
