@@ -1,7 +1,7 @@
 #!/usr/bin/env python
 """Train one schedule segment (e.g. `1F`): tools/train.sh runs one of these per segment.
 
-    python tools/train.py --segment 1F --net1 prototxt/DispFulNet.prototxt \\
+    python tools/train.py --segment 1F --net1 prototxt/dispfulnet.prototxt \\
         --solver prototxt/solver_dispnet.prototxt --data-root /data/FlyingThings3D --out runs/1F
 
 Multi-process / multi-GPU: launch the same command under torchrun, e.g.

@@ -35,8 +35,8 @@ usage() { sed -n '2,30p' "$0" | sed 's/^# \{0,1\}//'; exit "${1:-0}"; }
 case "$1" in -h|--help) usage 0 ;; esac
 SCHEDULE="$1"; shift
 
-NET1="$ROOT/prototxt/DispFulNet.prototxt"
-NET2="$ROOT/prototxt/DispResNet.prototxt"
+NET1="$ROOT/prototxt/dispfulnet.prototxt"
+NET2="$ROOT/prototxt/dispresnet.prototxt"
 OUT="runs/$SCHEDULE"; ITERS=""; CROP=""; BATCH=""; SOLVER=""; WEIGHTS=""; NPROC=1
 declare -A DATA=()
 while [ $# -gt 0 ]; do

@@ -1,0 +1,90 @@
+#!/usr/bin/env python
+"""Training throughput per segment kind: iterations per second at a stated crop and batch,
+and the time per iteration split into data, forward, backward and optimizer.
+
+    python tools/bench_train.py --crop 128x256 --iters 5
+    python tools/bench_train.py --stages 1 --net1 prototxt/dispnetc.prototxt --batch 4
+
+Data come from the on-the-fly synthetic generator (its generation time is the "data"
+column). The first `--warmup` iterations are run but not timed.
+"""
+
+import argparse
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from crl.data import RandomCrop, make_dataset  # noqa: E402
+from crl.train.batches import training_batches  # noqa: E402
+from crl.train.run_log import NullRunLog  # noqa: E402
+from crl.train.schedule import parse_schedule  # noqa: E402
+from crl.train.segment import build_segment_model, set_seeds  # noqa: E402
+from crl.train.solver_config import load_solver  # noqa: E402
+from crl.train.trainer import PHASES, LoopSettings, Trainer  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def parse_crop(text):
+    height, width = (int(v) for v in text.lower().split("x"))
+    return height, width
+
+
+def bench_stage(stage, args, out_dir):
+    (segment,) = parse_schedule(f"{stage}S")
+    set_seeds(1)
+    model = build_segment_model(segment, args.net1, args.net2)
+    height, width = args.crop
+    batch = args.batch or segment.default_batch_size
+    data = make_dataset("synthetic", None, "train", length=max(8, 2 * batch), height=height + 32,
+                        width=width + 64, max_disparity=min(width / 4, 128.0))
+    solver = load_solver(args.solver).with_overrides(max_iter=args.warmup + args.iters, snapshot=0,
+                                                      display=0)
+    solver = solver.with_overrides(snapshot_after_train=False)
+
+    def batches(start):
+        return training_batches(data, batch, transform=RandomCrop((height, width)), seed=1,
+                                start_iteration=start)
+
+    trainer = Trainer(model, solver, batches, run_log=NullRunLog(), run_info={"segment": segment.code},
+                      settings=LoopSettings(out_dir=out_dir, stop_after=args.warmup))
+    trainer.train()  # warm-up: allocations, thread pools, the generator's first scene
+    trainer.times = type(trainer.times)()
+    trainer.settings.stop_after = 0
+    started = time.perf_counter()
+    trainer.train()
+    elapsed = time.perf_counter() - started
+    return batch, trainer.times.per_iteration(), args.iters / elapsed
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--net1", default=str(ROOT / "prototxt/dispfulnet.prototxt"))
+    p.add_argument("--net2", default=str(ROOT / "prototxt/dispresnet.prototxt"))
+    p.add_argument("--solver", default=str(ROOT / "prototxt/solver_dispnet.prototxt"))
+    p.add_argument("--stages", default="1,2,0", help="segment kinds to time: 1, 2 and/or 0")
+    p.add_argument("--crop", type=parse_crop, default=(128, 256), help="HxW")
+    p.add_argument("--batch", type=int, default=0, help="default 4 (stage 1, 2) / 2 (cascade)")
+    p.add_argument("--iters", type=int, default=5)
+    p.add_argument("--warmup", type=int, default=1)
+    args = p.parse_args(argv)
+    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, crop "
+          f"{args.crop[0]}x{args.crop[1]}, {args.iters} timed iterations")
+    header = f"{'segment':<28}{'batch':>6}{'it/s':>8}" + "".join(f"{p + ' s':>12}" for p in PHASES)
+    print(header)
+    with tempfile.TemporaryDirectory() as out_dir:
+        for stage in args.stages.split(","):
+            batch, per_iteration, rate = bench_stage(int(stage), args, Path(out_dir))
+            label = {"1": "1: stage 1", "2": "2: stage 2 (1 frozen)", "0": "0: whole cascade"}[stage]
+            print(f"{label:<28}{batch:>6}{rate:>8.3f}" +
+                  "".join(f"{per_iteration[p]:>12.4f}" for p in PHASES))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
