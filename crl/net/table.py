@@ -3,11 +3,17 @@
 Columns: name, type, kernel, stride, channels in/out, input and output resolution as a
 downsampling factor of the net input (1 = full resolution, 2 = half, ...), what feeds the
 layer, parameters and multiply-accumulates. As in Table 1, a bottom made by a Concat layer
-is shown as the blobs it joins ("left+right+left_s+err+pr_s1").
+is shown as the blobs it joins ("left+right+left_s+err+pr_s1"), and a size-reference bottom
+(the second bottom of Downsample / Resample) is not listed.
 """
 
 from dataclasses import dataclass
 from fractions import Fraction
+
+
+# Layers whose second bottom only gives the output size (not data): Table 1 lists pr_s1 alone
+# as the input of pr_s1_16.
+_SIZE_REFERENCE_TYPES = ("Downsample", "Resample")
 
 
 @dataclass(frozen=True)
@@ -58,7 +64,8 @@ def layer_table(net) -> list:
     reference = _reference_height(net)
     rows, joined = [], {}
     for entry in net.setup_log:
-        feeds = "+".join(joined.get(b, b) for b in entry.bottoms)
+        data_bottoms = entry.bottoms[:1] if entry.type in _SIZE_REFERENCE_TYPES else entry.bottoms
+        feeds = "+".join(joined.get(b, b) for b in data_bottoms)
         if entry.type == "Concat":
             for top in entry.tops:
                 joined[top] = feeds
