@@ -1,0 +1,88 @@
+"""DispNet-style augmentation keeps left, right and disparity consistent."""
+
+import pytest
+import torch
+import torch.nn.functional as F
+
+from crl.data import Compose, DispNetAugment, RandomCrop, SyntheticStereo
+from crl.data.augment import apply_spatial
+
+NO_COLOUR = dict(gamma=(1, 1), contrast=(1, 1), brightness=(0, 0), colour=(1, 1), noise_std=0.0)
+
+
+def warp_right_to_left(right, disparity):
+    """right (3 x H x W) sampled at x - d, bilinear, zeros outside (independent of crl.ops)."""
+    height, width = disparity.shape[-2:]
+    xs = torch.arange(width, dtype=torch.float32)[None, :] - disparity[0]
+    ys = torch.arange(height, dtype=torch.float32)[:, None].expand(height, width)
+    grid = torch.stack((2 * xs / (width - 1) - 1, 2 * ys / (height - 1) - 1), dim=-1)[None]
+    return F.grid_sample(right[None], grid, mode="bilinear", padding_mode="zeros", align_corners=True)[0]
+
+
+def visible_error(sample, disparity=None):
+    """(median, mean) photometric error over non-occluded pixels whose match stays in the crop."""
+    disparity = sample["disparity"] if disparity is None else disparity
+    error = (warp_right_to_left(sample["right"], disparity) - sample["left"]).abs().amax(0)
+    in_frame = torch.arange(disparity.shape[-1])[None, :] - sample["disparity"][0] >= 0
+    visible = sample["noc_mask"][0] & in_frame
+    return float(error[visible].median()), float(error[visible].mean())
+
+
+@pytest.fixture(scope="module")
+def samples():
+    dataset = SyntheticStereo(length=3, seed=11, height=96, width=192, max_disparity=40)
+    return [dataset[i] for i in range(len(dataset))]
+
+
+@pytest.mark.parametrize("zoom, squeeze", [((1.4, 1.6), (1.0, 1.0)), ((0.9, 1.1), (0.8, 0.8)), ((1.0, 1.0), (1.2, 1.25))])
+def test_warping_augmented_right_by_augmented_disparity_gives_augmented_left(samples, zoom, squeeze):
+    augment = DispNetAugment(crop_size=(64, 128), zoom=zoom, squeeze=squeeze, **NO_COLOUR)
+    for seed, sample in enumerate(samples):
+        out = augment(sample, torch.Generator().manual_seed(seed))
+        assert out["left"].shape == (3, 64, 128) and out["disparity"].shape == (1, 64, 128)
+        assert out["noc_mask"].dtype == torch.bool and out["name"] == sample["name"]
+        median, mean = visible_error(out)
+        assert median < 0.01 and mean < 0.03
+        # The disparity must be scaled by the horizontal zoom sx: unscaled values do not match.
+        params = augment.draw_spatial(96, 192, torch.Generator().manual_seed(seed))
+        assert torch.equal(apply_spatial(sample, params)["disparity"], out["disparity"])
+        if abs(params.sx - 1) > 0.2:
+            _, unscaled_mean = visible_error(out, out["disparity"] / params.sx)
+            assert unscaled_mean > 2 * mean
+
+
+def test_same_generator_seed_gives_the_same_augmentation(samples):
+    augment = DispNetAugment(crop_size=(64, 128))
+    first = augment(samples[0], torch.Generator().manual_seed(5))
+    second = augment(samples[0], torch.Generator().manual_seed(5))
+    third = augment(samples[0], torch.Generator().manual_seed(6))
+    assert all(torch.equal(first[k], second[k]) for k in ("left", "right", "disparity"))
+    assert not torch.equal(first["left"], third["left"])
+
+
+def test_chromatic_changes_are_per_view_and_stay_in_range(samples):
+    augment = DispNetAugment(zoom=(1, 1), squeeze=(1, 1), gamma=(0.7, 1.4), brightness=(-0.1, 0.1), noise_std=0.03)
+    sample = samples[1]
+    out = augment(sample, torch.Generator().manual_seed(1))
+    assert torch.equal(out["disparity"], sample["disparity"])  # identity geometry
+    assert 0 <= float(out["left"].min()) and float(out["right"].max()) <= 1
+    left_change = (out["left"] - sample["left"]).mean(dim=(1, 2))
+    right_change = (out["right"] - sample["right"]).mean(dim=(1, 2))
+    assert (left_change - right_change).abs().max() > 1e-3
+    assert torch.equal(sample["left"], samples[1]["left"])  # the input dict is not modified
+
+
+def test_random_crop_takes_the_same_window_of_every_field(samples):
+    sample = samples[2]
+    transform = Compose([RandomCrop((32, 64))])
+    out = transform(sample, torch.Generator().manual_seed(3))
+    assert out["left"].shape == (3, 32, 64) and out["occ_mask"].shape == (1, 32, 64)
+    # Find the window: the crop of the left view occurs exactly once.
+    windows = sample["left"].unfold(1, 32, 1).unfold(2, 64, 1)  # 3 x (H-31) x (W-63) x 32 x 64
+    hits = (windows == out["left"][:, None, None]).all(dim=-1).all(dim=-1).all(dim=0).nonzero()
+    assert len(hits) == 1
+    top, left = hits[0].tolist()
+    assert torch.equal(out["disparity"], sample["disparity"][:, top : top + 32, left : left + 64])
+    assert torch.equal(out["right"], sample["right"][:, top : top + 32, left : left + 64])
+    with pytest.raises(ValueError, match="RandomCrop: crop 200 x 64 exceeds"):
+        RandomCrop((200, 64))(sample)

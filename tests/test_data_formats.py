@@ -1,0 +1,111 @@
+"""PFM, KITTI 16-bit PNG and Middlebury calib.txt: round trips, byte layout, bad files."""
+
+import struct
+
+import cv2
+import numpy as np
+import pytest
+
+from crl.data import StereoDataError, read_kitti_disparity, read_middlebury_calib, read_pfm, write_kitti_disparity, write_pfm
+
+
+@pytest.mark.parametrize("little_endian", [True, False])
+@pytest.mark.parametrize("shape", [(5, 7), (4, 6, 3)])
+def test_pfm_round_trip(tmp_path, little_endian, shape):
+    array = np.random.default_rng(0).normal(size=shape).astype(np.float32)
+    array.flat[3] = np.inf
+    path = tmp_path / "x.pfm"
+    write_pfm(path, array, little_endian=little_endian)
+    np.testing.assert_array_equal(read_pfm(path), array)
+
+
+def test_pfm_rows_are_stored_bottom_to_top_and_scale_sign_is_byte_order(tmp_path):
+    # Hand-made big-endian file: 2 x 2 gray, rows stored bottom first.
+    path = tmp_path / "hand.pfm"
+    path.write_bytes(b"Pf\n2 2\n1.0\n" + struct.pack(">4f", 3.0, 4.0, 1.0, 2.0))
+    np.testing.assert_array_equal(read_pfm(path), [[1.0, 2.0], [3.0, 4.0]])
+    path.write_bytes(b"Pf 2 2 -1.0\n" + struct.pack("<4f", 3.0, 4.0, 1.0, 2.0))  # header on one line
+    np.testing.assert_array_equal(read_pfm(path), [[1.0, 2.0], [3.0, 4.0]])
+
+
+def test_pfm_errors_name_the_file(tmp_path):
+    truncated = tmp_path / "truncated.pfm"
+    write_pfm(truncated, np.zeros((10, 10), np.float32))
+    truncated.write_bytes(truncated.read_bytes()[:-8])
+    with pytest.raises(StereoDataError, match=r"truncated\.pfm: truncated PFM data \(392 bytes, expected 400"):
+        read_pfm(truncated)
+    bad_magic = tmp_path / "bad.pfm"
+    bad_magic.write_bytes(b"P6\n2 2\n255\n" + bytes(12))
+    with pytest.raises(StereoDataError, match=r"bad\.pfm: not a PFM file"):
+        read_pfm(bad_magic)
+    header_only = tmp_path / "header.pfm"
+    header_only.write_bytes(b"Pf\n2")
+    with pytest.raises(StereoDataError, match=r"header\.pfm: truncated PFM header"):
+        read_pfm(header_only)
+    with pytest.raises(StereoDataError, match=r"missing\.pfm: cannot read"):
+        read_pfm(tmp_path / "missing.pfm")
+
+
+def test_kitti_png_round_trip_and_encoding(tmp_path):
+    disparity = np.array([[0.0, 1.5, np.nan], [100.25, 255.99, -3.0]], np.float32)
+    path = tmp_path / "d.png"
+    write_kitti_disparity(path, disparity)
+    raw = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    assert raw.dtype == np.uint16
+    np.testing.assert_array_equal(raw, [[0, 384, 0], [25664, 65533, 0]])  # round(d * 256), 0 = invalid
+    decoded = read_kitti_disparity(path)
+    expected = np.array([[np.nan, 1.5, np.nan], [100.25, 65533 / 256, np.nan]], np.float32)
+    np.testing.assert_allclose(decoded, expected, equal_nan=True)
+
+
+def test_kitti_png_rejects_8_bit_and_truncated_files(tmp_path):
+    eight_bit = tmp_path / "eight.png"
+    cv2.imwrite(str(eight_bit), np.zeros((4, 4), np.uint8))
+    with pytest.raises(StereoDataError, match=r"eight\.png: expected a 1-channel 16-bit KITTI disparity PNG"):
+        read_kitti_disparity(eight_bit)
+    truncated = tmp_path / "cut.png"
+    write_kitti_disparity(truncated, np.full((50, 60), 7.0))
+    truncated.write_bytes(truncated.read_bytes()[:40])
+    with pytest.raises(StereoDataError, match=r"cut\.png: unreadable or truncated"):
+        read_kitti_disparity(truncated)
+
+
+CALIB = """cam0=[3979.911 0 1244.772; 0 3979.911 1019.507; 0 0 1]
+cam1=[3979.911 0 1369.115; 0 3979.911 1019.507; 0 0 1]
+doffs=124.343
+baseline=193.001
+width=2964
+height=1988
+ndisp=270
+isint=0
+vmin=23
+vmax=245
+dyavg=0
+dymax=0
+"""
+
+
+def test_middlebury_calib_fields_and_scaling(tmp_path):
+    path = tmp_path / "calib.txt"
+    path.write_text(CALIB)
+    calib = read_middlebury_calib(path)
+    assert calib.focal_length == pytest.approx(3979.911)
+    assert calib.doffs == pytest.approx(1369.115 - 1244.772)
+    assert (calib.width, calib.height, calib.ndisp) == (2964, 1988, 270)
+    quarter = calib.scaled(0.25)
+    assert quarter.focal_length == pytest.approx(3979.911 / 4)
+    assert (quarter.width, quarter.height, quarter.ndisp) == (741, 497, 68)
+    assert quarter.cam0[2, 2] == 1.0
+
+
+def test_middlebury_calib_errors_name_file_line_and_column(tmp_path):
+    path = tmp_path / "calib.txt"
+    path.write_text(CALIB.replace("doffs=124.343", "doffs=abc"))
+    with pytest.raises(StereoDataError, match=r"calib\.txt:3:7: expected a number for 'doffs'"):
+        read_middlebury_calib(path)
+    path.write_text(CALIB.replace("ndisp=270\n", ""))
+    with pytest.raises(StereoDataError, match="lacks required field.*ndisp"):
+        read_middlebury_calib(path)
+    path.write_text(CALIB.replace("cam1=[3979.911 0 1369.115; 0 3979.911 1019.507; 0 0 1]", "cam1=[1 2; 3 4]"))
+    with pytest.raises(StereoDataError, match=r"calib\.txt:2:6: expected a 3 x 3 matrix"):
+        read_middlebury_calib(path)

@@ -1,0 +1,92 @@
+"""The synthetic FlyingThings3D-like generator: determinism, exact geometry, SceneFlow output."""
+
+import numpy as np
+import pytest
+import torch
+import torch.nn.functional as F
+
+from crl.data import FlyingThings3D, SyntheticStereo, make_dataset
+from crl.data.synthetic_render import render
+from crl.data.synthetic_scene import Layer
+from crl.data.write_synthetic import write_sceneflow
+
+HEIGHT, WIDTH, MAX_DISPARITY = 96, 192, 40.0
+
+
+def warp_right_to_left(right, disparity):
+    """right (3 x H x W) sampled at x - d, bilinear, zeros outside (independent of crl.ops)."""
+    height, width = disparity.shape[-2:]
+    xs = torch.arange(width, dtype=torch.float32)[None, :] - disparity[0]
+    ys = torch.arange(height, dtype=torch.float32)[:, None].expand(height, width)
+    grid = torch.stack((2 * xs / (width - 1) - 1, 2 * ys / (height - 1) - 1), dim=-1)[None]
+    return F.grid_sample(right[None], grid, mode="bilinear", padding_mode="zeros", align_corners=True)[0]
+
+
+@pytest.fixture(scope="module")
+def dataset():
+    return SyntheticStereo(length=4, seed=7, height=HEIGHT, width=WIDTH, max_disparity=MAX_DISPARITY)
+
+
+def test_samples_follow_the_contract_and_are_deterministic(dataset):
+    sample = dataset[1]
+    assert sample["left"].shape == (3, HEIGHT, WIDTH) and sample["left"].dtype == torch.float32
+    assert sample["disparity"].shape == (1, HEIGHT, WIDTH) and torch.isfinite(sample["disparity"]).all()
+    assert 0 < float(sample["disparity"].min()) and float(sample["disparity"].max()) <= MAX_DISPARITY
+    assert 0 <= float(sample["left"].min()) and float(sample["left"].max()) <= 1
+    assert torch.equal(sample["noc_mask"], ~sample["occ_mask"])
+    again = SyntheticStereo(length=4, seed=7, height=HEIGHT, width=WIDTH, max_disparity=MAX_DISPARITY)[1]
+    assert all(torch.equal(sample[k], again[k]) for k in ("left", "right", "disparity", "occ_mask"))
+    assert not torch.equal(sample["left"], dataset[2]["left"])
+    other_split = SyntheticStereo(length=4, seed=7, split="val", height=HEIGHT, width=WIDTH, max_disparity=MAX_DISPARITY)
+    assert not torch.equal(sample["left"], other_split[1]["left"])
+
+
+def test_right_view_warped_by_gt_reproduces_left_view_where_visible(dataset):
+    for index in range(len(dataset)):
+        sample = dataset[index]
+        error = (warp_right_to_left(sample["right"], sample["disparity"]) - sample["left"]).abs().amax(0)
+        visible, occluded = sample["noc_mask"][0], sample["occ_mask"][0]
+        assert occluded.any() and visible.float().mean() > 0.5
+        # Bilinear resampling differs only at step edges (object outlines, square-wave stripes).
+        assert error[visible].median() < 0.005 and error[visible].mean() < 0.02
+        assert (error[visible] > 0.1).float().mean() < 0.06
+        assert error[occluded].mean() > 5 * error[visible].mean()  # occluded pixels really have no match
+
+
+def test_occlusion_by_a_nearer_plane_is_exact():
+    # Background at d = 4 everywhere; a rectangle at d = 12 covering columns 40..59 (left view).
+    height, width = 8, 80
+    background = Layer("plane", 0, 0, 1, 1, 0, np.zeros(0), np.zeros(0), 4.0, 0.0, 0.0, 0, 0, width + 20, height,
+                       texture=np.random.default_rng(0).random((height, width + 20, 3), dtype=np.float32))
+    box = Layer("rectangle", 49.5, 4.0, 10.0, 10.0, 0.0, np.zeros(0), np.zeros(0), 12.0, 0.0, 0.0, 39, 0, 61, height,
+                texture=np.full((height, 22, 3), 0.5, np.float32))
+    scene = render([background, box], height, width)
+    assert np.all(scene.disparity[:, 40:60] == 12.0) and np.all(scene.disparity[:, :40] == 4.0)
+    # Background at x matches right x - 4; the box covers right columns 28..47, which hide
+    # background left columns 32..51, of which 32..39 are visible in the left view.
+    expected = np.zeros(width, bool)
+    expected[:4] = True  # x - 4 < 0: outside the right view
+    expected[32:40] = True
+    np.testing.assert_array_equal(scene.occluded, np.broadcast_to(expected, (height, width)))
+    np.testing.assert_allclose(scene.right[:, 28:48], 0.5)
+    np.testing.assert_array_equal(scene.right_disparity[:, 28:48], 12.0)
+
+
+def test_written_sceneflow_layout_reads_back_identically(tmp_path, dataset):
+    names = write_sceneflow(dataset, tmp_path)
+    assert names[0] == "TRAIN/A/0000/left/0006"
+    assert (tmp_path / "frames_cleanpass/TRAIN/A/0000/right/0009.png").is_file()
+    assert (tmp_path / "disparity/TRAIN/A/0000/right/0009.pfm").is_file()
+    loaded = FlyingThings3D(tmp_path, "train")
+    assert [f.name for f in loaded.files] == names
+    for index in (0, 3):
+        generated, read_back = dataset[index], loaded[index]
+        for key in ("left", "right", "disparity", "occ_mask", "noc_mask"):
+            assert torch.equal(generated[key], read_back[key]), key
+
+
+def test_registry_builds_a_synthetic_dataset():
+    built = make_dataset("synthetic", None, "test", length=2, seed=3, height=64, width=128, max_disparity=20)
+    assert len(built) == 2 and built[0]["left"].shape == (3, 64, 128)
+    with pytest.raises(KeyError, match="known datasets: flyingthings3d, kitti2015"):
+        make_dataset("sintel")
