@@ -1,0 +1,104 @@
+"""tools/evaluate.py end to end: predictions directories (PFM and KITTI PNG), JSON, maps,
+SGBM, and the checkpoint path through crl.inference.load_predictor."""
+
+import importlib.util
+import json
+import sys
+import types
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+import skimage.data
+import torch
+
+from crl.data import write_kitti_disparity, write_pfm
+
+TOOL = Path(__file__).resolve().parents[1] / "tools" / "evaluate.py"
+
+
+@pytest.fixture(scope="module")
+def evaluate_tool():
+    spec = importlib.util.spec_from_file_location("evaluate_tool", TOOL)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.fixture(scope="module")
+def motorcycle_gt():
+    disparity = skimage.data.stereo_motorcycle()[2]
+    return np.where(np.isfinite(disparity), disparity, np.nan).astype(np.float32)
+
+
+def test_predictions_dir_of_pfm_files_scores_exact_gt_as_zero(tmp_path, evaluate_tool, motorcycle_gt, capsys):
+    predictions = tmp_path / "preds"
+    predictions.mkdir()
+    shifted = np.nan_to_num(motorcycle_gt, nan=10.0) + 0.5  # every pixel 0.5 px off
+    write_pfm(predictions / "Motorcycle.pfm", shifted)
+    out_json = tmp_path / "result.json"
+    report = evaluate_tool.main(["--dataset", "motorcycle", "--method", str(predictions), "--json", str(out_json),
+                                 "--save-maps", str(tmp_path / "maps"), "--no-progress"])
+    assert report["summary"]["all"]["epe"] == pytest.approx(0.5, abs=1e-5)
+    assert report["summary"]["all"]["bad1"] == 0.0
+    printed = capsys.readouterr().out
+    assert "motorcycle (all, 1 images)" in printed and "3PE" in printed and "0.500" in printed
+    written = json.loads(out_json.read_text())
+    assert written["summary"]["all"]["pixels"] == int(np.isfinite(motorcycle_gt).sum())
+    assert written["per_image"][0]["name"] == "Motorcycle"
+    for suffix in ("disp", "gt", "error"):
+        image = cv2.imread(str(tmp_path / "maps" / f"Motorcycle_{suffix}.png"))
+        assert image.shape == (500, 741, 3)
+
+
+def test_kitti_predictions_in_the_devkit_layout_give_d1_bg_fg(tmp_path, evaluate_tool, motorcycle_gt):
+    left, right, _ = skimage.data.stereo_motorcycle()
+    training = tmp_path / "kitti" / "training"
+    for folder in ("image_2", "image_3", "disp_occ_0", "disp_noc_0", "obj_map"):
+        (training / folder).mkdir(parents=True)
+    cv2.imwrite(str(training / "image_2/000000_10.png"), left[:, :, ::-1])
+    cv2.imwrite(str(training / "image_3/000000_10.png"), right[:, :, ::-1])
+    write_kitti_disparity(training / "disp_occ_0/000000_10.png", motorcycle_gt)
+    write_kitti_disparity(training / "disp_noc_0/000000_10.png", motorcycle_gt)
+    foreground = np.nan_to_num(motorcycle_gt) > 40
+    cv2.imwrite(str(training / "obj_map/000000_10.png"), foreground.astype(np.uint8))
+    prediction = np.nan_to_num(motorcycle_gt, nan=1.0)
+    prediction[foreground] += 10.0  # every foreground pixel is a D1 outlier, background exact
+    (tmp_path / "preds" / "disp_0").mkdir(parents=True)
+    write_kitti_disparity(tmp_path / "preds" / "disp_0" / "000000_10.png", prediction)
+    report = evaluate_tool.main(["--dataset", "kitti2015", "--root", str(tmp_path / "kitti"), "--split", "all",
+                                 "--method", str(tmp_path / "preds"), "--no-progress"])
+    for region in ("all", "noc"):
+        figures = report["summary"][region]
+        assert figures["d1_fg"] == 100.0 and figures["d1_bg"] == 0.0
+        fraction = foreground.sum() / np.isfinite(motorcycle_gt).sum()
+        assert figures["d1"] == pytest.approx(100 * fraction)
+
+
+def test_sgbm_method_and_size_mismatch(tmp_path, evaluate_tool):
+    report = evaluate_tool.main(["--dataset", "motorcycle", "--method", "sgbm", "--no-progress"])
+    assert report["summary"]["all"]["epe"] < 2.0
+    write_pfm(tmp_path / "Motorcycle.pfm", np.zeros((10, 10), np.float32))
+    with pytest.raises(ValueError, match=r"Motorcycle\.pfm: prediction is 10 x 10 \(H x W\) but sample 'Motorcycle' is 500 x 741"):
+        evaluate_tool.main(["--dataset", "motorcycle", "--method", str(tmp_path), "--no-progress"])
+
+
+def test_checkpoint_method_goes_through_crl_inference(tmp_path, evaluate_tool, monkeypatch):
+    checkpoint = tmp_path / "model.pt"
+    checkpoint.write_bytes(b"not read by this test")
+    monkeypatch.setitem(sys.modules, "crl.inference", types.ModuleType("crl.inference"))
+    with pytest.raises(RuntimeError, match="checkpoint evaluation needs crl.inference.load_predictor"):
+        evaluate_tool.main(["--dataset", "motorcycle", "--method", str(checkpoint), "--no-progress"])
+    calls = []
+
+    def load_predictor(path, device="cpu"):
+        calls.append((path, device))
+        return lambda left, right: torch.full((1, *left.shape[-2:]), 30.0)
+
+    fake = types.ModuleType("crl.inference")
+    fake.load_predictor = load_predictor
+    monkeypatch.setitem(sys.modules, "crl.inference", fake)
+    report = evaluate_tool.main(["--dataset", "motorcycle", "--method", str(checkpoint), "--no-progress"])
+    assert calls == [(str(checkpoint), "cpu")]
+    assert report["summary"]["all"]["epe"] > 5.0
