@@ -49,18 +49,19 @@ class Convolution(nn.Module):
                 f"group={self.group}, bias={self.bias is not None}")
 
 
-def _per_axis(block, layer, name: str, default: int) -> tuple:
-    """(h, w) from `name` (one value or two) or from `name_h` / `name_w` (Caffe's rules)."""
+def _per_axis(block, layer, name: str, stem: str, default: int) -> tuple:
+    """(h, w) from `name` (one value or two) or from `stem_h` / `stem_w` (Caffe's rules)."""
     values = getattr(block, name)
-    has_hw = block.has(f"{name}_h") or block.has(f"{name}_w")
+    name_h, name_w = f"{stem}_h", f"{stem}_w"
+    has_hw = block.has(name_h) or block.has(name_w)
     if has_hw and values:
-        raise block.error(f"layer '{layer.name}': expected {name} or {name}_h/{name}_w, "
+        raise block.error(f"layer '{layer.name}': expected {name} or {name_h}/{name_w}, "
                           f"found both", name)
     if has_hw:
-        h, w = getattr(block, f"{name}_h"), getattr(block, f"{name}_w")
+        h, w = getattr(block, name_h), getattr(block, name_w)
         if h is None or w is None:
-            raise block.error(f"layer '{layer.name}': expected both {name}_h and {name}_w",
-                              f"{name}_h" if h is None else f"{name}_w")
+            raise block.error(f"layer '{layer.name}': expected both {name_h} and {name_w}",
+                              name_h if h is None else name_w)
         return (h, w)
     if not values:
         return (default, default)
@@ -76,12 +77,12 @@ def _geometry(layer, block):
     if block.axis != 1:
         raise block.error(f"layer '{layer.name}': expected axis 1 (channels), found {block.axis}",
                           "axis")
-    kernel = _per_axis(block, layer, "kernel_size", 0)
+    kernel = _per_axis(block, layer, "kernel_size", "kernel", 0)
     if min(kernel) < 1:
         raise block.error(f"layer '{layer.name}' ({layer.type}): expected kernel_size, found none",
                           "kernel_size")
-    stride = _per_axis(block, layer, "stride", 1)
-    pad = _per_axis(block, layer, "pad", 0)
+    stride = _per_axis(block, layer, "stride", "stride", 1)
+    pad = _per_axis(block, layer, "pad", "pad", 0)
     dilation = block.dilation
     if len(dilation) > 2:
         raise block.error(f"layer '{layer.name}': expected 1 or 2 dilation values", "dilation")
