@@ -30,7 +30,8 @@ def write_rgb(path: str | os.PathLike, rgb: np.ndarray) -> None:
 
 def rgb_to_tensor(rgb: np.ndarray) -> torch.Tensor:
     """H x W x 3 uint8 -> float32 3 x H x W in [0, 1]."""
-    return torch.from_numpy(np.ascontiguousarray(rgb.transpose(2, 0, 1))).float().div_(255.0)
+    # numpy, not torch: the conversion then costs the same single-threaded time in loader workers
+    return torch.from_numpy(rgb.transpose(2, 0, 1).astype(np.float32) / np.float32(255.0))
 
 
 def tensor_to_rgb(image: torch.Tensor) -> np.ndarray:

@@ -50,8 +50,8 @@ def _render_view(layers: list[Layer], height: int, width: int, view: str):
         top, bottom, start, stop = (_left_window if view == "left" else _right_window)(layer, width)
         if stop <= start or bottom <= top:
             continue
-        ys = np.arange(top, bottom, dtype=np.float64)[:, None]
-        xs = np.arange(start, stop, dtype=np.float64)[None, :]
+        ys = np.arange(top, bottom, dtype=np.float32)[:, None]
+        xs = np.arange(start, stop, dtype=np.float32)[None, :]
         source = np.broadcast_to(xs, (bottom - top, stop - start)) if view == "left" else layer.source_x(xs, ys)
         disparity = layer.disparity(source, ys)
         covered = layer.contains(source, ys) & (source >= layer.x0) & (source < layer.x1)
@@ -64,30 +64,35 @@ def _render_view(layers: list[Layer], height: int, width: int, view: str):
             map_x = (source - layer.x0).astype(np.float32)
             map_y = np.broadcast_to(ys - layer.y0, source.shape).astype(np.float32)
             texels = cv2.remap(layer.texture, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-        colour[top:bottom, start:stop][nearer] = texels[nearer]
-        depth[top:bottom, start:stop][nearer] = disparity[nearer]
+        np.copyto(colour[top:bottom, start:stop], texels, where=nearer[:, :, None])
+        np.copyto(depth[top:bottom, start:stop], disparity, where=nearer)
         owner[top:bottom, start:stop][nearer] = index
     return colour, depth, owner
 
 
 def _occlusion(layers: list[Layer], disparity: np.ndarray, owner: np.ndarray) -> np.ndarray:
     height, width = disparity.shape
-    xs = np.arange(width, dtype=np.float64)[None, :]
+    xs = np.arange(width, dtype=np.float32)[None, :]
     matched_x = xs - disparity
     occluded = matched_x < 0.0
     for index, layer in enumerate(layers):
-        top, bottom = layer.y0, layer.y1
-        ys = np.arange(top, bottom, dtype=np.float64)[:, None]
-        seen_x = matched_x[top:bottom]
+        top, bottom, seen_start, seen_stop = _right_window(layer, width)
+        if seen_stop <= seen_start:
+            continue
+        # Left pixels whose match x - d can land in the layer's right-view columns.
+        start = seen_start
+        stop = min(width, seen_stop + int(np.ceil(disparity[top:bottom].max())) + 1)
+        ys = np.arange(top, bottom, dtype=np.float32)[:, None]
+        seen_x = matched_x[top:bottom, start:stop]
         source = layer.source_x(seen_x, ys)
         blocks = (
-            (owner[top:bottom] != index)
+            (owner[top:bottom, start:stop] != index)
             & (source >= layer.x0)
             & (source < layer.x1)
             & layer.contains(source, ys)
-            & (layer.disparity(source, ys) > disparity[top:bottom] + _DEPTH_EPS)
+            & (layer.disparity(source, ys) > disparity[top:bottom, start:stop] + _DEPTH_EPS)
         )
-        occluded[top:bottom] |= blocks
+        occluded[top:bottom, start:stop] |= blocks
     return occluded
 
 

@@ -17,6 +17,7 @@ import numpy as np
 from crl.data.synthetic_textures import random_texture
 
 SHAPES = ("ellipse", "rectangle", "blob", "ring")
+_ANGLE_BINS = 2048  # blob outlines are tabulated per angle: the same table serves both views
 _MAX_SLOPE = 0.15  # |gx| < 1 keeps x -> x - d(x) invertible; FlyingThings3D slants are mild
 
 
@@ -66,13 +67,24 @@ class Layer:
             return rho2 <= 1.0
         if self.shape == "ring":
             return (rho2 <= 1.0) & (rho2 >= 0.3)
-        theta = np.arctan2(v, u)
-        bound = 1.0 + sum(a * np.cos((k + 2) * theta + p) for k, (a, p) in enumerate(zip(self.wobble, self.phases)))
-        return rho2 <= bound * bound
+        bound = self._blob_bounds()[_angle_bin(u, v)]
+        return rho2 <= bound
+
+    def _blob_bounds(self) -> np.ndarray:
+        """Squared radius of the blob outline, 1 + sum_k a_k cos(k theta + phase_k), per angle bin."""
+        theta = np.linspace(-np.pi, np.pi, _ANGLE_BINS, dtype=np.float64)
+        radius = 1.0 + sum(a * np.cos((k + 2) * theta + p) for k, (a, p) in enumerate(zip(self.wobble, self.phases)))
+        return (radius * radius).astype(np.float32)
 
     def extent(self) -> float:
         """A radius that bounds the shape around (cx, cy)."""
         return self.radius * max(1.0, self.aspect) * (1.0 + float(np.sum(np.abs(self.wobble))))
+
+
+def _angle_bin(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Index of the angle bin of (u, v), matching the table of `Layer._blob_bounds`."""
+    scale = np.float32((_ANGLE_BINS - 1) / (2 * np.pi))
+    return np.rint((np.arctan2(v, u) + np.float32(np.pi)) * scale).astype(np.intp)
 
 
 def _plane_gradients(rng, box, d0, cx, cy, low, high):

@@ -38,19 +38,34 @@ def _random_colour(rng: np.random.Generator) -> np.ndarray:
 
 
 def fractal_noise(rng: np.random.Generator, height: int, width: int) -> np.ndarray:
-    """Sum of octaves of upsampled Gaussian noise, colour-mixed, H x W x 3 in [0, 1]."""
-    base = rng.uniform(2.0, 64.0)  # pixels per grid cell of the coarsest octave
+    """Octaves of Gaussian noise, each twice as fine and `persistence` as strong as the last,
+    colour-mixed, H x W x 3 in [0, 1].
+
+    Built as a pyramid -- upsample the running sum 2x, add the next octave -- so only the
+    last step works at full resolution.
+    """
+    coarsest = rng.uniform(2.0, 64.0)  # pixels per grid cell of the coarsest octave
     octaves = int(rng.integers(2, 6))
-    persistence = rng.uniform(0.35, 0.8)
-    total = np.zeros((height, width, 3), np.float32)
+    persistence = np.float32(rng.uniform(0.35, 0.8))
+    finest = max(coarsest / 2 ** (octaves - 1), 2.0)  # finer than 2 px would only alias
+    total = None
     for octave in range(octaves):
-        cell = max(base / 2**octave, 1.0)
-        grid = rng.standard_normal((int(height / cell) + 2, int(width / cell) + 2, 3), dtype=np.float32)
-        total += persistence**octave * cv2.resize(grid, (width, height), interpolation=cv2.INTER_CUBIC)
+        cell = finest * 2 ** (octaves - 1 - octave)
+        size = (int(height / cell) + 2, int(width / cell) + 2)
+        noise = rng.standard_normal((*size, 3), dtype=np.float32) * persistence**octave
+        total = noise if total is None else cv2.resize(total, size[::-1], interpolation=cv2.INTER_LINEAR) + noise
+    total = cv2.resize(total, (width, height), interpolation=cv2.INTER_CUBIC)
     colour_mix = rng.uniform(-1.0, 1.0, size=(3, 3)).astype(np.float32)
-    mixed = (total.reshape(-1, 3) @ colour_mix).reshape(height, width, 3)
-    low, high = mixed.min(axis=(0, 1)), mixed.max(axis=(0, 1))
-    return (mixed - low) / np.maximum(high - low, 1e-6)
+    mixed = cv2.transform(total, colour_mix)
+    return _normalise_channels(mixed)
+
+
+def _normalise_channels(image: np.ndarray) -> np.ndarray:
+    """Stretches each channel to [0, 1] (cv2.minMaxLoc: numpy's strided min/max is slow here)."""
+    extremes = [cv2.minMaxLoc(channel)[:2] for channel in cv2.split(image)]
+    low = np.array([e[0] for e in extremes], np.float32)
+    span = np.array([max(e[1] - e[0], 1e-6) for e in extremes], np.float32)
+    return (image - low) / span
 
 
 def stripes(rng: np.random.Generator, height: int, width: int) -> np.ndarray:
