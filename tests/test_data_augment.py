@@ -34,7 +34,9 @@ def samples():
     return [dataset[i] for i in range(len(dataset))]
 
 
-@pytest.mark.parametrize("zoom, squeeze", [((1.4, 1.6), (1.0, 1.0)), ((0.9, 1.1), (0.8, 0.8)), ((1.0, 1.0), (1.2, 1.25))])
+@pytest.mark.parametrize(
+    "zoom, squeeze", [((1.4, 1.6), (1.0, 1.0)), ((0.9, 1.1), (0.8, 0.8)), ((1.0, 1.0), (1.2, 1.25))]
+)
 def test_warping_augmented_right_by_augmented_disparity_gives_augmented_left(samples, zoom, squeeze):
     augment = DispNetAugment(crop_size=(64, 128), zoom=zoom, squeeze=squeeze, **NO_COLOUR)
     for seed, sample in enumerate(samples):
@@ -61,7 +63,9 @@ def test_same_generator_seed_gives_the_same_augmentation(samples):
 
 
 def test_chromatic_changes_are_per_view_and_stay_in_range(samples):
-    augment = DispNetAugment(zoom=(1, 1), squeeze=(1, 1), gamma=(0.7, 1.4), brightness=(-0.1, 0.1), noise_std=0.03)
+    augment = DispNetAugment(
+        zoom=(1, 1), squeeze=(1, 1), gamma=(0.7, 1.4), brightness=(-0.1, 0.1), noise_std=0.03
+    )
     sample = samples[1]
     out = augment(sample, torch.Generator().manual_seed(1))
     assert torch.equal(out["disparity"], sample["disparity"])  # identity geometry

@@ -39,7 +39,11 @@ def sceneflow(tmp_path):
 
 def test_loads_sceneflow_layout_with_names_and_values(sceneflow):
     dataset = make_dataset("flyingthings3d", sceneflow, "train")
-    assert [f.name for f in dataset.files] == ["TRAIN/A/0000/left/0006", "TRAIN/A/0000/left/0007", "TRAIN/C/0001/left/0015"]
+    assert [f.name for f in dataset.files] == [
+        "TRAIN/A/0000/left/0006",
+        "TRAIN/A/0000/left/0007",
+        "TRAIN/C/0001/left/0015",
+    ]
     assert dataset.dropped == ["TRAIN/B/0003/left/0006"]
     sample = dataset[1]
     assert sample["left"].shape == (3, HEIGHT, WIDTH) and sample["left"].dtype == torch.float32
@@ -64,7 +68,9 @@ def test_screening_can_be_disabled_and_cached(sceneflow, tmp_path_factory):
 def test_missing_right_view_is_named(sceneflow):
     missing = sceneflow / "frames_cleanpass/TRAIN/A/0000/right/0007.png"
     missing.unlink()
-    with pytest.raises(StereoDataError, match=r"right/0007\.png: right view of sample 'TRAIN/A/0000/left/0007' not found"):
+    with pytest.raises(
+        StereoDataError, match=r"right/0007\.png: right view of sample 'TRAIN/A/0000/left/0007' not found"
+    ):
         FlyingThings3D(sceneflow, "train")
 
 
@@ -72,7 +78,10 @@ def test_size_mismatch_names_both_files(sceneflow):
     right = sceneflow / "frames_cleanpass/TRAIN/A/0000/right/0006.png"
     cv2.imwrite(str(right), np.zeros((HEIGHT, WIDTH + 2, 3), np.uint8))
     dataset = FlyingThings3D(sceneflow, "train")
-    with pytest.raises(StereoDataError, match=rf"left/0006\.png is {HEIGHT} x {WIDTH}.*right/0006\.png is {HEIGHT} x {WIDTH + 2}"):
+    with pytest.raises(
+        StereoDataError,
+        match=rf"left/0006\.png is {HEIGHT} x {WIDTH}.*right/0006\.png is {HEIGHT} x {WIDTH + 2}",
+    ):
         dataset[0]
 
 

@@ -6,7 +6,14 @@ import cv2
 import numpy as np
 import pytest
 
-from crl.data import StereoDataError, read_kitti_disparity, read_middlebury_calib, read_pfm, write_kitti_disparity, write_pfm
+from crl.data import (
+    StereoDataError,
+    read_kitti_disparity,
+    read_middlebury_calib,
+    read_pfm,
+    write_kitti_disparity,
+    write_pfm,
+)
 
 
 @pytest.mark.parametrize("little_endian", [True, False])
@@ -32,7 +39,9 @@ def test_pfm_errors_name_the_file(tmp_path):
     truncated = tmp_path / "truncated.pfm"
     write_pfm(truncated, np.zeros((10, 10), np.float32))
     truncated.write_bytes(truncated.read_bytes()[:-8])
-    with pytest.raises(StereoDataError, match=r"truncated\.pfm: truncated PFM data \(392 bytes, expected 400"):
+    with pytest.raises(
+        StereoDataError, match=r"truncated\.pfm: truncated PFM data \(392 bytes, expected 400"
+    ):
         read_pfm(truncated)
     bad_magic = tmp_path / "bad.pfm"
     bad_magic.write_bytes(b"P6\n2 2\n255\n" + bytes(12))
@@ -106,6 +115,8 @@ def test_middlebury_calib_errors_name_file_line_and_column(tmp_path):
     path.write_text(CALIB.replace("ndisp=270\n", ""))
     with pytest.raises(StereoDataError, match="lacks required field.*ndisp"):
         read_middlebury_calib(path)
-    path.write_text(CALIB.replace("cam1=[3979.911 0 1369.115; 0 3979.911 1019.507; 0 0 1]", "cam1=[1 2; 3 4]"))
+    path.write_text(
+        CALIB.replace("cam1=[3979.911 0 1369.115; 0 3979.911 1019.507; 0 0 1]", "cam1=[1 2; 3 4]")
+    )
     with pytest.raises(StereoDataError, match=r"calib\.txt:2:6: expected a 3 x 3 matrix"):
         read_middlebury_calib(path)

@@ -12,7 +12,9 @@ from crl.data.kitti2015 import split_names, validation_indices
 
 def write_kitti_frame(root, name, left, right, disparity, noc_disparity, obj_map):
     """training/{image_2,image_3,disp_occ_0,disp_noc_0,obj_map}/NAME.png as the devkit expects."""
-    folders = {k: root / "training" / k for k in ("image_2", "image_3", "disp_occ_0", "disp_noc_0", "obj_map")}
+    folders = {
+        k: root / "training" / k for k in ("image_2", "image_3", "disp_occ_0", "disp_noc_0", "obj_map")
+    }
     for folder in folders.values():
         folder.mkdir(parents=True, exist_ok=True)
     cv2.imwrite(str(folders["image_2"] / f"{name}.png"), left[:, :, ::-1])
@@ -62,7 +64,9 @@ def test_train_and_val_datasets_partition_the_frames(tmp_path):
     image = np.zeros((4, 6, 3), np.uint8)
     disparity = np.full((4, 6), 5.0, np.float32)
     for i in range(20):
-        write_kitti_frame(tmp_path, f"{i:06d}_10", image, image, disparity, disparity, np.zeros((4, 6), np.uint8))
+        write_kitti_frame(
+            tmp_path, f"{i:06d}_10", image, image, disparity, disparity, np.zeros((4, 6), np.uint8)
+        )
     train, val = KITTI2015(tmp_path, "train"), KITTI2015(tmp_path, "val")
     assert (len(train), len(val)) == (17, 3)
     assert {f.name for f in train.files}.isdisjoint(f.name for f in val.files)
@@ -76,7 +80,9 @@ def test_missing_right_view_and_empty_root(tmp_path, motorcycle_kitti):
     data = right.read_bytes()
     right.unlink()
     try:
-        with pytest.raises(StereoDataError, match=r"image_3/000000_10\.png: right view of sample '000000_10' not found"):
+        with pytest.raises(
+            StereoDataError, match=r"image_3/000000_10\.png: right view of sample '000000_10' not found"
+        ):
             KITTI2015(root, "all")
     finally:
         right.write_bytes(data)

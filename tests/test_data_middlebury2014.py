@@ -68,7 +68,9 @@ def test_builtin_motorcycle_matches_the_scene_and_its_gt_is_left_view(motorcycle
     warped = F.grid_sample(sample["right"][None], grid, align_corners=True)[0]
     valid = torch.isfinite(sample["disparity"][0]) & (xs >= 0)
     matched = (warped - sample["left"]).abs().mean(0)[valid].mean()
-    shifted = F.grid_sample(sample["right"][None], grid + torch.tensor([8.0 / (width - 1), 0.0]), align_corners=True)[0]
+    shifted = F.grid_sample(
+        sample["right"][None], grid + torch.tensor([8.0 / (width - 1), 0.0]), align_corners=True
+    )[0]
     mismatched = (shifted - sample["left"]).abs().mean(0)[valid].mean()  # disparities off by 4 px
     assert matched < 0.04 and mismatched > 2 * matched
 
@@ -77,20 +79,27 @@ def test_quarter_scale_scales_views_and_disparity(tmp_path, motorcycle):
     left, right, disparity = motorcycle
     nonocc = np.where(np.isfinite(disparity), 255, 0).astype(np.uint8)
     nonocc[200:260, 300:400] = 128
-    write_scene(tmp_path / "trainingF" / "Motorcycle", left, right, disparity, gt_name="disp0GT.pfm", nonocc=nonocc)
+    write_scene(
+        tmp_path / "trainingF" / "Motorcycle", left, right, disparity, gt_name="disp0GT.pfm", nonocc=nonocc
+    )
     full = Middlebury2014(tmp_path, downscale=1)[0]
     quarter = Middlebury2014(tmp_path, downscale=4)[0]
     assert full["name"] == "trainingF/Motorcycle"
     assert quarter["left"].shape == (3, 125, 185) and quarter["disparity"].shape == (1, 125, 185)
     block_mean = full["left"][:, :500, :740].reshape(3, 125, 4, 185, 4).mean(dim=(2, 4))
     assert (quarter["left"] - block_mean).abs().max() <= 1.0 / 255 + 1e-6
-    blocks = full["disparity"][0, :500, :740].reshape(125, 4, 185, 4).permute(0, 2, 1, 3).reshape(125, 185, 16)
+    blocks = (
+        full["disparity"][0, :500, :740].reshape(125, 4, 185, 4).permute(0, 2, 1, 3).reshape(125, 185, 16)
+    )
     ratio = (blocks.nanmedian(dim=-1).values / 4).numpy()
     got = quarter["disparity"][0].numpy()
     both = np.isfinite(ratio) & np.isfinite(got)
     assert both.mean() > 0.8 and np.median(np.abs(got[both] - ratio[both])) < 0.05
     valid = torch.isfinite(quarter["disparity"][0, 50:65, 75:100])
-    assert torch.equal(quarter["occ_mask"][0, 50:65, 75:100], valid) and not quarter["noc_mask"][0, 50:65, 75:100].any()
+    assert (
+        torch.equal(quarter["occ_mask"][0, 50:65, 75:100], valid)
+        and not quarter["noc_mask"][0, 50:65, 75:100].any()
+    )
     assert quarter["noc_mask"].float().mean() > 0.8
 
 

@@ -37,7 +37,9 @@ def test_samples_follow_the_contract_and_are_deterministic(dataset):
     again = SyntheticStereo(length=4, seed=7, height=HEIGHT, width=WIDTH, max_disparity=MAX_DISPARITY)[1]
     assert all(torch.equal(sample[k], again[k]) for k in ("left", "right", "disparity", "occ_mask"))
     assert not torch.equal(sample["left"], dataset[2]["left"])
-    other_split = SyntheticStereo(length=4, seed=7, split="val", height=HEIGHT, width=WIDTH, max_disparity=MAX_DISPARITY)
+    other_split = SyntheticStereo(
+        length=4, seed=7, split="val", height=HEIGHT, width=WIDTH, max_disparity=MAX_DISPARITY
+    )
     assert not torch.equal(sample["left"], other_split[1]["left"])
 
 
@@ -56,10 +58,24 @@ def test_right_view_warped_by_gt_reproduces_left_view_where_visible(dataset):
 def test_occlusion_by_a_nearer_plane_is_exact():
     # Background at d = 4 everywhere; a rectangle at d = 12 covering columns 40..59 (left view).
     height, width = 8, 80
-    background = Layer("plane", 0, 0, 1, 1, 0, np.zeros(0), np.zeros(0), 4.0, 0.0, 0.0, 0, 0, width + 20, height,
-                       texture=np.random.default_rng(0).random((height, width + 20, 3), dtype=np.float32))
-    box = Layer("rectangle", 49.5, 4.0, 10.0, 10.0, 0.0, np.zeros(0), np.zeros(0), 12.0, 0.0, 0.0, 39, 0, 61, height,
-                texture=np.full((height, 22, 3), 0.5, np.float32))
+    texture = np.random.default_rng(0).random((height, width + 20, 3), dtype=np.float32)
+    background = Layer("plane", d0=4.0, gx=0.0, gy=0.0, x0=0, y0=0, x1=width + 20, y1=height, texture=texture)
+    grey = np.full((height, 22, 3), 0.5, np.float32)
+    box = Layer(
+        "rectangle",
+        d0=12.0,
+        gx=0.0,
+        gy=0.0,
+        x0=39,
+        y0=0,
+        x1=61,
+        y1=height,
+        texture=grey,
+        cx=49.5,
+        cy=4.0,
+        radius=10.0,
+        aspect=10.0,
+    )
     scene = render([background, box], height, width)
     assert np.all(scene.disparity[:, 40:60] == 12.0) and np.all(scene.disparity[:, :40] == 4.0)
     # Background at x matches right x - 4; the box covers right columns 28..47, which hide

@@ -38,8 +38,19 @@ def test_predictions_dir_of_pfm_files_scores_exact_gt_as_zero(tmp_path, evaluate
     shifted = np.nan_to_num(motorcycle_gt, nan=10.0) + 0.5  # every pixel 0.5 px off
     write_pfm(predictions / "Motorcycle.pfm", shifted)
     out_json = tmp_path / "result.json"
-    report = evaluate_tool.main(["--dataset", "motorcycle", "--method", str(predictions), "--json", str(out_json),
-                                 "--save-maps", str(tmp_path / "maps"), "--no-progress"])
+    report = evaluate_tool.main(
+        [
+            "--dataset",
+            "motorcycle",
+            "--method",
+            str(predictions),
+            "--json",
+            str(out_json),
+            "--save-maps",
+            str(tmp_path / "maps"),
+            "--no-progress",
+        ]
+    )
     assert report["summary"]["all"]["epe"] == pytest.approx(0.5, abs=1e-5)
     assert report["summary"]["all"]["bad1"] == 0.0
     printed = capsys.readouterr().out
@@ -67,8 +78,19 @@ def test_kitti_predictions_in_the_devkit_layout_give_d1_bg_fg(tmp_path, evaluate
     prediction[foreground] += 10.0  # every foreground pixel is a D1 outlier, background exact
     (tmp_path / "preds" / "disp_0").mkdir(parents=True)
     write_kitti_disparity(tmp_path / "preds" / "disp_0" / "000000_10.png", prediction)
-    report = evaluate_tool.main(["--dataset", "kitti2015", "--root", str(tmp_path / "kitti"), "--split", "all",
-                                 "--method", str(tmp_path / "preds"), "--no-progress"])
+    report = evaluate_tool.main(
+        [
+            "--dataset",
+            "kitti2015",
+            "--root",
+            str(tmp_path / "kitti"),
+            "--split",
+            "all",
+            "--method",
+            str(tmp_path / "preds"),
+            "--no-progress",
+        ]
+    )
     for region in ("all", "noc"):
         figures = report["summary"][region]
         assert figures["d1_fg"] == 100.0 and figures["d1_bg"] == 0.0
@@ -80,7 +102,10 @@ def test_sgbm_method_and_size_mismatch(tmp_path, evaluate_tool):
     report = evaluate_tool.main(["--dataset", "motorcycle", "--method", "sgbm", "--no-progress"])
     assert report["summary"]["all"]["epe"] < 2.0
     write_pfm(tmp_path / "Motorcycle.pfm", np.zeros((10, 10), np.float32))
-    with pytest.raises(ValueError, match=r"Motorcycle\.pfm: prediction is 10 x 10 \(H x W\) but sample 'Motorcycle' is 500 x 741"):
+    with pytest.raises(
+        ValueError,
+        match=r"Motorcycle\.pfm: prediction is 10 x 10 \(H x W\) but sample 'Motorcycle' is 500 x 741",
+    ):
         evaluate_tool.main(["--dataset", "motorcycle", "--method", str(tmp_path), "--no-progress"])
 
 

@@ -56,7 +56,9 @@ def test_accumulator_splits_noc_and_background_foreground():
     accumulator = MetricAccumulator(max_disparity=None)
     per_image = accumulator.update(pred, gt, noc_mask=noc, fg_mask=fg)
     assert per_image["all"]["d1"] == pytest.approx(50.0)
-    assert per_image["all"]["d1_fg"] == pytest.approx(100.0) and per_image["all"]["d1_bg"] == pytest.approx(100 / 3)
+    assert per_image["all"]["d1_fg"] == pytest.approx(100.0) and per_image["all"]["d1_bg"] == pytest.approx(
+        100 / 3
+    )
     assert per_image["noc"]["d1"] == pytest.approx(50.0) and per_image["noc"]["pixels"] == 2
     assert per_image["noc"]["d1_bg"] == pytest.approx(0.0)
     table = format_table(accumulator.summary(), "title")
@@ -66,4 +68,6 @@ def test_accumulator_splits_noc_and_background_foreground():
 def test_max_disparity_mask_applies_to_the_accumulator():
     accumulator = MetricAccumulator(max_disparity=50)
     accumulator.update(torch.tensor([[0.0, 60.0]]), torch.tensor([[100.0, 40.0]]))
-    assert accumulator.summary()["all"]["pixels"] == 1 and accumulator.summary()["all"]["epe"] == pytest.approx(20.0)
+    assert accumulator.summary()["all"]["pixels"] == 1 and accumulator.summary()["all"][
+        "epe"
+    ] == pytest.approx(20.0)

@@ -18,7 +18,11 @@ def test_sgbm_on_motorcycle_is_sane():
     # Measured: EPE 1.28, 3PE 6.6 (block 3, 3WAY, range 192). A broken matcher or a sign
     # error gives EPE > 10; the best constant guess (the mean) gives 15.
     assert epe < 2.0 and three_pe < 10.0
-    zero = float(end_point_error(torch.full_like(prediction, float(sample["disparity"].nanmean())), sample["disparity"]))
+    zero = float(
+        end_point_error(
+            torch.full_like(prediction, float(sample["disparity"].nanmean())), sample["disparity"]
+        )
+    )
     assert epe < zero / 5
 
 

@@ -26,8 +26,13 @@ from crl.metrics import evaluate, format_table  # noqa: E402
 
 DATASETS = ("flyingthings3d", "kitti2015", "middlebury2014", "motorcycle", "synthetic")
 # The split each dataset is evaluated on unless --split says otherwise.
-DEFAULT_SPLITS = {"flyingthings3d": "test", "kitti2015": "val", "middlebury2014": "all", "motorcycle": "all",
-                  "synthetic": "test"}
+DEFAULT_SPLITS = {
+    "flyingthings3d": "test",
+    "kitti2015": "val",
+    "middlebury2014": "all",
+    "motorcycle": "all",
+    "synthetic": "test",
+}
 NEEDS_ROOT = ("flyingthings3d", "kitti2015", "middlebury2014")
 
 
@@ -35,14 +40,28 @@ def parse_args(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--dataset", required=True, choices=DATASETS)
     parser.add_argument("--root", help="dataset directory (not needed for motorcycle and synthetic)")
-    parser.add_argument("--split", help="dataset split (default: " + ", ".join(f"{k} {v}" for k, v in DEFAULT_SPLITS.items()) + ")")
+    parser.add_argument(
+        "--split",
+        help="dataset split (default: " + ", ".join(f"{k} {v}" for k, v in DEFAULT_SPLITS.items()) + ")",
+    )
     parser.add_argument("--method", required=True, help="sgbm | CHECKPOINT | PREDICTIONS_DIR")
     parser.add_argument("--json", help="write the figures (pooled and per image) to this JSON file")
-    parser.add_argument("--save-maps", metavar="DIR", help="write colourised disparity, gt and error maps here")
+    parser.add_argument(
+        "--save-maps", metavar="DIR", help="write colourised disparity, gt and error maps here"
+    )
     parser.add_argument("--max-disp", type=float, help="score only gt <= D; also SGBM's disparity range")
-    parser.add_argument("--per-image", action="store_true", help="average per-image figures instead of pooling")
-    parser.add_argument("--downscale", type=int, default=4, help="middlebury2014 scale divisor (4 = the paper's quarter scale)")
-    parser.add_argument("--render-pass", default="cleanpass", choices=("cleanpass", "finalpass"), help="flyingthings3d pass")
+    parser.add_argument(
+        "--per-image", action="store_true", help="average per-image figures instead of pooling"
+    )
+    parser.add_argument(
+        "--downscale",
+        type=int,
+        default=4,
+        help="middlebury2014 scale divisor (4 = the paper's quarter scale)",
+    )
+    parser.add_argument(
+        "--render-pass", default="cleanpass", choices=("cleanpass", "finalpass"), help="flyingthings3d pass"
+    )
     parser.add_argument("--length", type=int, default=100, help="synthetic: number of samples")
     parser.add_argument("--seed", type=int, default=0, help="synthetic: seed")
     parser.add_argument("--limit", type=int, help="score only the first N samples")
@@ -97,16 +116,27 @@ def main(argv=None) -> dict:
     dataset, split = build_dataset(args)
     num_disparities = None if args.max_disp is None else int(math.ceil(args.max_disp))
     method = resolve_method(args.method, num_disparities=num_disparities, device=args.device)
-    accumulator = evaluate(dataset, method, max_disparity=args.max_disp, maps_dir=args.save_maps,
-                           progress=not args.no_progress, description=f"{args.dataset}/{split}")
+    accumulator = evaluate(
+        dataset,
+        method,
+        max_disparity=args.max_disp,
+        maps_dir=args.save_maps,
+        progress=not args.no_progress,
+        description=f"{args.dataset}/{split}",
+    )
     summary = accumulator.summary(per_image=args.per_image)
     reduction = "mean over images" if args.per_image else "pooled over pixels"
     title = f"{args.dataset} ({split}, {len(dataset)} images) | method {args.method} | {reduction}"
     print(format_table(summary, title))
     report = {
-        "dataset": args.dataset, "split": split, "method": args.method, "images": len(dataset),
-        "max_disparity": args.max_disp, "reduction": "per_image" if args.per_image else "pooled",
-        "summary": summary, "per_image": accumulator.per_image(),
+        "dataset": args.dataset,
+        "split": split,
+        "method": args.method,
+        "images": len(dataset),
+        "max_disparity": args.max_disp,
+        "reduction": "per_image" if args.per_image else "pooled",
+        "summary": summary,
+        "per_image": accumulator.per_image(),
     }
     if args.json:
         with open(args.json, "w", encoding="utf-8") as handle:

@@ -4,4 +4,11 @@ from crl.baselines.methods import from_pair_method, resolve_method
 from crl.baselines.predictions import PredictionsDirectory, read_disparity_file
 from crl.baselines.sgbm import SGBM, fill_background
 
-__all__ = ["PredictionsDirectory", "SGBM", "fill_background", "from_pair_method", "read_disparity_file", "resolve_method"]
+__all__ = [
+    "PredictionsDirectory",
+    "SGBM",
+    "fill_background",
+    "from_pair_method",
+    "read_disparity_file",
+    "resolve_method",
+]

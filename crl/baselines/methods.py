@@ -51,4 +51,6 @@ def resolve_method(spec: str, *, num_disparities: int | None = None, device: str
         return from_pair_method(load_checkpoint_method(spec, device))
     if os.path.isdir(spec):
         return PredictionsDirectory(spec)
-    raise ValueError(f"--method {spec!r} is neither 'sgbm', an existing checkpoint file, nor a predictions directory")
+    raise ValueError(
+        f"--method {spec!r} is neither 'sgbm', an existing checkpoint file, nor a predictions directory"
+    )

@@ -24,8 +24,14 @@ def candidate_paths(root: str, name: str) -> list[str]:
     """Where the prediction for sample `name` may live, in lookup order."""
     base = os.path.join(root, *name.split("/"))
     short = os.path.join(root, name.split("/")[-1])
-    return [base + ".png", base + ".pfm", os.path.join(root, "disp_0", name + ".png"),
-            os.path.join(base, "disp0.pfm"), short + ".png", short + ".pfm"]
+    return [
+        base + ".png",
+        base + ".pfm",
+        os.path.join(root, "disp_0", name + ".png"),
+        os.path.join(base, "disp0.pfm"),
+        short + ".png",
+        short + ".pfm",
+    ]
 
 
 def read_disparity_file(path: str) -> torch.Tensor:
@@ -49,7 +55,9 @@ class PredictionsDirectory:
         for path in candidates:
             if os.path.isfile(path):
                 return path
-        raise StereoDataError(f"{self.root}: no prediction for sample {name!r}; looked for {', '.join(candidates)}")
+        raise StereoDataError(
+            f"{self.root}: no prediction for sample {name!r}; looked for {', '.join(candidates)}"
+        )
 
     def __call__(self, sample: dict) -> torch.Tensor:
         path = self.find(sample["name"])

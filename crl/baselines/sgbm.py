@@ -22,7 +22,11 @@ import torch
 
 from crl.data.images import tensor_to_rgb
 
-_MODES = {"sgbm": cv2.STEREO_SGBM_MODE_SGBM, "hh": cv2.STEREO_SGBM_MODE_HH, "3way": cv2.STEREO_SGBM_MODE_SGBM_3WAY}
+_MODES = {
+    "sgbm": cv2.STEREO_SGBM_MODE_SGBM,
+    "hh": cv2.STEREO_SGBM_MODE_HH,
+    "3way": cv2.STEREO_SGBM_MODE_SGBM_3WAY,
+}
 _MIN_RANGE, _MAX_AUTO_RANGE = 16, 256
 
 
@@ -54,15 +58,29 @@ class SGBM:
         fill: fill rejected pixels (devkit background interpolation); False leaves NaN.
     """
 
-    def __init__(self, num_disparities=None, block_size=3, mode="3way", uniqueness_ratio=10,
-                 speckle_window_size=100, speckle_range=2, disp12_max_diff=1, pre_filter_cap=63, fill=True):
+    def __init__(
+        self,
+        num_disparities=None,
+        block_size=3,
+        mode="3way",
+        uniqueness_ratio=10,
+        speckle_window_size=100,
+        speckle_range=2,
+        disp12_max_diff=1,
+        pre_filter_cap=63,
+        fill=True,
+    ):
         if mode not in _MODES:
             raise ValueError(f"SGBM: mode must be one of {sorted(_MODES)}, got {mode!r}")
         if block_size % 2 != 1 or block_size < 1:
             raise ValueError(f"SGBM: block_size must be a positive odd number, got {block_size}")
         self.num_disparities = num_disparities
         self.block_size, self.mode = block_size, mode
-        self.uniqueness_ratio, self.speckle_window_size, self.speckle_range = uniqueness_ratio, speckle_window_size, speckle_range
+        self.uniqueness_ratio, self.speckle_window_size, self.speckle_range = (
+            uniqueness_ratio,
+            speckle_window_size,
+            speckle_range,
+        )
         self.disp12_max_diff, self.pre_filter_cap, self.fill = disp12_max_diff, pre_filter_cap, fill
 
     def disparity_range(self, width: int) -> int:
@@ -74,16 +92,25 @@ class SGBM:
     def _matcher(self, num_disparities: int):
         channels, block = 3, self.block_size
         return cv2.StereoSGBM_create(
-            minDisparity=0, numDisparities=num_disparities, blockSize=block,
-            P1=8 * channels * block * block, P2=32 * channels * block * block,
-            disp12MaxDiff=self.disp12_max_diff, preFilterCap=self.pre_filter_cap,
-            uniquenessRatio=self.uniqueness_ratio, speckleWindowSize=self.speckle_window_size,
-            speckleRange=self.speckle_range, mode=_MODES[self.mode],
+            minDisparity=0,
+            numDisparities=num_disparities,
+            blockSize=block,
+            P1=8 * channels * block * block,
+            P2=32 * channels * block * block,
+            disp12MaxDiff=self.disp12_max_diff,
+            preFilterCap=self.pre_filter_cap,
+            uniquenessRatio=self.uniqueness_ratio,
+            speckleWindowSize=self.speckle_window_size,
+            speckleRange=self.speckle_range,
+            mode=_MODES[self.mode],
         )
 
     def __call__(self, left: torch.Tensor, right: torch.Tensor) -> torch.Tensor:
         if left.shape != right.shape or left.dim() != 3 or left.shape[0] != 3:
-            raise ValueError(f"SGBM: left and right must both be 3 x H x W, got {tuple(left.shape)} and {tuple(right.shape)}")
+            raise ValueError(
+                f"SGBM: left and right must both be 3 x H x W, got {tuple(left.shape)} and "
+                f"{tuple(right.shape)}"
+            )
         width = left.shape[-1]
         num_disparities = self.disparity_range(width)
         pad = ((0, 0), (num_disparities, 0), (0, 0))

@@ -19,8 +19,23 @@ from crl.data.registry import dataset_names, make_dataset, register_dataset
 from crl.data.synthetic import SyntheticStereo
 
 __all__ = [
-    "Compose", "DispNetAugment", "FlyingThings3D", "KITTI2015", "Middlebury2014", "MiddleburyCalib", "Motorcycle",
-    "RandomCrop", "StereoDataError", "SyntheticStereo", "dataset_names", "load_motorcycle", "make_dataset",
-    "read_kitti_disparity", "read_middlebury_calib", "read_pfm", "register_dataset", "write_kitti_disparity",
+    "Compose",
+    "DispNetAugment",
+    "FlyingThings3D",
+    "KITTI2015",
+    "Middlebury2014",
+    "MiddleburyCalib",
+    "Motorcycle",
+    "RandomCrop",
+    "StereoDataError",
+    "SyntheticStereo",
+    "dataset_names",
+    "load_motorcycle",
+    "make_dataset",
+    "read_kitti_disparity",
+    "read_middlebury_calib",
+    "read_pfm",
+    "register_dataset",
+    "write_kitti_disparity",
     "write_pfm",
 ]

@@ -66,9 +66,13 @@ def apply_spatial(sample: dict, params: SpatialParams) -> dict:
         if not (torch.is_tensor(value) and value.dim() == 3 and value.shape[-2:] == (height, width)):
             continue
         if key in _VIEWS:
-            resampled = F.grid_sample(value[None].float(), grid, mode="bilinear", padding_mode="border", align_corners=False)
+            resampled = F.grid_sample(
+                value[None].float(), grid, mode="bilinear", padding_mode="border", align_corners=False
+            )
         else:
-            resampled = F.grid_sample(value[None].float(), grid, mode="nearest", padding_mode="border", align_corners=False)
+            resampled = F.grid_sample(
+                value[None].float(), grid, mode="nearest", padding_mode="border", align_corners=False
+            )
         resampled = resampled[0]
         if key == "disparity":
             resampled = resampled * params.sx
@@ -78,7 +82,10 @@ def apply_spatial(sample: dict, params: SpatialParams) -> dict:
 
 @dataclasses.dataclass
 class ChromaticParams:
-    """Per-view photometric change: out = clamp(colour * (contrast * (in^gamma - m) + m + brightness) + noise)."""
+    """Per-view photometric change, m being the mean of in^gamma:
+
+    out = clamp(colour * (contrast * (in^gamma - m) + m + brightness) + noise, 0, 1).
+    """
 
     gamma: float
     contrast: float
@@ -113,8 +120,18 @@ class DispNetAugment:
     (no padding enters the sample).
     """
 
-    def __init__(self, crop_size=None, zoom=(0.8, 1.25), squeeze=(0.9, 1.1), gamma=(0.8, 1.25),
-                 contrast=(0.8, 1.25), brightness=(-0.05, 0.05), colour=(0.9, 1.1), noise_std=0.02, seed=0):
+    def __init__(
+        self,
+        crop_size=None,
+        zoom=(0.8, 1.25),
+        squeeze=(0.9, 1.1),
+        gamma=(0.8, 1.25),
+        contrast=(0.8, 1.25),
+        brightness=(-0.05, 0.05),
+        colour=(0.9, 1.1),
+        noise_std=0.02,
+        seed=0,
+    ):
         self.crop_size = None if crop_size is None else (int(crop_size[0]), int(crop_size[1]))
         self.zoom, self.squeeze = zoom, squeeze
         self.gamma, self.contrast, self.brightness, self.colour = gamma, contrast, brightness, colour
@@ -124,7 +141,10 @@ class DispNetAugment:
     def draw_spatial(self, height: int, width: int, generator: torch.Generator) -> SpatialParams:
         out_height, out_width = self.crop_size or (height, width)
         if out_height > height * 4 or out_width > width * 4:
-            raise ValueError(f"DispNetAugment: crop {out_height} x {out_width} is far larger than the input {height} x {width}")
+            raise ValueError(
+                f"DispNetAugment: crop {out_height} x {out_width} is far larger than the input "
+                f"{height} x {width}"
+            )
         zoom = _log_uniform(generator, *self.zoom)
         squeeze = _log_uniform(generator, *self.squeeze)
         sx, sy = zoom * math.sqrt(squeeze), zoom / math.sqrt(squeeze)
@@ -164,7 +184,9 @@ class RandomCrop:
         height, width = sample["left"].shape[-2:]
         crop_height, crop_width = self.size
         if crop_height > height or crop_width > width:
-            raise ValueError(f"RandomCrop: crop {crop_height} x {crop_width} exceeds the sample's {height} x {width}")
+            raise ValueError(
+                f"RandomCrop: crop {crop_height} x {crop_width} exceeds the sample's {height} x {width}"
+            )
         top = int(torch.randint(height - crop_height + 1, (), generator=generator))
         left = int(torch.randint(width - crop_width + 1, (), generator=generator))
         result = dict(sample)

@@ -77,7 +77,9 @@ class FlyingThings3D(Dataset):
         screen_cache: optional JSON file remembering the screening result per sample name.
     """
 
-    def __init__(self, root, split="train", render_pass="cleanpass", screen=True, screen_cache=None, progress=False):
+    def __init__(
+        self, root, split="train", render_pass="cleanpass", screen=True, screen_cache=None, progress=False
+    ):
         if split not in _SPLITS:
             raise ValueError(f"FlyingThings3D: split must be one of {sorted(_SPLITS)}, got {split!r}")
         if render_pass not in _PASSES:
@@ -126,7 +128,10 @@ class FlyingThings3D(Dataset):
             occluded = read_png_unchanged(occlusion_path)
             arrays[occlusion_path] = occluded
             occluded = occluded > 0 if occluded.ndim == 2 else occluded[:, :, 0] > 0
-            extras = {"occ_mask": mask_to_tensor(occluded), "noc_mask": mask_to_tensor(~occluded & np.isfinite(disparity))}
+            extras = {
+                "occ_mask": mask_to_tensor(occluded),
+                "noc_mask": mask_to_tensor(~occluded & np.isfinite(disparity)),
+            }
         check_same_size(arrays)
         return build_sample(files.name, left, right, disparity, **extras)
 
@@ -134,5 +139,7 @@ class FlyingThings3D(Dataset):
 @register_dataset("flyingthings3d")
 def _make_flyingthings3d(root, split, **kwargs):
     if root is None:
-        raise ValueError("flyingthings3d needs root= (the directory holding frames_cleanpass/ and disparity/)")
+        raise ValueError(
+            "flyingthings3d needs root= (the directory holding frames_cleanpass/ and disparity/)"
+        )
     return FlyingThings3D(root, split, **kwargs)

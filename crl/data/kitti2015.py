@@ -16,8 +16,8 @@ which spreads the 30 validation frames evenly over the 200.
 from __future__ import annotations
 
 import glob
-from fractions import Fraction
 import os
+from fractions import Fraction
 
 import numpy as np
 import torch
@@ -91,7 +91,9 @@ class KITTI2015(Dataset):
         self.files = _list_files(root, split, validation_fraction)
         if not self.files:
             subset = "testing" if split == "test" else "training"
-            raise StereoDataError(f"{root}: no KITTI 2015 frames found; expected {subset}/image_2/<frame>_10.png")
+            raise StereoDataError(
+                f"{root}: no KITTI 2015 frames found; expected {subset}/image_2/<frame>_10.png"
+            )
         for files in self.files:
             check_files_exist(files)
 
@@ -115,7 +117,9 @@ class KITTI2015(Dataset):
         if os.path.isfile(files.extras["obj_map"]):
             obj_map = read_png_unchanged(files.extras["obj_map"])
             if obj_map.ndim != 2:
-                raise StereoDataError(f"{files.extras['obj_map']}: expected a 1-channel object map, got {obj_map.shape}")
+                raise StereoDataError(
+                    f"{files.extras['obj_map']}: expected a 1-channel object map, got {obj_map.shape}"
+                )
             arrays[files.extras["obj_map"]] = obj_map
             extras["obj_map"] = torch.from_numpy(obj_map.astype(np.uint8))[None]
         check_same_size(arrays)

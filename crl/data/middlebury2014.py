@@ -34,18 +34,25 @@ _NONOCC_VALUE, _OCC_VALUE = 255, 128
 
 
 def _scene_files(root: str, scene_dir: str) -> StereoFiles:
-    gt = next((os.path.join(scene_dir, n) for n in _GT_NAMES if os.path.isfile(os.path.join(scene_dir, n))), None)
+    gt = next(
+        (os.path.join(scene_dir, n) for n in _GT_NAMES if os.path.isfile(os.path.join(scene_dir, n))), None
+    )
     return StereoFiles(
         name=os.path.relpath(scene_dir, root).replace(os.sep, "/"),
         left=os.path.join(scene_dir, "im0.png"),
         right=os.path.join(scene_dir, "im1.png"),
         disparity=gt,
-        extras={"calib": os.path.join(scene_dir, "calib.txt"), "nonocc": os.path.join(scene_dir, "mask0nocc.png")},
+        extras={
+            "calib": os.path.join(scene_dir, "calib.txt"),
+            "nonocc": os.path.join(scene_dir, "mask0nocc.png"),
+        },
     )
 
 
 def _find_scenes(root: str) -> list[str]:
-    candidates = glob.glob(os.path.join(root, "*", "im0.png")) + glob.glob(os.path.join(root, "*", "*", "im0.png"))
+    candidates = glob.glob(os.path.join(root, "*", "im0.png")) + glob.glob(
+        os.path.join(root, "*", "*", "im0.png")
+    )
     return sorted(os.path.dirname(p) for p in candidates)
 
 
@@ -61,7 +68,9 @@ class Middlebury2014(Dataset):
         self.downscale = downscale
         self.files = [_scene_files(root, d) for d in _find_scenes(root)]
         if not self.files:
-            raise StereoDataError(f"{root}: no Middlebury 2014 scenes found; expected <scene>/im0.png (and im1.png)")
+            raise StereoDataError(
+                f"{root}: no Middlebury 2014 scenes found; expected <scene>/im0.png (and im1.png)"
+            )
         for files in self.files:
             check_files_exist(files)
 

@@ -53,7 +53,9 @@ class MiddleburyCalib:
     def scaled(self, factor: float) -> "MiddleburyCalib":
         """The calibration of the image resized by `factor` (e.g. 0.25 for quarter scale)."""
         scale = np.diag([factor, factor, 1.0])
-        optional = {k: None if getattr(self, k) is None else getattr(self, k) * factor for k in ("vmin", "vmax")}
+        optional = {
+            k: None if getattr(self, k) is None else getattr(self, k) * factor for k in ("vmin", "vmax")
+        }
         return dataclasses.replace(
             self,
             cam0=scale @ self.cam0,

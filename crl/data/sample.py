@@ -37,7 +37,9 @@ def check_files_exist(files: StereoFiles) -> None:
         roles["disparity"] = files.disparity
     for role, path in roles.items():
         if not os.path.isfile(path):
-            raise StereoDataError(f"{path}: {role} of sample {files.name!r} not found (left view: {files.left})")
+            raise StereoDataError(
+                f"{path}: {role} of sample {files.name!r} not found (left view: {files.left})"
+            )
 
 
 def check_same_size(named_arrays: Mapping[str, np.ndarray]) -> None:

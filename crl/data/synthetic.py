@@ -32,8 +32,16 @@ class SyntheticStereo(Dataset):
     Items: the contract dict plus `noc_mask` (visible in the right view) and `occ_mask`.
     """
 
-    def __init__(self, length=1000, seed=0, split="train", height=384, width=768, max_disparity=128.0,
-                 num_objects=(4, 12)):
+    def __init__(
+        self,
+        length=1000,
+        seed=0,
+        split="train",
+        height=384,
+        width=768,
+        max_disparity=128.0,
+        num_objects=(4, 12),
+    ):
         if split not in _SPLIT_CODES:
             raise ValueError(f"SyntheticStereo: split must be one of {sorted(_SPLIT_CODES)}, got {split!r}")
         if length < 0 or height < 8 or width < 8 or max_disparity <= 1:

@@ -39,7 +39,12 @@ def _right_window(layer: Layer, width: int):
     xs = np.array([layer.x0, layer.x1, layer.x0, layer.x1], dtype=np.float64)
     ys = np.array([layer.y0, layer.y0, layer.y1, layer.y1], dtype=np.float64)
     seen_at = xs - layer.disparity(xs, ys)  # x - d is affine, so its extremes are at the corners
-    return layer.y0, layer.y1, max(int(np.floor(seen_at.min())), 0), min(int(np.ceil(seen_at.max())) + 1, width)
+    return (
+        layer.y0,
+        layer.y1,
+        max(int(np.floor(seen_at.min())), 0),
+        min(int(np.ceil(seen_at.max())) + 1, width),
+    )
 
 
 def _render_view(layers: list[Layer], height: int, width: int, view: str):
@@ -52,7 +57,9 @@ def _render_view(layers: list[Layer], height: int, width: int, view: str):
             continue
         ys = np.arange(top, bottom, dtype=np.float32)[:, None]
         xs = np.arange(start, stop, dtype=np.float32)[None, :]
-        source = np.broadcast_to(xs, (bottom - top, stop - start)) if view == "left" else layer.source_x(xs, ys)
+        source = (
+            np.broadcast_to(xs, (bottom - top, stop - start)) if view == "left" else layer.source_x(xs, ys)
+        )
         disparity = layer.disparity(source, ys)
         covered = layer.contains(source, ys) & (source >= layer.x0) & (source < layer.x1)
         nearer = covered & (disparity > depth[top:bottom, start:stop])

@@ -28,14 +28,7 @@ class Layer:
     `texture` is float32 (y1 - y0) x (x1 - x0) x 3 covering the layer's bounding box.
     """
 
-    shape: str
-    cx: float
-    cy: float
-    radius: float  # half extent along the shape's own u axis
-    aspect: float  # half extent along v = aspect * radius
-    angle: float
-    wobble: np.ndarray  # blob: amplitudes of cos(k theta + phase), k = 2, 3, ...
-    phases: np.ndarray
+    shape: str  # "plane" (background) or one of SHAPES
     d0: float
     gx: float
     gy: float
@@ -44,6 +37,15 @@ class Layer:
     x1: int
     y1: int
     texture: np.ndarray
+    cx: float = 0.0
+    cy: float = 0.0
+    radius: float = 1.0  # half extent along the shape's own u axis
+    aspect: float = 1.0  # half extent along v = aspect * radius
+    angle: float = 0.0
+    wobble: np.ndarray = dataclasses.field(
+        default_factory=lambda: np.zeros(0)
+    )  # blob: a_k of cos(k theta + p_k)
+    phases: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
 
     def disparity(self, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
         """The plane's disparity at left-view coordinates."""
@@ -73,12 +75,20 @@ class Layer:
     def _blob_bounds(self) -> np.ndarray:
         """Squared radius of the blob outline, 1 + sum_k a_k cos(k theta + phase_k), per angle bin."""
         theta = np.linspace(-np.pi, np.pi, _ANGLE_BINS, dtype=np.float64)
-        radius = 1.0 + sum(a * np.cos((k + 2) * theta + p) for k, (a, p) in enumerate(zip(self.wobble, self.phases)))
+        radius = 1.0 + sum(
+            a * np.cos((k + 2) * theta + p)
+            for k, (a, p) in enumerate(zip(self.wobble, self.phases, strict=True))
+        )
         return (radius * radius).astype(np.float32)
 
     def extent(self) -> float:
         """A radius that bounds the shape around (cx, cy)."""
-        return self.radius * max(1.0, self.aspect) * (1.0 + float(np.sum(np.abs(self.wobble))))
+        return shape_extent(self.radius, self.aspect, self.wobble)
+
+
+def shape_extent(radius: float, aspect: float, wobble: np.ndarray) -> float:
+    """A radius that bounds a shape of the given half extents and blob wobble."""
+    return radius * max(1.0, aspect) * (1.0 + float(np.sum(np.abs(wobble))))
 
 
 def _angle_bin(u: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -105,35 +115,61 @@ def _background(rng, height, width, max_disparity) -> Layer:
     margin = int(np.ceil(max_disparity)) + 2  # the right view sees up to max_disparity past the edge
     box = (0, 0, width + margin, height)
     gx, gy = _plane_gradients(rng, box, d0, width / 2, height / 2, 0.5, 0.5 * max_disparity)
-    return Layer("plane", width / 2, height / 2, 1.0, 1.0, 0.0, np.zeros(0), np.zeros(0), d0, gx, gy,
-                 *box, texture=random_texture(rng, height, width + margin))
+    texture = random_texture(rng, height, width + margin)
+    return Layer("plane", d0, gx, gy, *box, texture=texture, cx=width / 2, cy=height / 2)
 
 
 def _object(rng, height, width, max_disparity, floor) -> Layer | None:
     shape = SHAPES[int(rng.integers(len(SHAPES)))]
     radius = float(np.exp(rng.uniform(np.log(0.03), np.log(0.3))) * width)
-    aspect = float(rng.uniform(0.02, 0.2)) if shape == "rectangle" and rng.random() < 0.3 else float(rng.uniform(0.3, 1.0))
+    aspect = (
+        float(rng.uniform(0.02, 0.2))
+        if shape == "rectangle" and rng.random() < 0.3
+        else float(rng.uniform(0.3, 1.0))
+    )
     wobble = rng.uniform(0.0, 0.12, size=4) if shape == "blob" else np.zeros(0)
     phases = rng.uniform(0.0, 2 * np.pi, size=wobble.size)
     d0 = float(rng.uniform(floor, max_disparity))
     cx = float(rng.uniform(-0.1 * width, 1.1 * width + d0))  # some objects stick out of the left view
     cy = float(rng.uniform(-0.1 * height, 1.1 * height))
-    layer = Layer(shape, cx, cy, radius, aspect, float(rng.uniform(0, np.pi)), wobble, phases, d0, 0.0, 0.0,
-                  0, 0, 0, 0, np.zeros((0, 0, 3), np.float32))
-    reach = layer.extent()
-    x0, x1 = int(np.floor(cx - reach)), int(np.ceil(cx + reach)) + 1
+    angle = float(rng.uniform(0, np.pi))
+    reach = shape_extent(radius, aspect, wobble)
+    x0, x1 = (
+        max(int(np.floor(cx - reach)), 0),
+        min(int(np.ceil(cx + reach)) + 1, width + int(np.ceil(max_disparity)) + 2),
+    )
     y0, y1 = max(int(np.floor(cy - reach)), 0), min(int(np.ceil(cy + reach)) + 1, height)
-    x0, x1 = max(x0, 0), min(x1, width + int(np.ceil(max_disparity)) + 2)
     if x1 - x0 < 2 or y1 - y0 < 2:
         return None
-    layer.gx, layer.gy = _plane_gradients(rng, (x0, y0, x1, y1), d0, cx, cy, 0.5, max_disparity)
-    layer.x0, layer.y0, layer.x1, layer.y1 = x0, y0, x1, y1
-    layer.texture = random_texture(rng, y1 - y0, x1 - x0)
-    return layer
+    gx, gy = _plane_gradients(rng, (x0, y0, x1, y1), d0, cx, cy, 0.5, max_disparity)
+    texture = random_texture(rng, y1 - y0, x1 - x0)
+    return Layer(
+        shape,
+        d0,
+        gx,
+        gy,
+        x0,
+        y0,
+        x1,
+        y1,
+        texture,
+        cx=cx,
+        cy=cy,
+        radius=radius,
+        aspect=aspect,
+        angle=angle,
+        wobble=wobble,
+        phases=phases,
+    )
 
 
-def random_scene(rng: np.random.Generator, height: int, width: int, max_disparity: float,
-                 num_objects: tuple[int, int] = (4, 12)) -> list[Layer]:
+def random_scene(
+    rng: np.random.Generator,
+    height: int,
+    width: int,
+    max_disparity: float,
+    num_objects: tuple[int, int] = (4, 12),
+) -> list[Layer]:
     """A background plane and a random number (within `num_objects`, inclusive) of objects."""
     background = _background(rng, height, width, max_disparity)
     floor = float(background.disparity(np.array([0.0, width]), np.array([0.0, height])).min())

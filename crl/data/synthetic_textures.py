@@ -15,8 +15,22 @@ import cv2
 import numpy as np
 
 # Photos scikit-image ships inside the wheel (no download), colour ones first.
-_PHOTO_NAMES = ("astronaut", "chelsea", "coffee", "rocket", "hubble_deep_field", "retina",
-                "camera", "brick", "grass", "gravel", "coins", "moon", "page", "text")
+_PHOTO_NAMES = (
+    "astronaut",
+    "chelsea",
+    "coffee",
+    "rocket",
+    "hubble_deep_field",
+    "retina",
+    "camera",
+    "brick",
+    "grass",
+    "gravel",
+    "coins",
+    "moon",
+    "page",
+    "text",
+)
 
 
 @functools.lru_cache(maxsize=1)
@@ -53,7 +67,9 @@ def fractal_noise(rng: np.random.Generator, height: int, width: int) -> np.ndarr
         cell = finest * 2 ** (octaves - 1 - octave)
         size = (int(height / cell) + 2, int(width / cell) + 2)
         noise = rng.standard_normal((*size, 3), dtype=np.float32) * persistence**octave
-        total = noise if total is None else cv2.resize(total, size[::-1], interpolation=cv2.INTER_LINEAR) + noise
+        total = (
+            noise if total is None else cv2.resize(total, size[::-1], interpolation=cv2.INTER_LINEAR) + noise
+        )
     total = cv2.resize(total, (width, height), interpolation=cv2.INTER_CUBIC)
     colour_mix = rng.uniform(-1.0, 1.0, size=(3, 3)).astype(np.float32)
     mixed = cv2.transform(total, colour_mix)
@@ -98,7 +114,9 @@ def photo_patch(rng: np.random.Generator, height: int, width: int) -> np.ndarray
     crop_w = int(min(photo.shape[1], max(8, width / zoom)))
     top = int(rng.integers(photo.shape[0] - crop_h + 1))
     left = int(rng.integers(photo.shape[1] - crop_w + 1))
-    patch = cv2.resize(photo[top : top + crop_h, left : left + crop_w], (width, height), interpolation=cv2.INTER_LINEAR)
+    patch = cv2.resize(
+        photo[top : top + crop_h, left : left + crop_w], (width, height), interpolation=cv2.INTER_LINEAR
+    )
     patch = patch[:, :, rng.permutation(3)]
     gain = rng.uniform(0.6, 1.2, size=3).astype(np.float32)
     return np.clip(patch * gain, 0.0, 1.0)

@@ -62,7 +62,9 @@ def write_sceneflow(dataset: SyntheticStereo, root, progress: bool = False) -> l
         write_pfm(paths["right_disparity"], scene.right_disparity)
         if not cv2.imwrite(paths["occlusion"], scene.occluded.astype(np.uint8) * 255):
             raise OSError(f"{paths['occlusion']}: could not write occlusion mask")
-        names.append(os.path.relpath(os.path.splitext(paths["disparity"])[0], os.path.join(root, "disparity")))
+        names.append(
+            os.path.relpath(os.path.splitext(paths["disparity"])[0], os.path.join(root, "disparity"))
+        )
     return [name.replace(os.sep, "/") for name in names]
 
 

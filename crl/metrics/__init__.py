@@ -7,6 +7,16 @@ from crl.metrics.report import format_table
 from crl.metrics.visualize import colourise_disparity, colourise_error
 
 __all__ = [
-    "ErrorCounts", "MetricAccumulator", "bad_pixel_rate", "colourise_disparity", "colourise_error", "count_errors",
-    "d1_error", "d1_outliers", "end_point_error", "evaluate", "format_table", "valid_mask",
+    "ErrorCounts",
+    "MetricAccumulator",
+    "bad_pixel_rate",
+    "colourise_disparity",
+    "colourise_error",
+    "count_errors",
+    "d1_error",
+    "d1_outliers",
+    "end_point_error",
+    "evaluate",
+    "format_table",
+    "valid_mask",
 ]

@@ -16,14 +16,20 @@ D1_RELATIVE = 0.05  # ... and > 5% of |gt| (devkit evaluate_scene_flow)
 
 def _check_shapes(pred: torch.Tensor, gt: torch.Tensor, mask: torch.Tensor | None) -> None:
     if pred.shape != gt.shape:
-        raise ValueError(f"pred has shape {tuple(pred.shape)} but gt has shape {tuple(gt.shape)}; they must match")
+        raise ValueError(
+            f"pred has shape {tuple(pred.shape)} but gt has shape {tuple(gt.shape)}; they must match"
+        )
     if mask is not None and mask.shape != gt.shape:
-        raise ValueError(f"mask has shape {tuple(mask.shape)} but gt has shape {tuple(gt.shape)}; they must match")
+        raise ValueError(
+            f"mask has shape {tuple(mask.shape)} but gt has shape {tuple(gt.shape)}; they must match"
+        )
     if mask is not None and mask.dtype != torch.bool:
         raise ValueError(f"mask must be a bool tensor, got dtype {mask.dtype}")
 
 
-def valid_mask(gt: torch.Tensor, mask: torch.Tensor | None = None, max_disparity: float | None = None) -> torch.Tensor:
+def valid_mask(
+    gt: torch.Tensor, mask: torch.Tensor | None = None, max_disparity: float | None = None
+) -> torch.Tensor:
     """Pixels that are scored: finite gt, inside `mask`, and gt <= max_disparity if given."""
     valid = torch.isfinite(gt)
     if mask is not None:
@@ -40,7 +46,9 @@ def scored_errors(pred, gt, mask=None, max_disparity=None) -> tuple[torch.Tensor
     scored_pred = pred[valid].double()
     if not torch.isfinite(scored_pred).all():
         bad = int((~torch.isfinite(scored_pred)).sum())
-        raise ValueError(f"pred is NaN or inf at {bad} scored pixel(s); fill invalid predictions before scoring")
+        raise ValueError(
+            f"pred is NaN or inf at {bad} scored pixel(s); fill invalid predictions before scoring"
+        )
     scored_gt = gt[valid].double()
     return (scored_pred - scored_gt).abs(), scored_gt
 

@@ -15,11 +15,14 @@ from crl.metrics.visualize import colourise_disparity, colourise_error
 def as_disparity_map(prediction, sample: dict) -> torch.Tensor:
     """Checks a method's output against the sample and returns it as float32 1 x H x W."""
     if not torch.is_tensor(prediction):
-        raise TypeError(f"method returned {type(prediction).__name__} for {sample['name']!r}; expected a tensor")
+        raise TypeError(
+            f"method returned {type(prediction).__name__} for {sample['name']!r}; expected a tensor"
+        )
     height, width = sample["disparity"].shape[-2:]
     if prediction.numel() != height * width or prediction.shape[-2:] != (height, width):
         raise ValueError(
-            f"method returned shape {tuple(prediction.shape)} for {sample['name']!r}; expected 1 x {height} x {width}"
+            f"method returned shape {tuple(prediction.shape)} for {sample['name']!r}; "
+            f"expected 1 x {height} x {width}"
         )
     return prediction.detach().float().cpu().reshape(1, height, width)
 
@@ -41,8 +44,16 @@ def save_maps(directory: str, sample: dict, prediction: torch.Tensor, max_dispar
             raise OSError(f"{stem + suffix}: could not write image")
 
 
-def evaluate(dataset, method, *, thresholds=(1.0, 2.0, 3.0), max_disparity=None, maps_dir=None,
-             progress=True, description="evaluating") -> MetricAccumulator:
+def evaluate(
+    dataset,
+    method,
+    *,
+    thresholds=(1.0, 2.0, 3.0),
+    max_disparity=None,
+    maps_dir=None,
+    progress=True,
+    description="evaluating",
+) -> MetricAccumulator:
     """Scores `method(sample) -> disparity` on every sample of `dataset`.
 
     Uses the sample's `noc_mask` for the "noc" region and `obj_map > 0` as the
@@ -54,7 +65,11 @@ def evaluate(dataset, method, *, thresholds=(1.0, 2.0, 3.0), max_disparity=None,
         prediction = as_disparity_map(method(sample), sample)
         foreground = sample["obj_map"] > 0 if "obj_map" in sample else None
         accumulator.update(
-            prediction, sample["disparity"], noc_mask=sample.get("noc_mask"), fg_mask=foreground, name=sample["name"]
+            prediction,
+            sample["disparity"],
+            noc_mask=sample.get("noc_mask"),
+            fg_mask=foreground,
+            name=sample["name"],
         )
         if maps_dir is not None:
             save_maps(maps_dir, sample, prediction, max_disparity)

@@ -5,8 +5,15 @@ from __future__ import annotations
 import math
 
 # (key in the figures dict, column title); 3PE is CRL's name for bad-3 (Pang et al. 2017, Sec. 4).
-COLUMNS = (("epe", "EPE"), ("bad1", "bad1"), ("bad2", "bad2"), ("bad3", "3PE"),
-           ("d1_bg", "D1-bg"), ("d1_fg", "D1-fg"), ("d1", "D1-all"))
+COLUMNS = (
+    ("epe", "EPE"),
+    ("bad1", "bad1"),
+    ("bad2", "bad2"),
+    ("bad3", "3PE"),
+    ("d1_bg", "D1-bg"),
+    ("d1_fg", "D1-fg"),
+    ("d1", "D1-all"),
+)
 
 
 def format_table(summary: dict, title: str) -> str:
@@ -21,6 +28,12 @@ def format_table(summary: dict, title: str) -> str:
         cells = []
         for key, _ in columns:
             value = row.get(key)
-            cells.append(f"{'-':>9}" if value is None or math.isnan(value) else f"{value:>9.3f}" if key == "epe" else f"{value:>8.2f}%")
+            cells.append(
+                f"{'-':>9}"
+                if value is None or math.isnan(value)
+                else f"{value:>9.3f}"
+                if key == "epe"
+                else f"{value:>8.2f}%"
+            )
         lines.append(f"{region:<8}" + "".join(cells) + f"{row.get('pixels', 0):>12d}")
     return "\n".join(lines)
