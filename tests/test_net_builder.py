@@ -107,8 +107,9 @@ def test_input_shapes_override_and_runtime_sizes():
     assert net.setup_log[-1].top_shapes == [(2, 1, 8, 16)]
     out = net(left=torch.rand(1, 3, 8, 8), right=torch.rand(1, 3, 8, 8))  # other sizes run too
     assert out["pr"].shape == (1, 1, 4, 4)
-    with pytest.raises(ValueError, match=r"input_shapes: no input blobs named \['gt'\] in phase TEST"):
-        build_net(NET, "TEST", input_shapes={"gt": (1, 1, 4, 4)})
+    build_net(NET, "TEST", input_shapes={"gt": (1, 1, 4, 4)})   # a TRAIN input: ignored
+    with pytest.raises(ValueError, match=r"input_shapes: no input blobs named \['lft'\]"):
+        build_net(NET, "TEST", input_shapes={"lft": (1, 3, 8, 8)})
 
 
 def test_forward_names_missing_and_unexpected_inputs():

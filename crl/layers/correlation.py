@@ -6,6 +6,7 @@ import torch.nn as nn
 
 from crl.layers.checks import expect_block_value, expect_bottoms, expect_same_shapes, expect_tops
 from crl.layers.registry import LAYERS, Built
+from crl.layers.sampling import ops
 
 
 class Correlation1D(nn.Module):
@@ -14,14 +15,12 @@ class Correlation1D(nn.Module):
 
     def __init__(self, pad, kernel_size, max_displacement, stride_1, stride_2, single_direction):
         super().__init__()
-        from crl import ops
-        self.correlation1d = ops.correlation1d
         self.settings = dict(pad=pad, kernel_size=kernel_size, max_displacement=max_displacement,
                              stride_1=stride_1, stride_2=stride_2,
                              single_direction=single_direction)
 
     def forward(self, left, right):
-        return self.correlation1d(left, right, **self.settings)
+        return ops().correlation1d(left, right, **self.settings)
 
     def extra_repr(self) -> str:
         return ", ".join(f"{k}={v}" for k, v in self.settings.items())
@@ -60,6 +59,7 @@ def build_correlation1d(layer, bottom_shapes) -> Built:
     settings = dict(pad=block.pad, kernel_size=kernel_size, max_displacement=max_displacement,
                     stride_1=block.stride_1, stride_2=block.stride_2,
                     single_direction=block.single_direction)
+    ops()  # a missing C++ extension fails here, at build time, with its build command
     top = correlation1d_shape(bottom_shapes[0], **settings)
     if min(top[2:]) < 1:
         raise layer.error(f"expected a positive output size, found {top[2]} x {top[3]} from "

@@ -8,10 +8,12 @@ from crl.layers.checks import expect_bottoms, expect_tops
 from crl.layers.registry import LAYERS, Built
 
 
-def _ops():
-    """crl.ops, imported when a net that needs it is built (it loads the C++ extension)."""
-    from crl import ops
-    return ops
+def ops():
+    """crl.ops, imported on first use because it loads the C++ extension. Modules look their
+    op up at call time (one sys.modules lookup), so a net builds, and deep-copies, before
+    every op has landed."""
+    from crl import ops as crl_ops
+    return crl_ops
 
 
 class Downsample(nn.Module):
@@ -22,11 +24,10 @@ class Downsample(nn.Module):
     def __init__(self, size=None):
         super().__init__()
         self.size = size
-        self.downsample = _ops().downsample
 
     def forward(self, x, reference=None):
         size = self.size if reference is None else tuple(reference.shape[-2:])
-        return self.downsample(x, size)
+        return ops().downsample(x, size)
 
     def extra_repr(self) -> str:
         return f"size={self.size}" if self.size else "size=reference"
@@ -63,12 +64,8 @@ class Warp(nn.Module):
     """CRL's synthesized view (SPEC §2): top(n, c, y, x) = image(n, c, y, x - d(n, y, x)),
     linear along x, taps outside the image read zero. image N x C x H x W, disparity N x 1 x H x W."""
 
-    def __init__(self):
-        super().__init__()
-        self.warp = _ops().warp
-
     def forward(self, image, disparity):
-        return self.warp(image, disparity)
+        return ops().warp(image, disparity)
 
 
 class Remap(nn.Module):
@@ -104,6 +101,7 @@ def build_downsample(layer, bottom_shapes) -> Built:
     fixed, size = _target_size(layer, bottom_shapes, layer.block("downsample_param"),
                                "top_height", "top_width")
     n, c = bottom_shapes[0][:2]
+    ops()  # a missing C++ extension fails here, at build time, with its build command
     return Built(Downsample(fixed), [(n, c, *size)])
 
 
@@ -131,6 +129,7 @@ def build_warp(layer, bottom_shapes) -> Built:
     if disparity[1] != 1 or disparity[0] != image[0] or disparity[2:] != image[2:]:
         raise layer.error(f"expected disparity '{layer.bottoms[1]}' N x 1 x H x W matching image "
                           f"{tuple(image)}, found {tuple(disparity)}", "bottom")
+    ops()  # a missing C++ extension fails here, at build time, with its build command
     return Built(Warp(), [tuple(image)])
 
 

@@ -57,10 +57,13 @@ class _Builder:
                     self.add_input(top, shape, layer)
                 continue
             self.add_layer(index, layer)
-        unknown = sorted(set(self.input_shapes) - set(self.net.input_names))
+        # An input of the other phase (disp_gt in TEST) is fine; a name no phase has is a typo.
+        any_phase = set(self.spec.inputs) | {top for layer in self.spec.layers
+                                             if layer.type == "Input" for top in layer.tops}
+        unknown = sorted(set(self.input_shapes) - any_phase)
         if unknown:
-            raise ValueError(f"input_shapes: no input blobs named {unknown} in phase "
-                             f"{self.phase}; inputs are {self.net.input_names}")
+            raise ValueError(f"input_shapes: no input blobs named {unknown} in "
+                             f"{self.spec.filename}; inputs are {sorted(any_phase)}")
         net = self.net
         net.output_names = [name for name in self.available] + [
             name for name in net.loss_weights if name not in self.available]

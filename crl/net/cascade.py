@@ -44,7 +44,10 @@ class Cascade(nn.Module):
         self.disparity_blob = stage2.disparity_blob
         self.setup_log = [replace(entry, name=f"{index}:{entry.name}")
                           for index, stage in enumerate((stage1, stage2)) for entry in stage.setup_log]
-        self.param_entries = stage1.param_entries + stage2.param_entries
+        # Named as in the cascade's state_dict ("stages.1.conv1.weight").
+        self.param_entries = [replace(entry, name=f"stages.{index}.{entry.name}")
+                              for index, stage in enumerate((stage1, stage2))
+                              for entry in stage.param_entries]
 
     def freeze_stage(self, index: int, frozen: bool = True) -> "Cascade":
         """Freeze (or unfreeze) stage `index`: requires_grad off and eval mode."""

@@ -1,0 +1,117 @@
+"""Every network spec builds in both phases and predicts at the scales SPEC §3 gives."""
+
+from pathlib import Path
+
+import pytest
+import torch
+
+import crl.ops
+from crl.net import build_net
+
+PROTOTXT = Path(__file__).resolve().parents[1] / "prototxt"
+HEIGHT, WIDTH = 64, 128   # the smallest input with all six stride-2 levels (1/64 = 1 x 2)
+
+# spec: (final disparity blob, its downsampling factor, supervised factors, loss prefix)
+SPECS = {
+    "dispnetc": ("pr_s1_2", 2, (64, 32, 16, 8, 4, 2), "loss_s1"),
+    "dispfulnet": ("pr_s1", 1, (64, 32, 16, 8, 4, 2, 1), "loss_s1"),
+    "dispnets": ("pr_s2_2", 2, (64, 32, 16, 8, 4, 2), "loss_s2"),
+    "dispresnet": ("pr_s2", 1, (16, 8, 4, 2, 1), "loss_s2"),
+}
+NEEDS_OPS = {"dispnetc": ("downsample",), "dispfulnet": ("downsample",),
+             "dispnets": ("warp", "downsample"), "dispresnet": ("warp", "downsample")}
+
+
+def shapes(name=None, batch=1):
+    """Input shapes at the test size; without pr_s1 for the stage-1 specs."""
+    blobs = {"left": (batch, 3, HEIGHT, WIDTH), "right": (batch, 3, HEIGHT, WIDTH),
+             "disp_gt": (batch, 1, HEIGHT, WIDTH), "pr_s1": (batch, 1, HEIGHT, WIDTH)}
+    if name in ("dispnetc", "dispfulnet"):
+        del blobs["pr_s1"]
+    return blobs
+
+
+def random_inputs(net, batch=1):
+    torch.manual_seed(0)
+    blobs = {}
+    for name in net.input_names:
+        shape = shapes(batch=batch)[name]
+        blobs[name] = torch.rand(shape) if shape[1] == 3 else torch.rand(shape) * 20 + 1
+    if "disp_gt" in blobs:
+        blobs["disp_gt"][:, :, :8] = float("nan")   # invalid ground truth is masked
+    return blobs
+
+
+def skip_without_ops(name):
+    missing = [op for op in NEEDS_OPS[name] if not hasattr(crl.ops, op)]
+    if missing:
+        pytest.skip(f"crl.ops has no {', '.join(missing)} yet")
+
+
+@pytest.mark.parametrize("name", SPECS)
+def test_deploy_net_outputs_the_final_disparity(name):
+    final, factor, _, _ = SPECS[name]
+    if name in ("dispnets", "dispresnet"):
+        skip_without_ops(name)
+    net = build_net(PROTOTXT / f"{name}.prototxt", "TEST", shapes(name))
+    assert net.disparity_blob == final and net.loss_weights == {}
+    expected_inputs = ["left", "right"] + (["pr_s1"] if name in ("dispnets", "dispresnet") else [])
+    assert net.input_names == expected_inputs
+    net.eval()
+    with torch.no_grad():
+        out = net(**random_inputs(net))
+    assert list(out) == [final]
+    assert out[final].shape == (1, 1, HEIGHT // factor, WIDTH // factor)
+    assert torch.isfinite(out[final]).all()
+
+
+@pytest.mark.parametrize("name", SPECS)
+def test_train_net_supervises_every_scale(name):
+    skip_without_ops(name)
+    final, _, factors, prefix = SPECS[name]
+    net = build_net(PROTOTXT / f"{name}.prototxt", "TRAIN", shapes(name))
+    losses = [prefix if f == 1 else f"{prefix}_{f}" for f in factors]
+    assert list(net.loss_weights) == losses
+    assert [net.loss_weights[n] for n in losses] == [0.2] * (len(losses) - 1) + [1.0]
+    for loss_layer in (entry for entry in net.setup_log if entry.type == "L1Loss"):
+        prediction, target = loss_layer.bottom_shapes
+        assert prediction == target and prediction[1] == 1
+    out = net(**random_inputs(net, batch=2))
+    assert set(out) == set(losses)
+    total = net.total_loss(out)
+    assert torch.isfinite(total) and total > 0
+    total.backward()
+    assert net.conv1.weight.grad is not None and torch.isfinite(net.conv1.weight.grad).all()
+
+
+def test_stage1_specs_share_dispnetc_and_dispfulnet_adds_a_level():
+    dispnetc = build_net(PROTOTXT / "dispnetc.prototxt", "TEST", shapes("dispnetc"))
+    dispfulnet = build_net(PROTOTXT / "dispfulnet.prototxt", "TEST", shapes("dispfulnet"))
+    extra = [e.name for e in dispfulnet.setup_log if e.name not in {x.name for x in dispnetc.setup_log}]
+    assert extra == ["deconv0", "relu_deconv0", "pr_s1_2_up", "concat0", "iconv0", "pr_s1"]
+    concat0 = next(e for e in dispfulnet.setup_log if e.name == "concat0")
+    assert concat0.top_shapes == [(1, 20, HEIGHT, WIDTH)]          # 16 + 1 + 3
+    corr = next(e for e in dispnetc.setup_log if e.name == "corr")
+    assert corr.top_shapes == [(1, 81, HEIGHT // 4, WIDTH // 4)]
+    redir = next(e for e in dispnetc.setup_log if e.name == "corr_concat")
+    assert redir.top_shapes[0][1] == 145
+
+
+def test_leaky_relu_follows_encoder_convs_and_deconvs_only():
+    net = build_net(PROTOTXT / "dispfulnet.prototxt", "TEST", shapes("dispfulnet"))
+    relu_of = {e.bottoms[0] for e in net.setup_log if e.type == "ReLU"}
+    for entry in net.setup_log:
+        if entry.type not in ("Convolution", "Deconvolution"):
+            continue
+        is_prediction = entry.name.startswith("pr_") or entry.name.startswith("iconv")
+        assert all(top in relu_of for top in entry.tops) != is_prediction, entry.name
+    assert {m.negative_slope for n, m in net.named_children() if n.startswith("relu")} == {0.1}
+
+
+def test_multipliers_follow_the_release():
+    net = build_net(PROTOTXT / "dispresnet.prototxt", "TEST", shapes("dispresnet"))
+    multipliers = {e.name: (e.lr_mult, e.decay_mult) for e in net.param_entries}
+    assert multipliers["conv1.weight"] == (1, 1) and multipliers["conv1.bias"] == (1, 0)
+    assert multipliers["iconv4.weight"] == (1, 0) and multipliers["res_1.weight"] == (1, 0)
+    assert multipliers["upconv4.weight"] == (1, 0) and multipliers["upconv4.bias"] == (0, 0)
+    assert multipliers["pr_s2_16_up.bias"] == (0, 0)
