@@ -90,3 +90,19 @@ def test_random_crop_takes_the_same_window_of_every_field(samples):
     assert torch.equal(out["right"], sample["right"][:, top : top + 32, left : left + 64])
     with pytest.raises(ValueError, match="RandomCrop: crop 200 x 64 exceeds"):
         RandomCrop((200, 64))(sample)
+
+
+def test_dataset_augment_crop_batches_through_a_dataloader():
+    dataset = SyntheticStereo(length=4, seed=2, height=64, width=128, max_disparity=20)
+    pipeline = Compose([DispNetAugment(), RandomCrop((32, 64))])
+
+    class Augmented(torch.utils.data.Dataset):
+        def __len__(self):
+            return len(dataset)
+
+        def __getitem__(self, index):
+            return pipeline(dataset[index], torch.Generator().manual_seed(index))
+
+    batch = next(iter(torch.utils.data.DataLoader(Augmented(), batch_size=2)))
+    assert batch["left"].shape == (2, 3, 32, 64) and batch["disparity"].shape == (2, 1, 32, 64)
+    assert batch["noc_mask"].dtype == torch.bool and batch["name"] == [dataset.name(0), dataset.name(1)]

@@ -86,3 +86,22 @@ def test_missing_right_view_and_empty_root(tmp_path, motorcycle_kitti):
             KITTI2015(root, "all")
     finally:
         right.write_bytes(data)
+
+
+def test_testing_split_has_views_but_no_ground_truth(tmp_path):
+    for folder in ("image_2", "image_3"):
+        (tmp_path / "testing" / folder).mkdir(parents=True)
+        cv2.imwrite(str(tmp_path / "testing" / folder / "000007_10.png"), np.full((4, 6, 3), 9, np.uint8))
+    sample = KITTI2015(tmp_path, "test")[0]
+    assert sample["name"] == "000007_10" and torch.isnan(sample["disparity"]).all()
+    assert sample["left"].shape == (3, 4, 6) and "noc_mask" not in sample
+
+
+def test_truncated_view_is_named(tmp_path):
+    image = np.random.default_rng(0).integers(0, 256, (30, 40, 3), dtype=np.uint8)
+    disparity = np.full((30, 40), 5.0, np.float32)
+    write_kitti_frame(tmp_path, "000000_10", image, image, disparity, disparity, np.zeros((30, 40), np.uint8))
+    left = tmp_path / "training/image_2/000000_10.png"
+    left.write_bytes(left.read_bytes()[:100])
+    with pytest.raises(StereoDataError, match=r"image_2/000000_10\.png: unreadable or truncated image file"):
+        KITTI2015(tmp_path, "all")[0]
