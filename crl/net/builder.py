@@ -88,7 +88,8 @@ class _Builder:
             self.shapes[top] = tuple(shape)
             self.available.pop(top, None)
             self.available[top] = None
-        detach = tuple(not flag for flag in layer.propagate_down) or (False,) * len(layer.bottoms)
+        detach = tuple(not flag for flag in layer.propagate_down)
+        detach = detach if any(detach) else None
         self.net._steps.append(Step(built.module, tuple(layer.bottoms), tuple(layer.tops), detach))
         self.net.setup_log.append(SetupEntry(
             layer.name, layer.type, list(layer.bottoms), list(layer.tops), bottom_shapes,

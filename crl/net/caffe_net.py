@@ -6,7 +6,7 @@ That is the whole per-layer overhead: a dict lookup per blob.
 """
 
 from dataclasses import dataclass, field
-from typing import Optional
+from typing import NamedTuple, Optional
 
 import torch
 import torch.nn as nn
@@ -42,14 +42,13 @@ class ParamEntry:
     decay_mult: float
 
 
-@dataclass(frozen=True)
-class Step:
-    """One layer of the forward pass."""
+class Step(NamedTuple):
+    """One layer of the forward pass (a tuple, so the loop unpacks it cheaply)."""
 
     module: nn.Module
     bottoms: tuple
     tops: tuple
-    detach: tuple  # per bottom: True where propagate_down is false
+    detach: Optional[tuple]  # per bottom, True where propagate_down is false; None if none is
 
 
 def group_params(entries, base_lr: float, weight_decay: float) -> list:
@@ -119,13 +118,16 @@ class CaffeNet(nn.Module):
             raise TypeError(f"{self.name or 'net'} ({self.phase}): expected inputs "
                             f"{self.input_names}, missing {missing}, unexpected {unknown}")
         values = dict(inputs)
-        for step in self._steps:
-            args = [values[b].detach() if d else values[b] for b, d in zip(step.bottoms, step.detach)]
-            result = step.module(*args)
-            if len(step.tops) == 1:
-                values[step.tops[0]] = result
+        for module, bottoms, tops, detach in self._steps:
+            if detach is None:
+                result = module(*[values[b] for b in bottoms])
             else:
-                values.update(zip(step.tops, result))
+                result = module(*[values[b].detach() if d else values[b]
+                                  for b, d in zip(bottoms, detach)])
+            if len(tops) == 1:
+                values[tops[0]] = result
+            else:
+                values.update(zip(tops, result))
         outputs = {name: values[name] for name in self.output_names}
         for name in blobs or ():
             if name not in values:
