@@ -16,6 +16,12 @@ COLUMNS = (
 )
 
 
+def _cell(key: str, value) -> str:
+    if value is None or math.isnan(value):
+        return f"{'-':>9}"
+    return f"{value:>9.3f}" if key == "epe" else f"{value:>8.2f}%"
+
+
 def format_table(summary: dict, title: str) -> str:
     """Rows are regions ("all", "noc"); rates in %, EPE in px; '-' where a figure is absent."""
     columns = [(key, name) for key, name in COLUMNS if any(key in row for row in summary.values())]
@@ -25,15 +31,6 @@ def format_table(summary: dict, title: str) -> str:
         if region not in summary:
             continue
         row = summary[region]
-        cells = []
-        for key, _ in columns:
-            value = row.get(key)
-            cells.append(
-                f"{'-':>9}"
-                if value is None or math.isnan(value)
-                else f"{value:>9.3f}"
-                if key == "epe"
-                else f"{value:>8.2f}%"
-            )
+        cells = [_cell(key, row.get(key)) for key, _ in columns]
         lines.append(f"{region:<8}" + "".join(cells) + f"{row.get('pixels', 0):>12d}")
     return "\n".join(lines)
