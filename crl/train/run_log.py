@@ -9,7 +9,7 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from crl.train.colorize import colorize_disparity
+from crl.metrics.visualize import colourise_disparity
 
 TRAIN_COLUMNS = ("iteration", "loss", "smoothed_loss", "lr", "it_per_s", "data_s", "forward_s",
                  "backward_s", "optimizer_s")
@@ -93,8 +93,10 @@ class RunLog:
             return
         finite = ground_truth[ground_truth.isfinite()]
         scale = float(finite.max()) if finite.numel() else None
-        self.writer.add_image("disparity/prediction", colorize_disparity(prediction, scale), iteration)
-        self.writer.add_image("disparity/ground_truth", colorize_disparity(ground_truth, scale), iteration)
+        self.writer.add_image("disparity/prediction", colourise_disparity(prediction, scale), iteration,
+                              dataformats="HWC")
+        self.writer.add_image("disparity/ground_truth", colourise_disparity(ground_truth, scale), iteration,
+                              dataformats="HWC")
 
     def validation(self, iteration, result):
         self.val_csv.write({"iteration": iteration, **result})
