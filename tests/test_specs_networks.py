@@ -1,5 +1,6 @@
 """Every network spec builds in both phases and predicts at the scales SPEC §3 gives."""
 
+import copy
 from pathlib import Path
 
 import pytest
@@ -115,3 +116,16 @@ def test_multipliers_follow_the_release():
     assert multipliers["iconv4.weight"] == (1, 0) and multipliers["res_1.weight"] == (1, 0)
     assert multipliers["upconv4.weight"] == (1, 0) and multipliers["upconv4.bias"] == (0, 0)
     assert multipliers["pr_s2_16_up.bias"] == (0, 0)
+
+
+@pytest.mark.parametrize("name", ["dispfulnet", "dispresnet"])
+def test_train_checkpoint_loads_into_the_deploy_net(name):
+    train = build_net(PROTOTXT / f"{name}.prototxt", "TRAIN", shapes(name))
+    deploy = build_net(PROTOTXT / f"{name}.prototxt", "TEST", shapes(name))
+    state = train.state_dict()
+    assert "left_aug.mean" in state and "conv1.weight" in state
+    assert set(state) == set(deploy.state_dict())
+    deploy.load_state_dict(state)
+    torch.testing.assert_close(deploy.conv1.weight, train.conv1.weight)
+    clone = copy.deepcopy(deploy)          # EMA- and DDP-style copies work
+    assert clone.conv1.weight is not deploy.conv1.weight

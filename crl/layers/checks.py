@@ -1,14 +1,21 @@
 """Argument checks shared by the adapters; each failure is a ProtoTextError at the layer."""
 
+import math
+
 from crl.proto import LayerSpec
 
 
-def expect_bottoms(layer: LayerSpec, shapes: list, low: int, high: int = None) -> None:
-    """Between `low` and `high` (default: exactly `low`) bottoms, all 4-D (N x C x H x W)."""
+UNBOUNDED = math.inf
+
+
+def expect_bottoms(layer: LayerSpec, shapes: list, low: int, high=None) -> None:
+    """Between `low` and `high` bottoms (`high` defaults to `low`; UNBOUNDED: no limit), all
+    4-D (N x C x H x W)."""
     high = low if high is None else high
     count = len(shapes)
     if not low <= count <= high:
-        wanted = str(low) if low == high else (f"at least {low}" if high > 99 else f"{low} to {high}")
+        wanted = (str(low) if low == high else f"at least {low}" if high == UNBOUNDED
+                  else f"{low} to {high}")
         raise layer.error(f"expected {wanted} bottom(s), found {count}", "bottom")
     for name, shape in zip(layer.bottoms, shapes):
         if len(shape) != 4:

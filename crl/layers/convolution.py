@@ -11,7 +11,7 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
-from crl.layers.checks import expect_bottoms, expect_same_shapes
+from crl.layers.checks import UNBOUNDED, expect_bottoms, expect_same_shapes
 from crl.layers.fillers import fill
 from crl.layers.registry import LAYERS, Built
 
@@ -91,7 +91,7 @@ def _geometry(layer, block):
 
 
 def _build(layer, bottom_shapes, transposed: bool) -> Built:
-    expect_bottoms(layer, bottom_shapes, 1, 100)
+    expect_bottoms(layer, bottom_shapes, 1, UNBOUNDED)
     expect_same_shapes(layer, bottom_shapes, "all bottoms (they share one set of weights)")
     if len(layer.tops) != len(layer.bottoms):
         raise layer.error(f"expected one top per bottom ({len(layer.bottoms)}), found "

@@ -4,7 +4,7 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
-from crl.layers.checks import expect_bottoms, expect_same_shapes, expect_tops
+from crl.layers.checks import UNBOUNDED, expect_bottoms, expect_same_shapes, expect_tops
 from crl.layers.registry import LAYERS, Built
 
 
@@ -132,7 +132,7 @@ def build_power(layer, bottom_shapes) -> Built:
 @LAYERS.register("Eltwise")
 def build_eltwise(layer, bottom_shapes) -> Built:
     """Caffe Eltwise (eltwise_param: operation, coeff); coeff only with SUM, one per bottom."""
-    expect_bottoms(layer, bottom_shapes, 1, 100)
+    expect_bottoms(layer, bottom_shapes, 1, UNBOUNDED)
     expect_tops(layer, 1)
     expect_same_shapes(layer, bottom_shapes)
     block = layer.block("eltwise_param")

@@ -3,7 +3,7 @@
 import torch
 import torch.nn as nn
 
-from crl.layers.checks import expect_bottoms, expect_tops
+from crl.layers.checks import UNBOUNDED, expect_bottoms, expect_tops
 from crl.layers.registry import LAYERS, Built
 
 
@@ -69,7 +69,7 @@ def build_input(layer, bottom_shapes) -> Built:
 @LAYERS.register("Concat")
 def build_concat(layer, bottom_shapes) -> Built:
     """Caffe Concat (concat_param.axis, or the legacy concat_dim)."""
-    expect_bottoms(layer, bottom_shapes, 1, 100)
+    expect_bottoms(layer, bottom_shapes, 1, UNBOUNDED)
     expect_tops(layer, 1)
     block = layer.block("concat_param")
     axis = block.concat_dim if block.has("concat_dim") else _axis(layer, block, "axis", 4)
