@@ -136,6 +136,8 @@ class ParamBlock:
         self.schema = schema
 
     def __getattr__(self, name: str):
+        if name.startswith("__") or name in ("message", "schema"):
+            raise AttributeError(name)  # copy / pickle probe dunders before __init__ has run
         spec = self.schema.fields.get(name)
         if spec is None:
             raise AttributeError(f"{self.schema.name} has no field {name!r}")
