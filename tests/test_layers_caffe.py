@@ -197,20 +197,24 @@ def test_data_augmentation_recomputes_the_mean_then_freezes():
               'augmentation_param { recompute_mean: 5 }', (1, 3, 4, 4))
 
 
-def caffe_resample_linear(x, height, width):
-    """Caffe's Resample LINEAR kernel written out (no antialias): triangle taps around
-    (t + 0.5) * scale - 0.5, renormalised over the taps inside the image."""
+def caffe_resample_linear(x, height, width, antialias=False):
+    """Caffe's Resample LINEAR kernel written out: triangle taps around (t + 0.5) * f - 0.5,
+    f = size_in / size_out, widened by f when shrinking with antialias, renormalised over
+    the taps inside the image."""
     _, _, h_in, w_in = x.shape
+    fy, fx = h_in / height, w_in / width
+    ay, ax = (1 / fy, 1 / fx) if antialias else (1.0, 1.0)
+    ry = 2 if fy < 1 else math.ceil(2 / ay)
+    rx = 2 if fx < 1 else math.ceil(2 / ax)
     out = torch.zeros(x.shape[0], x.shape[1], height, width, dtype=x.dtype)
     for yo in range(height):
         for xo in range(width):
-            yi = (yo + 0.5) * h_in / height - 0.5
-            xi = (xo + 0.5) * w_in / width - 0.5
+            yi, xi = (yo + 0.5) * fy - 0.5, (xo + 0.5) * fx - 0.5
             total, weight = 0.0, 0.0
-            for y in range(round(yi) - 2, round(yi) + 3):
-                for xx in range(round(xi) - 2, round(xi) + 3):
+            for y in range(round(yi) - ry, round(yi) + ry + 1):
+                for xx in range(round(xi) - rx, round(xi) + rx + 1):
                     if 0 <= y < h_in and 0 <= xx < w_in:
-                        w = max(0.0, 1 - abs(xi - xx)) * max(0.0, 1 - abs(yi - y))
+                        w = (max(0.0, 1 - abs(ax * (xi - xx))) * max(0.0, 1 - abs(ay * (yi - y))))
                         total, weight = total + w * x[:, :, y, xx], weight + w
             out[:, :, yo, xo] = total / weight
     return out
@@ -230,6 +234,12 @@ def test_resample_linear_matches_caffe_kernel_and_reference_bottom():
     nearest = built('name: "r" type: "Resample" bottom: "x" top: "y" '
                     'resample_param { width: 10 height: 6 type: NEAREST }', x.shape)
     torch.testing.assert_close(nearest.module(x), x.repeat_interleave(2, 2).repeat_interleave(2, 3))
+    big = torch.randn(1, 1, 12, 20, dtype=torch.float64)
+    for antialias in ("true", "false"):
+        shrink = built('name: "r" type: "Resample" bottom: "x" top: "y" resample_param '
+                       f'{{ width: 5 height: 4 antialias: {antialias} }}', big.shape)
+        torch.testing.assert_close(shrink.module(big),
+                                   caffe_resample_linear(big, 4, 5, antialias == "true"))
     with pytest.raises(ProtoTextError, match="expected type LINEAR or NEAREST, found CUBIC"):
         built('name: "r" type: "Resample" bottom: "x" top: "y" '
               'resample_param { width: 4 height: 4 type: CUBIC }', x.shape)
