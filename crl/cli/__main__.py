@@ -1,0 +1,5 @@
+import sys
+
+from crl.cli import main
+
+sys.exit(main())

@@ -1,0 +1,23 @@
+"""Make a model file from a training checkpoint: weights, specs and input mean only.
+
+    crl slim runs/crl/3_0S/model_final.pt crl_model.pt --half
+"""
+
+HELP = "strip a training checkpoint down to a model file"
+
+
+def add_arguments(parser):
+    parser.add_argument("checkpoint", help="a checkpoint written by tools/train.sh")
+    parser.add_argument("output", help="the model file to write")
+    parser.add_argument("--half", action="store_true", help="store weight tensors as float16")
+    parser.add_argument("--note", default="", help="provenance text kept in the file")
+
+
+def run(args):
+    import os
+
+    from crl.inference.model_file import slim_model_file
+
+    path = slim_model_file(args.checkpoint, args.output, half=args.half, note=args.note)
+    print(f"wrote {path} ({os.path.getsize(path) / 1e6:.1f} MB)")
+    return 0

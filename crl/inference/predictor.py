@@ -1,0 +1,115 @@
+"""Trained models for inference: a checkpoint -> a TEST-phase net -> disparity for a pair.
+
+A checkpoint (written by crl.train, or the slim model files `crl.inference.model_file`
+writes) carries the prototxt text of every stage it trained, so the net is rebuilt from
+the spec it was trained with: no spec file has to travel beside the weights.
+"""
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+
+from crl.inference.fit import fit_pair
+
+STAGE1_DISPARITY = "pr_s1"
+
+
+class ModelFileError(ValueError):
+    """A checkpoint that cannot serve as a model; the message names the file."""
+
+
+@dataclass
+class Prediction:
+    """Disparities of one pair, 1 x H x W each, in pixels of the input images.
+
+    `stages` maps each stage's final disparity blob ("pr_s1", "pr_s2", ...) to its map;
+    `disparity` is the last stage's (the model's answer).
+    """
+
+    disparity: torch.Tensor
+    stages: dict
+
+
+def build_from_specs(spec_texts, phase="TEST"):
+    """One spec text -> CaffeNet; two -> Cascade (stage 1 -> stage 2 by blob names)."""
+    from crl.net import build_cascade, build_net
+
+    if len(spec_texts) == 1:
+        return build_net(spec_texts[0], phase=phase)
+    if len(spec_texts) == 2:
+        return build_cascade(list(spec_texts), phase=phase)
+    raise ValueError(f"expected the specs of one or two stages, found {len(spec_texts)}")
+
+
+def read_model_file(path):
+    """torch.load a checkpoint and check it carries what inference needs."""
+    path = Path(path)
+    if not path.is_file():
+        raise ModelFileError(f"{path}: no such checkpoint")
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as error:  # torch raises many types for a corrupt file; name the file
+        raise ModelFileError(f"{path}: not a readable checkpoint ({error})") from error
+    missing = [key for key in ("model", "spec_text") if key not in payload]
+    if not isinstance(payload, dict) or missing:
+        raise ModelFileError(f"{path}: not a crl checkpoint (missing {missing or 'everything'})")
+    return payload
+
+
+class Predictor:
+    """A TEST-phase net wrapped for users: any image size in, disparity in its pixels out.
+
+    Args:
+        network: a TEST-phase CaffeNet or Cascade.
+        device: where to run ("cpu", "cuda", ...).
+        fit_mode: "resize" (DispNet protocol: resize to multiples of 64 and rescale the
+            disparity by the width ratio) or "pad".
+    """
+
+    def __init__(self, network, device="cpu", fit_mode="resize"):
+        self.device = torch.device(device)
+        self.network = network.to(self.device).eval()
+        self.fit_mode = fit_mode
+        self.stage_blobs = self._stage_blobs()
+
+    def _stage_blobs(self):
+        stages = getattr(self.network, "stages", None)
+        if stages is None:
+            return [self.network.disparity_blob]
+        return [STAGE1_DISPARITY, stages[-1].disparity_blob]
+
+    @classmethod
+    def from_checkpoint(cls, path, device="cpu", fit_mode="resize"):
+        payload = read_model_file(path)
+        network = build_from_specs(list(payload["spec_text"].values()))
+        state = {name: tensor.float() if tensor.is_floating_point() else tensor
+                 for name, tensor in payload["model"].items()}
+        try:
+            network.load_state_dict(state)
+        except RuntimeError as error:
+            raise ModelFileError(f"{path}: weights do not fit the spec stored with them: {error}") \
+                from error
+        return cls(network, device=device, fit_mode=fit_mode)
+
+    @torch.no_grad()
+    def predict(self, left, right):
+        """left, right: 3 x H x W RGB in [0, 1] (or N x 3 x H x W) -> Prediction (N dims kept
+        when given)."""
+        batched = left.dim() == 4
+        net_left, net_right, fit = fit_pair(left.float(), right.float(), self.fit_mode)
+        outputs = self.network(left=net_left.to(self.device), right=net_right.to(self.device))
+        stages = {}
+        for blob in self.stage_blobs:
+            disparity = fit.from_net(outputs[blob].float()).cpu()
+            stages[blob] = disparity if batched else disparity[0]
+        return Prediction(disparity=stages[self.stage_blobs[-1]], stages=stages)
+
+    def __call__(self, left, right):
+        """The evaluation method contract: (left, right) 3 x H x W -> 1 x H x W disparity."""
+        return self.predict(left, right).disparity
+
+
+def load_predictor(path, device="cpu", fit_mode="resize"):
+    """A checkpoint file -> Predictor (used by tools/evaluate.py and the crl command)."""
+    return Predictor.from_checkpoint(path, device=device, fit_mode=fit_mode)
