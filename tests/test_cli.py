@@ -72,7 +72,8 @@ def test_infer_errors_name_the_inputs(checkpoint, tmp_path, capsys):
     assert f"{left} is 100 x 64, {tmp_path / 'other.png'} is 90 x 64" in capsys.readouterr().err
     assert main(base + ["--left", str(tmp_path / "nothing*.png"), "--right", str(left)]) == 2
     assert "--left" in capsys.readouterr().err
-    assert main(base + ["--left", str(tmp_path / "left"), "--right", str(tmp_path)]) == 2
+    write_rgb(tmp_path / "right" / "b.png", np.zeros((64, 100, 3), np.uint8))
+    assert main(base + ["--left", str(tmp_path / "left"), "--right", str(tmp_path / "right")]) == 2
     assert "gives 1 images but --right" in capsys.readouterr().err
     assert main(base + ["--left", str(left), "--right", str(left), "--format", "jpeg"]) == 2
     assert "choose from pfm, png16, npy, color" in capsys.readouterr().err
