@@ -52,7 +52,10 @@ def downsample(input, size):
     """Resize N x C x Hb x Wb to N x C x Ht x Wt, size = (Ht, Wt).
 
     top = sum(w v) / sum(w) over the non-NaN taps of the window, w the product
-    of the two tent weights; NaN where nan_weight / valid_weight > 0.5.
+    of the two tent weights; NaN where nan_weight / valid_weight > 0.5, a ratio
+    within 64 ulps of 1/2 counting as a tie (not NaN), as in csrc/downsample.h.
+    Autograd through this gives the op's backward: the NaN mask is constant and
+    NaN outputs pass no gradient.
     """
     height, width = size
     iy, wy = _axis_taps(input.shape[2], height, input.device)
@@ -65,5 +68,8 @@ def downsample(input, size):
     value_sum = (clean * weight).sum((-2, -1))
     valid_weight = (weight * ~is_nan).sum((-2, -1))
     nan_weight = (weight * is_nan).sum((-2, -1))
-    top = value_sum / valid_weight
-    return torch.where(nan_weight / valid_weight > 0.5, torch.full_like(top, math.nan), top)
+    tie = 0.5 * (1 + 64 * torch.finfo(input.dtype).eps)
+    undefined = nan_weight > tie * valid_weight
+    # A safe denominator so that autograd passes 0, not NaN, through undefined outputs.
+    top = value_sum / torch.where(undefined, torch.ones_like(valid_weight), valid_weight)
+    return torch.where(undefined, torch.full_like(top, math.nan), top)
