@@ -42,10 +42,17 @@ CRL_INLINE void band_block(T* acc, int64_t acc_stride, const T* s0, const int64_
   for (int64_t b = 0; b < nb; ++b) {
     const T* s = s0 + s_off[b];
     const T* t = t0 + t_off_b[b];
+    // An empty asm makes `t` opaque, so the compiler addresses each load as t + off_a[a]
+    // (one base register, NA index registers) instead of re-adding t_off_b[b] + off_a[a]
+    // in front of every multiply-add, which halved the throughput (GCC 12).
+    asm("" : "+r"(t));
     V sv[NV];
     for (int v = 0; v < NV; ++v) sv[v] = load_vec<V>(s + v * kLanes);
-    for (int a = 0; a < NA; ++a)
-      for (int v = 0; v < NV; ++v) sum[a][v] += sv[v] * load_vec<V>(t + off_a[a] + v * kLanes);
+    for (int a = 0; a < NA; ++a) {
+      const T* ta = t + off_a[a];
+      asm("" : "+r"(ta));  // keeps + v * kLanes a displacement, not another index register
+      for (int v = 0; v < NV; ++v) sum[a][v] += sv[v] * load_vec<V>(ta + v * kLanes);
+    }
   }
   for (int a = 0; a < NA; ++a) {
     for (int v = 0; v < NV; ++v) {

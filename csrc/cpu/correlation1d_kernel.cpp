@@ -27,6 +27,8 @@ namespace {
 
 // Widest block (in elements) of any tiling below; sizes the buffer guards.
 constexpr int64_t kMaxBlock = 64;
+// Channels per pass of the forward (see forward_terms).
+constexpr int64_t kChannelChunk = 32;
 
 // Where every term of the layer's sum lives in the row buffers of one row.
 struct RowPlan {
@@ -37,6 +39,7 @@ struct RowPlan {
   int64_t out_len;      // W_out rounded up to kMaxBlock
   int64_t grad_len;     // length of one row of the grad_output buffer
   int64_t grad_origin;  // index of x = 0 in it
+  int64_t acc_extent;   // the gradient kernels write [origin, origin + acc_extent) of a row
   std::vector<int64_t> left_off;   // [i]: offset of left window column i (phase * C * len + q)
   std::vector<int64_t> right_off;  // [i * D + d]: the same for the right read of offset d
   std::vector<int64_t> right_q;    // [i * D + d]: q of that read
@@ -77,6 +80,7 @@ RowPlan make_row_plan(const Correlation1DGeometry& g) {
   p.phase_len = p.origin + q_max + p.out_len + span + 2 * kMaxBlock;
   p.grad_origin = span + kMaxBlock;
   p.grad_len = p.grad_origin + p.out_len + span + 2 * kMaxBlock;
+  p.acc_extent = q_max + p.out_len + kMaxBlock;
   p.left_off.resize(k);
   for (int64_t i = 0; i < k; ++i) p.left_off[i] = left_phase[i] * p.phase_stride() + left_q[i];
   p.right_off.resize(k * D);
@@ -91,18 +95,19 @@ RowPlan make_row_plan(const Correlation1DGeometry& g) {
 }
 
 // Copies image row `src` (C channels, strides in elements) into a row buffer, converting to
-// the accumulation type T; columns outside [0, W) stay zero (Caffe's zero padding along x).
+// the accumulation type T. Only the image's own columns are written: the buffer starts out
+// zero, so the padding, the guards (Caffe's zero padding along x) stay zero for every row.
 template <typename scalar_t, typename T>
-void fill_row_buffer(const RowPlan& p, const scalar_t* src, int64_t stride_c, int64_t stride_x,
-                     T* buf) {
+void copy_row_to_buffer(const RowPlan& p, const scalar_t* src, int64_t stride_c,
+                        int64_t stride_x, T* buf) {
   const auto& g = p.g;
-  std::fill(buf, buf + p.buffer_size(), T(0));
   const int64_t shift = g.pad + p.margin;
   for (int64_t c = 0; c < g.channels; ++c) {
     const scalar_t* row = src + c * stride_c;
     T* dst = buf + c * p.phase_len + p.origin;
-    if (g.stride_1 == 1) {
-      for (int64_t col = 0; col < g.width; ++col) dst[col + shift] = T(row[col * stride_x]);
+    if (g.stride_1 == 1 && stride_x == 1) {
+      // The common case as a plain, vectorisable copy.
+      for (int64_t col = 0; col < g.width; ++col) dst[col + shift] = T(row[col]);
     } else {
       for (int64_t col = 0; col < g.width; ++col) {
         const int64_t u = col + shift;
@@ -112,14 +117,22 @@ void fill_row_buffer(const RowPlan& p, const scalar_t* src, int64_t stride_c, in
   }
 }
 
-// Copies grad_output[n, :, y, :] into a zero-guarded D x grad_len buffer.
+// Copies grad_output[n, :, y, :] into the body of a zero-guarded D x grad_len buffer.
 template <typename scalar_t, typename T>
-void fill_grad_buffer(const RowPlan& p, const scalar_t* src, int64_t stride_d, int64_t stride_x,
-                      T* buf) {
-  std::fill(buf, buf + p.g.out_channels * p.grad_len, T(0));
+void copy_grad_to_buffer(const RowPlan& p, const scalar_t* src, int64_t stride_d,
+                         int64_t stride_x, T* buf) {
   for (int64_t d = 0; d < p.g.out_channels; ++d) {
     T* dst = buf + d * p.grad_len + p.grad_origin;
     for (int64_t x = 0; x < p.g.out_width; ++x) dst[x] = T(src[d * stride_d + x * stride_x]);
+  }
+}
+
+// Zeroes the part of each [phase][c] row that the gradient kernels accumulate into.
+template <typename T>
+void zero_accumulated(const RowPlan& p, T* buf) {
+  for (int64_t r = 0; r < p.g.stride_1 * p.g.channels; ++r) {
+    T* row = buf + r * p.phase_len + p.origin;
+    std::fill(row, row + p.acc_extent, T(0));
   }
 }
 
@@ -128,7 +141,7 @@ template <int Bytes_, int Rows_, int Vectors_>
 struct Tiling {
   static constexpr int kBytes = Bytes_, kRows = Rows_, kVectors = Vectors_;
 };
-using TilingAvx512 = Tiling<64, 8, 2>;  // 16 of the 32 zmm registers accumulate
+using TilingAvx512 = Tiling<64, 6, 2>;  // 16 of the 32 zmm registers accumulate
 using TilingAvx2 = Tiling<32, 6, 2>;    // 12 of the 16 ymm registers
 using TilingDefault = Tiling<16, 4, 2>; // 8 of the 16 xmm registers (SSE2 / NEON)
 
@@ -144,12 +157,19 @@ CRL_INLINE void forward_terms(const RowPlan& p, int64_t i, const T* lb, const T*
   constexpr int64_t kWidth = block_width<T, Tile>();
   const auto& g = p.g;
   const int64_t D = g.out_channels;
-  for (int64_t x0 = 0; x0 < g.out_width; x0 += kWidth) {
-    for (int64_t d0 = 0; d0 < D; d0 += Tile::kRows) {
-      band_block_n<T, Tile::kBytes, Tile::kRows, Tile::kVectors>(
-          std::min<int64_t>(Tile::kRows, D - d0), acc + d0 * p.out_len + x0, p.out_len,
-          lb + p.left_off[i] + x0, p.channel_off.data(), rb + x0, p.right_off.data() + i * D + d0,
-          p.channel_off.data(), g.channels);
+  // Channels in chunks, so that one chunk's rows of both buffers stay in L1 while x0 and
+  // the offset blocks sweep over them.
+  for (int64_t c0 = 0; c0 < g.channels; c0 += kChannelChunk) {
+    const int64_t nc = std::min<int64_t>(kChannelChunk, g.channels - c0);
+    const T* lc = lb + c0 * p.phase_len + p.left_off[i];
+    const T* rc = rb + c0 * p.phase_len;
+    for (int64_t x0 = 0; x0 < g.out_width; x0 += kWidth) {
+      for (int64_t d0 = 0; d0 < D; d0 += Tile::kRows) {
+        band_block_n<T, Tile::kBytes, Tile::kRows, Tile::kVectors>(
+            std::min<int64_t>(Tile::kRows, D - d0), acc + d0 * p.out_len + x0, p.out_len,
+            lc + x0, p.channel_off.data(), rc + x0, p.right_off.data() + i * D + d0,
+            p.channel_off.data(), nc);
+      }
     }
   }
 }
@@ -298,8 +318,8 @@ void forward_cpu(const RowPlan& p, const at::Tensor& left, const at::Tensor& rig
       std::fill(acc.begin(), acc.end(), T(0));
       for (int64_t j = 0; j < g.kernel_size; ++j) {
         const int64_t row = correlation1d_window_y(g, y) + j;
-        fill_row_buffer(p, lp + n * ls[0] + row * ls[2], ls[1], ls[3], lbuf.data());
-        fill_row_buffer(p, rp + n * rs[0] + row * rs[2], rs[1], rs[3], rbuf.data());
+        copy_row_to_buffer(p, lp + n * ls[0] + row * ls[2], ls[1], ls[3], lbuf.data());
+        copy_row_to_buffer(p, rp + n * rs[0] + row * rs[2], rs[1], rs[3], rbuf.data());
         for (int64_t i = 0; i < g.kernel_size; ++i) {
           kernels.forward(p, i, lbuf.data() + p.origin, rbuf.data() + p.origin, acc.data());
         }
@@ -313,7 +333,7 @@ void forward_cpu(const RowPlan& p, const at::Tensor& left, const at::Tensor& rig
   });
 }
 
-// Writes scale * buffer back into row `dst` of a grad tensor (inverse of fill_row_buffer).
+// Writes scale * buffer back into row `dst` of a grad tensor (inverse of copy_row_to_buffer).
 template <typename scalar_t, typename T>
 void store_row_buffer(const RowPlan& p, const T* buf, T scale, scalar_t* dst, int64_t stride_c) {
   const auto& g = p.g;
@@ -321,6 +341,12 @@ void store_row_buffer(const RowPlan& p, const T* buf, T scale, scalar_t* dst, in
   for (int64_t c = 0; c < g.channels; ++c) {
     const T* src = buf + c * p.phase_len + p.origin;
     scalar_t* row = dst + c * stride_c;
+    if (g.stride_1 == 1) {
+      for (int64_t col = 0; col < g.width; ++col) {
+        row[col] = static_cast<scalar_t>(scale * src[col + shift]);
+      }
+      continue;
+    }
     for (int64_t col = 0; col < g.width; ++col) {
       const int64_t u = col + shift;
       row[col] = static_cast<scalar_t>(
@@ -351,14 +377,14 @@ void backward_cpu(const RowPlan& p, const at::Tensor& grad_out, const at::Tensor
       const int64_t n = task / g.height, row = task % g.height;
       int64_t first = 0, last = -1;
       correlation1d_rows_using(g, row, &first, &last);
-      std::fill(glbuf.begin(), glbuf.end(), T(0));
-      std::fill(grbuf.begin(), grbuf.end(), T(0));
+      zero_accumulated(p, glbuf.data());
+      zero_accumulated(p, grbuf.data());
       if (first <= last) {
-        fill_row_buffer(p, lp + n * ls[0] + row * ls[2], ls[1], ls[3], lbuf.data());
-        fill_row_buffer(p, rp + n * rs[0] + row * rs[2], rs[1], rs[3], rbuf.data());
+        copy_row_to_buffer(p, lp + n * ls[0] + row * ls[2], ls[1], ls[3], lbuf.data());
+        copy_row_to_buffer(p, rp + n * rs[0] + row * rs[2], rs[1], rs[3], rbuf.data());
       }
       for (int64_t y = first; y <= last; ++y) {
-        fill_grad_buffer(p, gp + n * gs[0] + y * gs[2], gs[1], gs[3], gbuf.data());
+        copy_grad_to_buffer(p, gp + n * gs[0] + y * gs[2], gs[1], gs[3], gbuf.data());
         const T* grad = gbuf.data() + p.grad_origin;
         for (int64_t i = 0; i < g.kernel_size; ++i) {
           kernels.grad_left(p, i, grad, rbuf.data() + p.origin, glbuf.data() + p.origin);
