@@ -5,3 +5,5 @@ Importing this package loads the C++ extension. Semantics: SPEC §2; docs: docs/
 
 from crl.ops import _extension  # noqa: F401  (registers torch.ops.crl.*)
 from crl.ops.correlation1d import Correlation1D, correlation1d  # noqa: F401
+from crl.ops.downsample import Downsample, downsample  # noqa: F401
+from crl.ops.warp import Warp, warp  # noqa: F401
