@@ -35,6 +35,13 @@ def correlation1d(left: torch.Tensor, right: torch.Tensor, *, pad: int = 0, kern
 @torch.library.register_fake("crl::correlation1d")
 def _correlation1d_fake(left, right, pad, kernel_size, max_displacement, stride_1, stride_2,
                         single_direction):
+    # The C++ checks do not run on fake / meta tensors; repeat the ones shapes depend on.
+    torch._check(left.dim() == 4 and left.shape == right.shape,
+                 lambda: f"crl::correlation1d: 'left' and 'right' must be N x C x H x W of one "
+                         f"shape, got {tuple(left.shape)} and {tuple(right.shape)}")
+    torch._check(left.device == right.device and left.dtype == right.dtype,
+                 lambda: f"crl::correlation1d: 'left' and 'right' must share device and dtype, "
+                         f"got {left.device}/{left.dtype} and {right.device}/{right.dtype}")
     out_channels, out_height, out_width, _ = correlation1d_geometry(
         left.shape[1], left.shape[2], left.shape[3], pad=pad, kernel_size=kernel_size,
         max_displacement=max_displacement, stride_1=stride_1, stride_2=stride_2,

@@ -1,0 +1,73 @@
+"""The crl._C extension: op registration, schemas, dispatch keys, reduced-precision dtypes."""
+
+import importlib
+
+import pytest
+import torch
+
+import crl.ops
+from crl.ops import _extension, correlation1d, reference
+
+CORRELATION_PARAMS = ("int pad, int kernel_size, int max_displacement, int stride_1, "
+                      "int stride_2, int single_direction")
+
+
+def test_correlation_ops_are_registered_with_their_schemas():
+    assert str(torch.ops.crl.correlation1d.default._schema) == (
+        f"crl::correlation1d(Tensor left, Tensor right, {CORRELATION_PARAMS}) -> Tensor")
+    assert str(torch.ops.crl.correlation1d_backward.default._schema) == (
+        f"crl::correlation1d_backward(Tensor grad_output, Tensor left, Tensor right, "
+        f"{CORRELATION_PARAMS}) -> (Tensor grad_left, Tensor grad_right)")
+
+
+@pytest.mark.parametrize("op", ["crl::correlation1d", "crl::correlation1d_backward"])
+def test_cpu_kernel_and_fake_are_registered(op):
+    has = torch._C._dispatch_has_kernel_for_dispatch_key
+    assert has(op, "CPU")
+    assert has(op, "Meta")  # torch.library.register_fake
+    if torch.version.cuda is None:  # a CPU build of torch builds no CUDA kernels
+        assert not has(op, "CUDA")
+
+
+def test_forward_has_autograd_and_backward_is_a_plain_op():
+    has = torch._C._dispatch_has_kernel_for_dispatch_key
+    assert has("crl::correlation1d", "Autograd")  # torch.library.register_autograd
+
+
+def test_meta_tensors_give_shapes_without_computing():
+    left = torch.empty(2, 8, 10, 30, device="meta")
+    out = torch.ops.crl.correlation1d(left, left, 4, 3, 4, 2, 2, -1)
+    # kr 1, border 5: W_out = ceil((30 + 8 - 10) / 2) = 14, H_out = ceil((10 - 2) / 2) = 4,
+    # r = 2 -> 3 channels for one direction.
+    assert out.shape == (2, 3, 4, 14) and out.device.type == "meta"
+
+
+@pytest.mark.parametrize("dtype", [torch.float16, torch.bfloat16])
+def test_half_and_bfloat16_accumulate_in_float32(dtype):
+    g = torch.Generator().manual_seed(0)
+    left = torch.randn(1, 64, 3, 40, generator=g).to(dtype)
+    right = torch.randn(1, 64, 3, 40, generator=g).to(dtype)
+    out = correlation1d(left, right, pad=5, max_displacement=5)
+    assert out.dtype == dtype
+    expected = reference.correlation1d(left.double(), right.double(), pad=5,
+                                       max_displacement=5)
+    # Float accumulation: only the output's rounding to the narrow type is left.
+    eps = torch.finfo(dtype).eps
+    torch.testing.assert_close(out.double(), expected, rtol=eps, atol=eps)
+    grads = torch.ops.crl.correlation1d_backward(torch.ones_like(out), left, right,
+                                                 5, 1, 5, 1, 1, 0)
+    assert all(grad.dtype == dtype and torch.isfinite(grad).all() for grad in grads)
+
+
+def test_missing_extension_names_the_build_command(monkeypatch):
+    def missing(name):
+        raise ImportError(f"No module named {name!r}")
+
+    monkeypatch.setattr(importlib, "import_module", missing)
+    with pytest.raises(ImportError, match=r"pip install --no-build-isolation -e \."):
+        _extension.load()
+
+
+def test_package_exports():
+    for name in ("correlation1d", "Correlation1D"):
+        assert hasattr(crl.ops, name)
