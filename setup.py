@@ -43,7 +43,7 @@ def _extension():
     if _want_cuda():
         return CUDAExtension(
             sources=sources + _sources("csrc/cuda/*.cu"),
-            extra_compile_args={"cxx": cxx_flags + ["-DCRL_WITH_CUDA"], "nvcc": ["-O3", "-std=c++17"]},
+            extra_compile_args={"cxx": cxx_flags + ["-DCRL_WITH_CUDA"], "nvcc": ["-O3"]},
             **common,
         )
     return CppExtension(sources=sources, extra_compile_args={"cxx": cxx_flags}, **common)
