@@ -12,6 +12,9 @@ if(NOT CMAKE_BUILD_TYPE)
   set(CMAKE_BUILD_TYPE Release)
 endif()
 set(CMAKE_CXX_FLAGS_RELEASE "-O3")
+# FMA contraction (ISO -std turns it off in GCC) and no notes about the ABI of the vector
+# helpers, which are always inlined (csrc/cpu/band_block.h).
+add_compile_options("$<$<COMPILE_LANGUAGE:CXX>:-ffp-contract=fast;-Wno-psabi>")
 
 option(CRL_WITH_CUDA "Build the CUDA kernels in csrc/cuda" OFF)
 if(CRL_WITH_CUDA)

@@ -33,7 +33,7 @@ def _extension():
     # and `#pragma omp simd` marks the inner loops for vectorisation. No -march=native: the
     # kernels pick AVX2/AVX-512 at run time (see csrc/cpu/isa.h). ISO -std disables FMA
     # contraction in GCC; the kernels want it.
-    cxx_flags = ["-O3", "-fopenmp", "-ffp-contract=fast"]
+    cxx_flags = ["-O3", "-fopenmp", "-ffp-contract=fast", "-Wno-psabi"]
     common = dict(
         name="crl._C",
         include_dirs=[os.path.join(ROOT, "csrc")],
