@@ -145,6 +145,15 @@ using TilingAvx512 = Tiling<64, 6, 2>;  // 16 of the 32 zmm registers accumulate
 using TilingAvx2 = Tiling<32, 6, 2>;    // 12 of the 16 ymm registers
 using TilingDefault = Tiling<16, 4, 2>; // 8 of the 16 xmm registers (SSE2 / NEON)
 
+// Outer-product tilings: output columns per block (MR), vectors of right columns (NV).
+template <int Bytes_, int Rows_, int Vectors_>
+struct OuterTiling {
+  static constexpr int kBytes = Bytes_, kRows = Rows_, kVectors = Vectors_;
+};
+using OuterAvx512 = OuterTiling<64, 8, 3>;  // 24 zmm accumulators
+using OuterAvx2 = OuterTiling<32, 4, 3>;    // 12 ymm
+using OuterDefault = OuterTiling<16, 4, 2>; // 8 xmm
+
 template <typename T, typename Tile>
 constexpr int64_t block_width() {
   return Tile::kVectors * Tile::kBytes / static_cast<int64_t>(sizeof(T));
@@ -169,6 +178,47 @@ CRL_INLINE void forward_terms(const RowPlan& p, int64_t i, const T* lb, const T*
             std::min<int64_t>(Tile::kRows, D - d0), acc + d0 * p.out_len + x0, p.out_len,
             lc + x0, p.channel_off.data(), rc + x0, p.right_off.data() + i * D + d0,
             p.channel_off.data(), nc);
+      }
+    }
+  }
+}
+
+// The forward for stride_1 = stride_2 = 1 (CRL's and DispNetC's settings) as a banded
+// matrix product: for MR output columns x0.. and a run of right columns j0.., the MR x CW
+// rectangle sum_c left[c][x + qL_i] right[c][j] is one outer_block; the entries with
+// j = x + qR_{i,d} are the band, added into acc[x][d] (x-major, so that the band's rows are
+// contiguous). About 84% of the rectangle is band at CRL's 81 offsets, and the product runs
+// near the fp32 peak.
+template <typename T, typename Tile>
+CRL_INLINE void forward_gemm_terms(const RowPlan& p, int64_t i, const T* lb, const T* rb,
+                                   T* acc) {
+  constexpr int64_t kRows = Tile::kRows;
+  constexpr int64_t kCols = Tile::kVectors * Tile::kBytes / static_cast<int64_t>(sizeof(T));
+  const auto& g = p.g;
+  const int64_t D = g.out_channels;
+  const int64_t q_left = p.left_off[i];           // one phase: offsets are plain columns
+  const int64_t q_first = p.right_off[i * D];     // right column of offset 0 at x = 0
+  const int64_t chunks = (kRows - 1 + D + kCols - 1) / kCols;
+  T tile[kRows * kCols];
+  // Channels in chunks (as in forward_terms) so a block's rows stay in L1.
+  for (int64_t c0 = 0; c0 < g.channels; c0 += kChannelChunk) {
+    const int64_t nc = std::min<int64_t>(kChannelChunk, g.channels - c0);
+    const T* lc = lb + c0 * p.phase_len + q_left;
+    const T* rc = rb + c0 * p.phase_len + q_first;
+    for (int64_t x0 = 0; x0 < g.out_width; x0 += kRows) {
+      const int64_t rows = std::min<int64_t>(kRows, g.out_width - x0);
+      for (int64_t chunk = 0; chunk < chunks; ++chunk) {
+        const int64_t d_first = chunk * kCols;  // offset of tile column 0 in row a = 0
+        outer_block<T, Tile::kBytes, kRows, Tile::kVectors>(
+            tile, kCols, lc + x0, 1, p.phase_len, rc + x0 + d_first, p.phase_len, nc);
+        for (int64_t a = 0; a < rows; ++a) {
+          // tile[a][l] holds offset d = d_first + l - a of output column x0 + a.
+          const int64_t d_lo = std::max<int64_t>(0, d_first - a);
+          const int64_t d_hi = std::min<int64_t>(D, d_first + kCols - a);
+          T* dst = acc + (x0 + a) * D;
+          const T* src = tile + a * kCols + a;
+          for (int64_t d = d_lo; d < d_hi; ++d) dst[d] += src[d - d_first];
+        }
       }
     }
   }
@@ -235,13 +285,17 @@ template <typename T>
 struct RowKernels {
   using Forward = void (*)(const RowPlan&, int64_t, const T*, const T*, T*);
   using Grad = void (*)(const RowPlan&, int64_t, const T*, const T*, T*);
-  Forward forward;
+  Forward forward, forward_gemm;
   Grad grad_left, grad_right;
 };
 
 template <typename T>
 void forward_default(const RowPlan& p, int64_t i, const T* lb, const T* rb, T* acc) {
   forward_terms<T, TilingDefault>(p, i, lb, rb, acc);
+}
+template <typename T>
+void forward_gemm_default(const RowPlan& p, int64_t i, const T* lb, const T* rb, T* acc) {
+  forward_gemm_terms<T, OuterDefault>(p, i, lb, rb, acc);
 }
 template <typename T>
 void grad_left_default(const RowPlan& p, int64_t i, const T* grad, const T* rb, T* glb) {
@@ -259,6 +313,11 @@ CRL_TARGET_AVX512 void forward_avx512(const RowPlan& p, int64_t i, const T* lb, 
   forward_terms<T, TilingAvx512>(p, i, lb, rb, acc);
 }
 template <typename T>
+CRL_TARGET_AVX512 void forward_gemm_avx512(const RowPlan& p, int64_t i, const T* lb,
+                                           const T* rb, T* acc) {
+  forward_gemm_terms<T, OuterAvx512>(p, i, lb, rb, acc);
+}
+template <typename T>
 CRL_TARGET_AVX512 void grad_left_avx512(const RowPlan& p, int64_t i, const T* grad, const T* rb,
                                         T* glb) {
   grad_left_terms<T, TilingAvx512>(p, i, grad, rb, glb);
@@ -271,6 +330,11 @@ CRL_TARGET_AVX512 void grad_right_avx512(const RowPlan& p, int64_t i, const T* g
 template <typename T>
 CRL_TARGET_AVX2 void forward_avx2(const RowPlan& p, int64_t i, const T* lb, const T* rb, T* acc) {
   forward_terms<T, TilingAvx2>(p, i, lb, rb, acc);
+}
+template <typename T>
+CRL_TARGET_AVX2 void forward_gemm_avx2(const RowPlan& p, int64_t i, const T* lb, const T* rb,
+                                       T* acc) {
+  forward_gemm_terms<T, OuterAvx2>(p, i, lb, rb, acc);
 }
 template <typename T>
 CRL_TARGET_AVX2 void grad_left_avx2(const RowPlan& p, int64_t i, const T* grad, const T* rb,
@@ -289,14 +353,17 @@ RowKernels<T> row_kernels() {
 #if CRL_HAS_X86_ISA_DISPATCH
   switch (cpu_isa()) {
     case CpuIsa::kAvx512:
-      return {&forward_avx512<T>, &grad_left_avx512<T>, &grad_right_avx512<T>};
+      return {&forward_avx512<T>, &forward_gemm_avx512<T>, &grad_left_avx512<T>,
+              &grad_right_avx512<T>};
     case CpuIsa::kAvx2:
-      return {&forward_avx2<T>, &grad_left_avx2<T>, &grad_right_avx2<T>};
+      return {&forward_avx2<T>, &forward_gemm_avx2<T>, &grad_left_avx2<T>,
+              &grad_right_avx2<T>};
     default:
       break;
   }
 #endif
-  return {&forward_default<T>, &grad_left_default<T>, &grad_right_default<T>};
+  return {&forward_default<T>, &forward_gemm_default<T>, &grad_left_default<T>,
+          &grad_right_default<T>};
 }
 
 // Forward over all N * H_out output rows. T is the accumulation type (float for half/bf16).
@@ -305,6 +372,9 @@ void forward_cpu(const RowPlan& p, const at::Tensor& left, const at::Tensor& rig
                  at::Tensor& out) {
   const auto& g = p.g;
   const auto kernels = row_kernels<T>();
+  // Unit strides make the band a plain diagonal band of a matrix product (forward_gemm_terms).
+  const bool gemm = g.stride_1 == 1 && g.stride_2 == 1;
+  const auto forward = gemm ? kernels.forward_gemm : kernels.forward;
   const scalar_t* lp = left.const_data_ptr<scalar_t>();
   const scalar_t* rp = right.const_data_ptr<scalar_t>();
   scalar_t* op = out.mutable_data_ptr<scalar_t>();
@@ -321,13 +391,19 @@ void forward_cpu(const RowPlan& p, const at::Tensor& left, const at::Tensor& rig
         copy_row_to_buffer(p, lp + n * ls[0] + row * ls[2], ls[1], ls[3], lbuf.data());
         copy_row_to_buffer(p, rp + n * rs[0] + row * rs[2], rs[1], rs[3], rbuf.data());
         for (int64_t i = 0; i < g.kernel_size; ++i) {
-          kernels.forward(p, i, lbuf.data() + p.origin, rbuf.data() + p.origin, acc.data());
+          forward(p, i, lbuf.data() + p.origin, rbuf.data() + p.origin, acc.data());
         }
       }
       for (int64_t d = 0; d < g.out_channels; ++d) {
         scalar_t* dst = op + n * os[0] + d * os[1] + y * os[2];
-        const T* src = acc.data() + d * p.out_len;
-        for (int64_t x = 0; x < g.out_width; ++x) dst[x] = static_cast<scalar_t>(src[x] * scale);
+        if (gemm) {  // acc is x-major
+          for (int64_t x = 0; x < g.out_width; ++x) {
+            dst[x] = static_cast<scalar_t>(acc[x * g.out_channels + d] * scale);
+          }
+        } else {
+          const T* src = acc.data() + d * p.out_len;
+          for (int64_t x = 0; x < g.out_width; ++x) dst[x] = static_cast<scalar_t>(src[x] * scale);
+        }
       }
     }
   });
