@@ -3,6 +3,9 @@ level, odd and non-integer factors, NaNs), the degenerate sizes, gradcheck, opch
 errors, empty batches, reduced precision, determinism."""
 
 import math
+import os
+import subprocess
+import sys
 
 import pytest
 import torch
@@ -214,3 +217,36 @@ def test_module_takes_size_from_reference_or_parameters():
 def test_errors(call, error, message):
     with pytest.raises(error, match=message):
         call()
+
+
+def test_every_cpu_instruction_set_path_matches_reference():
+    # CRL_CPU_ISA picks the kernels' vector path at load time (csrc/cpu/isa.h); each runs in a
+    # fresh process (a path the CPU lacks falls back).
+    script = (
+        "import math, torch; from crl.ops import downsample, reference\n"
+        "g = torch.Generator().manual_seed(1)\n"
+        "for dt in (torch.float32, torch.float64):\n"
+        "    x = torch.randn(2, 2, 37, 53, generator=g, dtype=dt)\n"
+        "    x[torch.rand(x.shape, generator=g) < 0.3] = math.nan\n"
+        "    for size in ((11, 20), (4, 6), (40, 60)):\n"
+        "        grad = torch.randn(2, 2, *size, generator=g, dtype=dt)\n"
+        "        a, b = x.clone().requires_grad_(), x.clone().requires_grad_()\n"
+        "        out = downsample(a, size); ref = reference.downsample(b, size)\n"
+        "        torch.testing.assert_close(out, ref, rtol=1e-5, atol=1e-6, equal_nan=True)\n"
+        "        out.backward(grad); ref.backward(grad)\n"
+        "        torch.testing.assert_close(a.grad, b.grad, rtol=1e-5, atol=1e-6)\n")
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    for isa in ("default", "avx2", "avx512"):
+        env = dict(os.environ, CRL_CPU_ISA=isa, PYTHONPATH=root)
+        done = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True,
+                              text=True, timeout=120)
+        assert done.returncode == 0, f"CRL_CPU_ISA={isa}:\n{done.stderr}"
+
+
+def test_traces_with_fake_tensors():
+    x, reference_size = torch.randn(1, 2, 16, 24), torch.empty(1, 1, 4, 6)
+    layer = ops.Downsample()
+    exported = torch.export.export(layer, (x, reference_size))
+    torch.testing.assert_close(exported.module()(x, reference_size), layer(x, reference_size))
+    compiled = torch.compile(layer, backend="eager", fullgraph=True)
+    torch.testing.assert_close(compiled(x, reference_size), layer(x, reference_size))

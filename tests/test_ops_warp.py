@@ -1,6 +1,10 @@
 """crl.ops.warp: forward and backward against the slow reference and grid_sample, gradcheck,
 opcheck, argument errors, empty batches, reduced precision, determinism."""
 
+import os
+import subprocess
+import sys
+
 import pytest
 import torch
 import torch.nn.functional as F
@@ -226,3 +230,39 @@ def test_backward_grad_shape_error():
     with pytest.raises(RuntimeError, match="argument 'grad_output' must have shape"):
         torch.ops.crl.warp_backward(torch.randn(1, 3, 4, 6), torch.randn(1, 3, 4, 5),
                                     torch.randn(1, 1, 4, 5))
+
+
+def test_every_cpu_instruction_set_path_matches_reference():
+    # CRL_CPU_ISA picks the kernel's vector path at load time (csrc/cpu/isa.h); each runs in a
+    # fresh process (a path the CPU lacks falls back). W = 37: gathered, consecutive and tail
+    # columns; a smooth and a random disparity.
+    script = (
+        "import torch; from crl.ops import warp, reference\n"
+        "g = torch.Generator().manual_seed(1)\n"
+        "for dt in (torch.float32, torch.float64):\n"
+        "    img = torch.randn(2, 3, 4, 37, generator=g, dtype=dt)\n"
+        "    x = torch.arange(37, dtype=dt)\n"
+        "    for d in (torch.rand(2, 1, 4, 37, generator=g, dtype=dt) * 50 - 5,"
+        " (2.3 + 0.01 * x).expand(2, 1, 4, 37).contiguous()):\n"
+        "        grad = torch.randn(2, 3, 4, 37, generator=g, dtype=dt)\n"
+        "        a = [t.clone().requires_grad_() for t in (img, d)]\n"
+        "        b = [t.clone().requires_grad_() for t in (img, d)]\n"
+        "        warp(*a).backward(grad); reference.warp(*b).backward(grad)\n"
+        "        for u, v in zip(a, b):\n"
+        "            torch.testing.assert_close(u.grad, v.grad, rtol=1e-5, atol=1e-5)\n"
+        "        torch.testing.assert_close(warp(img, d), reference.warp(img, d),"
+        " rtol=1e-5, atol=1e-5)\n")
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    for isa in ("default", "avx2", "avx512"):
+        env = dict(os.environ, CRL_CPU_ISA=isa, PYTHONPATH=root)
+        done = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True,
+                              text=True, timeout=120)
+        assert done.returncode == 0, f"CRL_CPU_ISA={isa}:\n{done.stderr}"
+
+
+def test_traces_with_fake_tensors():
+    image, disparity = torch.randn(1, 3, 4, 11), torch.rand(1, 1, 4, 11) * 5
+    exported = torch.export.export(ops.Warp(), (image, disparity))
+    torch.testing.assert_close(exported.module()(image, disparity), ops.warp(image, disparity))
+    compiled = torch.compile(ops.Warp(), backend="eager", fullgraph=True)
+    torch.testing.assert_close(compiled(image, disparity), ops.warp(image, disparity))

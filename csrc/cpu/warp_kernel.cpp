@@ -9,8 +9,9 @@
 // (x0(x + 1) = x0(x) + 1, true almost everywhere for a disparity that changes by less than a
 // pixel per pixel) the two taps of the block are two contiguous vectors: the forward and the
 // disparity gradient use plain vector loads instead of gathers, and the image-gradient
-// scatter becomes a vector add of (1 - a) g plus a g shifted by one column. Other blocks take
-// the general per-column path; both give the same sums up to the order of additions.
+// scatter becomes a vector add of (1 - a) g plus a g shifted by one column. Other blocks gather
+// their taps (hardware gathers on AVX2 / AVX-512) and scatter column by column; both give the
+// same sums up to the order of additions.
 #include <ATen/ATen.h>
 #include <ATen/Dispatch.h>
 #include <ATen/OpMathType.h>
@@ -22,6 +23,10 @@
 
 #include "cpu/isa.h"
 #include "warp.h"
+
+#if CRL_HAS_X86_ISA_DISPATCH
+#include <immintrin.h>
+#endif
 
 namespace crl {
 namespace {
@@ -77,40 +82,110 @@ CRL_INLINE void load_padded(const scalar_t* in, acc_t* padded, int64_t width) {
   }
 }
 
-// top[x] = (1 - a) row[b] + a row[b + 1] for columns [x0, x0 + n).
+// The taps of a block that is not consecutive: left[k] = row[b[k]], right[k] = row[b[k] + 1].
+// Hardware gathers (vgatherdps / vgatherdpd) measure about twice as fast here as the scalar
+// loads GCC emits for row[b[x]] (its default tuning avoids gathers). The intrinsics sit in
+// functions of their own target, which inline into the per-ISA wrappers below.
+#if CRL_HAS_X86_ISA_DISPATCH
+CRL_TARGET_AVX512 inline void gather_block_avx512(const float* row, const int32_t* b,
+                                                  float* left, float* right) {
+  static_assert(kBlock == 16, "one zmm of float indices per block");
+  const __m512i index = _mm512_loadu_si512(b);
+  _mm512_storeu_ps(left, _mm512_i32gather_ps(index, row, 4));
+  _mm512_storeu_ps(right, _mm512_i32gather_ps(index, row + 1, 4));
+}
+CRL_TARGET_AVX512 inline void gather_block_avx512(const double* row, const int32_t* b,
+                                                  double* left, double* right) {
+  for (int64_t k = 0; k < kBlock; k += 8) {
+    const __m256i index = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(b + k));
+    _mm512_storeu_pd(left + k, _mm512_i32gather_pd(index, row, 8));
+    _mm512_storeu_pd(right + k, _mm512_i32gather_pd(index, row + 1, 8));
+  }
+}
+CRL_TARGET_AVX2 inline void gather_block_avx2(const float* row, const int32_t* b, float* left,
+                                              float* right) {
+  for (int64_t k = 0; k < kBlock; k += 8) {
+    const __m256i index = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(b + k));
+    _mm256_storeu_ps(left + k, _mm256_i32gather_ps(row, index, 4));
+    _mm256_storeu_ps(right + k, _mm256_i32gather_ps(row + 1, index, 4));
+  }
+}
+CRL_TARGET_AVX2 inline void gather_block_avx2(const double* row, const int32_t* b, double* left,
+                                              double* right) {
+  for (int64_t k = 0; k < kBlock; k += 4) {
+    const __m128i index = _mm_loadu_si128(reinterpret_cast<const __m128i*>(b + k));
+    _mm256_storeu_pd(left + k, _mm256_i32gather_pd(row, index, 8));
+    _mm256_storeu_pd(right + k, _mm256_i32gather_pd(row + 1, index, 8));
+  }
+}
+#endif
+
+template <CpuIsa Isa, typename acc_t>
+CRL_INLINE void gather_block(const acc_t* row, const int32_t* b, acc_t* left, acc_t* right) {
+#if CRL_HAS_X86_ISA_DISPATCH
+  if constexpr (Isa == CpuIsa::kAvx512) {
+    return gather_block_avx512(row, b, left, right);
+  } else if constexpr (Isa == CpuIsa::kAvx2) {
+    return gather_block_avx2(row, b, left, right);
+  }
+#endif
+  for (int64_t k = 0; k < kBlock; ++k) {
+    left[k] = row[b[k]];
+    right[k] = row[b[k] + 1];
+  }
+}
+
+// The left and right taps of block `x` (kBlock columns from x): two vectors of the padded row
+// when the block is consecutive, else gathered into `left_buffer` / `right_buffer`.
+template <CpuIsa Isa, typename acc_t>
+CRL_INLINE void block_taps(const RowSamples<acc_t>& samples, const acc_t* row, int64_t x,
+                           acc_t* left_buffer, acc_t* right_buffer, const acc_t*& left,
+                           const acc_t*& right) {
+  const int32_t* b = samples.base.data() + x;
+  if (samples.consecutive[x / kBlock]) {
+    left = row + b[0];
+    right = row + b[0] + 1;
+  } else {
+    gather_block<Isa>(row, b, left_buffer, right_buffer);
+    left = left_buffer;
+    right = right_buffer;
+  }
+}
+
+// top = (1 - a) left + a right for the kBlock columns of a block.
 template <typename scalar_t, typename acc_t>
-CRL_INLINE void interpolate_general(const acc_t* row, const int32_t* b, const acc_t* a,
-                                    scalar_t* out, int64_t n) {
+CRL_INLINE void interpolate_block(const acc_t* left, const acc_t* right, const acc_t* a,
+                                  scalar_t* out) {
 #pragma omp simd
+  for (int64_t k = 0; k < kBlock; ++k) {
+    out[k] = static_cast<scalar_t>((acc_t(1) - a[k]) * left[k] + a[k] * right[k]);
+  }
+}
+
+// grad_d += g (left - right), i.e. g d top / d d, for the kBlock columns of a block.
+template <typename scalar_t, typename acc_t>
+CRL_INLINE void slope_block(const acc_t* left, const acc_t* right, const scalar_t* g,
+                            acc_t* grad_d) {
+#pragma omp simd
+  for (int64_t k = 0; k < kBlock; ++k) {
+    grad_d[k] += static_cast<acc_t>(g[k]) * (left[k] - right[k]);
+  }
+}
+
+// The same two for the last W mod kBlock columns, reading the padded row directly.
+template <typename scalar_t, typename acc_t>
+CRL_INLINE void interpolate_tail(const acc_t* row, const int32_t* b, const acc_t* a,
+                                 scalar_t* out, int64_t n) {
   for (int64_t x = 0; x < n; ++x) {
     out[x] = static_cast<scalar_t>((acc_t(1) - a[x]) * row[b[x]] + a[x] * row[b[x] + 1]);
   }
 }
 
-// The same for a consecutive block: taps row[b0 + k] and row[b0 + k + 1].
 template <typename scalar_t, typename acc_t>
-CRL_INLINE void interpolate_block(const acc_t* src, const acc_t* a, scalar_t* out) {
-#pragma omp simd
-  for (int64_t k = 0; k < kBlock; ++k) {
-    out[k] = static_cast<scalar_t>((acc_t(1) - a[k]) * src[k] + a[k] * src[k + 1]);
-  }
-}
-
-// grad_d[x] += g (row[b] - row[b + 1]), i.e. g d top / d d, for columns [0, n).
-template <typename scalar_t, typename acc_t>
-CRL_INLINE void slope_general(const acc_t* row, const int32_t* b, const scalar_t* g,
-                              acc_t* grad_d, int64_t n) {
-#pragma omp simd
+CRL_INLINE void slope_tail(const acc_t* row, const int32_t* b, const scalar_t* g, acc_t* grad_d,
+                           int64_t n) {
   for (int64_t x = 0; x < n; ++x) {
     grad_d[x] += static_cast<acc_t>(g[x]) * (row[b[x]] - row[b[x] + 1]);
-  }
-}
-
-template <typename scalar_t, typename acc_t>
-CRL_INLINE void slope_block(const acc_t* src, const scalar_t* g, acc_t* grad_d) {
-#pragma omp simd
-  for (int64_t k = 0; k < kBlock; ++k) {
-    grad_d[k] += static_cast<acc_t>(g[k]) * (src[k] - src[k + 1]);
   }
 }
 
@@ -159,16 +234,18 @@ struct WarpArgs {
 };
 
 // Rows [begin, end) of the flattened N x H row index.
-template <typename scalar_t>
+template <CpuIsa Isa, typename scalar_t>
 CRL_INLINE void forward_rows(const WarpArgs<scalar_t>& args, int64_t begin, int64_t end) {
   using acc_t = at::opmath_type<scalar_t>;
   const int64_t channels = args.channels, height = args.height, width = args.width;
-  const int64_t blocks = width / kBlock, tail = blocks * kBlock;
+  const int64_t tail = width / kBlock * kBlock;
   RowSamples<acc_t> samples(width);
   std::vector<acc_t> padded(width + kPadTotal, acc_t(0));
   const int32_t* b = samples.base.data();
   const acc_t* a = samples.frac.data();
   const acc_t* row = padded.data();
+  alignas(64) acc_t left_buffer[kBlock];
+  alignas(64) acc_t right_buffer[kBlock];
   for (int64_t r = begin; r < end; ++r) {
     const int64_t n = r / height, y = r % height;
     samples.fill(args.disparity + r * width, width);
@@ -176,24 +253,21 @@ CRL_INLINE void forward_rows(const WarpArgs<scalar_t>& args, int64_t begin, int6
       const int64_t offset = ((n * channels + c) * height + y) * width;
       load_padded(args.image + offset, padded.data(), width);
       scalar_t* out = args.top + offset;
-      for (int64_t block = 0; block < blocks; ++block) {
-        const int64_t x = block * kBlock;
-        if (samples.consecutive[block]) {
-          interpolate_block(row + b[x], a + x, out + x);
-        } else {
-          interpolate_general(row, b + x, a + x, out + x, kBlock);
-        }
+      for (int64_t x = 0; x < tail; x += kBlock) {
+        const acc_t *left, *right;
+        block_taps<Isa>(samples, row, x, left_buffer, right_buffer, left, right);
+        interpolate_block(left, right, a + x, out + x);
       }
-      interpolate_general(row, b + tail, a + tail, out + tail, width - tail);
+      interpolate_tail(row, b + tail, a + tail, out + tail, width - tail);
     }
   }
 }
 
-template <typename scalar_t>
+template <CpuIsa Isa, typename scalar_t>
 CRL_INLINE void backward_rows(const WarpArgs<scalar_t>& args, int64_t begin, int64_t end) {
   using acc_t = at::opmath_type<scalar_t>;
   const int64_t channels = args.channels, height = args.height, width = args.width;
-  const int64_t blocks = width / kBlock, tail = blocks * kBlock;
+  const int64_t tail = width / kBlock * kBlock;
   RowSamples<acc_t> samples(width);
   std::vector<acc_t> padded(width + kPadTotal, acc_t(0));
   std::vector<acc_t> grad_padded(width + kPadTotal);
@@ -202,6 +276,8 @@ CRL_INLINE void backward_rows(const WarpArgs<scalar_t>& args, int64_t begin, int
   const acc_t* a = samples.frac.data();
   const acc_t* row = padded.data();
   acc_t* grad_row = grad_padded.data();
+  alignas(64) acc_t left_buffer[kBlock];
+  alignas(64) acc_t right_buffer[kBlock];
   for (int64_t r = begin; r < end; ++r) {
     const int64_t n = r / height, y = r % height;
     samples.fill(args.disparity + r * width, width);
@@ -211,17 +287,17 @@ CRL_INLINE void backward_rows(const WarpArgs<scalar_t>& args, int64_t begin, int
       load_padded(args.image + offset, padded.data(), width);
       std::fill(grad_padded.begin(), grad_padded.end(), acc_t(0));
       const scalar_t* g = args.grad_top + offset;
-      for (int64_t block = 0; block < blocks; ++block) {
-        const int64_t x = block * kBlock;
-        if (samples.consecutive[block]) {
-          slope_block(row + b[x], g + x, grad_d.data() + x);
+      for (int64_t x = 0; x < tail; x += kBlock) {
+        const acc_t *left, *right;
+        block_taps<Isa>(samples, row, x, left_buffer, right_buffer, left, right);
+        slope_block(left, right, g + x, grad_d.data() + x);
+        if (samples.consecutive[x / kBlock]) {
           scatter_block(a + x, g + x, grad_row + b[x]);
         } else {
-          slope_general(row, b + x, g + x, grad_d.data() + x, kBlock);
           scatter_general(b + x, a + x, g + x, grad_row, kBlock);
         }
       }
-      slope_general(row, b + tail, g + tail, grad_d.data() + tail, width - tail);
+      slope_tail(row, b + tail, g + tail, grad_d.data() + tail, width - tail);
       scatter_general(b + tail, a + tail, g + tail, grad_row, width - tail);
       scalar_t* gi = args.grad_image + offset;
 #pragma omp simd
@@ -243,22 +319,22 @@ CRL_INLINE void backward_rows(const WarpArgs<scalar_t>& args, int64_t begin, int
 template <typename scalar_t>
 CRL_TARGET_AVX512 void forward_rows_avx512(const WarpArgs<scalar_t>& args, int64_t begin,
                                            int64_t end) {
-  forward_rows(args, begin, end);
+  forward_rows<CpuIsa::kAvx512>(args, begin, end);
 }
 template <typename scalar_t>
 CRL_TARGET_AVX2 void forward_rows_avx2(const WarpArgs<scalar_t>& args, int64_t begin,
                                        int64_t end) {
-  forward_rows(args, begin, end);
+  forward_rows<CpuIsa::kAvx2>(args, begin, end);
 }
 template <typename scalar_t>
 CRL_TARGET_AVX512 void backward_rows_avx512(const WarpArgs<scalar_t>& args, int64_t begin,
                                             int64_t end) {
-  backward_rows(args, begin, end);
+  backward_rows<CpuIsa::kAvx512>(args, begin, end);
 }
 template <typename scalar_t>
 CRL_TARGET_AVX2 void backward_rows_avx2(const WarpArgs<scalar_t>& args, int64_t begin,
                                         int64_t end) {
-  backward_rows(args, begin, end);
+  backward_rows<CpuIsa::kAvx2>(args, begin, end);
 }
 #endif
 
@@ -274,7 +350,7 @@ void forward_rows_dispatch(const WarpArgs<scalar_t>& args, int64_t begin, int64_
       break;
   }
 #endif
-  forward_rows(args, begin, end);
+  forward_rows<CpuIsa::kDefault>(args, begin, end);
 }
 
 template <typename scalar_t>
@@ -289,7 +365,7 @@ void backward_rows_dispatch(const WarpArgs<scalar_t>& args, int64_t begin, int64
       break;
   }
 #endif
-  backward_rows(args, begin, end);
+  backward_rows<CpuIsa::kDefault>(args, begin, end);
 }
 
 // Rows per parallel task: enough work (about 16k pixels) to amortise the task's setup.
