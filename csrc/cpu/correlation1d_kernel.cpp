@@ -29,6 +29,8 @@ namespace {
 constexpr int64_t kMaxBlock = 64;
 // Channels per pass of the forward (see forward_terms).
 constexpr int64_t kChannelChunk = 32;
+// Most accumulator rows of any outer-product tiling below.
+constexpr int64_t kMaxRows = 12;
 
 // Where every term of the layer's sum lives in the row buffers of one row.
 struct RowPlan {
@@ -40,6 +42,9 @@ struct RowPlan {
   int64_t grad_len;     // length of one row of the grad_output buffer
   int64_t grad_origin;  // index of x = 0 in it
   int64_t acc_extent;   // the gradient kernels write [origin, origin + acc_extent) of a row
+  // grad_output of one row in the two layouts of the unit-stride backward (grad_gemm_terms):
+  // gt[x][kMaxBlock + d] = G[d][x] and h[d + x][x] = G[d][x], zero elsewhere.
+  int64_t gt_stride, gt_size, h_stride, h_size;
   std::vector<int64_t> left_off;   // [i]: offset of left window column i (phase * C * len + q)
   std::vector<int64_t> right_off;  // [i * D + d]: the same for the right read of offset d
   std::vector<int64_t> right_q;    // [i * D + d]: q of that read
@@ -48,6 +53,9 @@ struct RowPlan {
   std::vector<int64_t> grad_off;     // [d]: d * grad_len
 
   int64_t buffer_size() const { return g.stride_1 * g.channels * phase_len; }
+  // Allocation of a row buffer: kMaxRows spare zero rows, which a block of channels past
+  // the last one reads (outer_block always reads MR rows).
+  int64_t buffer_alloc() const { return buffer_size() + kMaxRows * phase_len; }
   int64_t phase_stride() const { return g.channels * phase_len; }
 };
 
@@ -81,6 +89,10 @@ RowPlan make_row_plan(const Correlation1DGeometry& g) {
   p.grad_origin = span + kMaxBlock;
   p.grad_len = p.grad_origin + p.out_len + span + 2 * kMaxBlock;
   p.acc_extent = q_max + p.out_len + kMaxBlock;
+  p.gt_stride = D + 2 * kMaxBlock;
+  p.gt_size = p.out_len * p.gt_stride;
+  p.h_stride = p.out_len + kMaxBlock;
+  p.h_size = (p.out_len + D + kMaxBlock) * p.h_stride;
   p.left_off.resize(k);
   for (int64_t i = 0; i < k; ++i) p.left_off[i] = left_phase[i] * p.phase_stride() + left_q[i];
   p.right_off.resize(k * D);
@@ -127,6 +139,27 @@ void copy_grad_to_buffer(const RowPlan& p, const scalar_t* src, int64_t stride_d
   }
 }
 
+// Writes grad_output[n, :, y, :] into the gt and h layouts of RowPlan (their other entries
+// stay zero from the allocation). The row is first copied to `rows` (D x W_out, contiguous),
+// then both layouts are written in their own order, so the stores are contiguous.
+template <typename scalar_t, typename T>
+void copy_grad_skewed(const RowPlan& p, const scalar_t* src, int64_t stride_d, int64_t stride_x,
+                      T* rows, T* gt, T* h) {
+  const int64_t D = p.g.out_channels, W_out = p.g.out_width;
+  for (int64_t d = 0; d < D; ++d) {
+    for (int64_t x = 0; x < W_out; ++x) rows[d * W_out + x] = T(src[d * stride_d + x * stride_x]);
+  }
+  for (int64_t x = 0; x < W_out; ++x) {
+    T* dst = gt + x * p.gt_stride + kMaxBlock;
+    for (int64_t d = 0; d < D; ++d) dst[d] = rows[d * W_out + x];
+  }
+  for (int64_t t = 0; t < W_out + D - 1; ++t) {  // h[t][x] = G[t - x][x]
+    T* dst = h + t * p.h_stride;
+    const int64_t x_lo = std::max<int64_t>(0, t - D + 1), x_hi = std::min<int64_t>(W_out, t + 1);
+    for (int64_t x = x_lo; x < x_hi; ++x) dst[x] = rows[(t - x) * W_out + x];
+  }
+}
+
 // Zeroes the part of each [phase][c] row that the gradient kernels accumulate into.
 template <typename T>
 void zero_accumulated(const RowPlan& p, T* buf) {
@@ -153,6 +186,7 @@ struct OuterTiling {
 using OuterAvx512 = OuterTiling<64, 8, 3>;  // 24 zmm accumulators
 using OuterAvx2 = OuterTiling<32, 4, 3>;    // 12 ymm
 using OuterDefault = OuterTiling<16, 4, 2>; // 8 xmm
+using GradOuterAvx512 = OuterTiling<64, 12, 2>;  // 24 zmm; 72% of its rectangle is band
 
 template <typename T, typename Tile>
 constexpr int64_t block_width() {
@@ -280,18 +314,69 @@ CRL_INLINE void grad_right_terms(const RowPlan& p, int64_t i, const T* grad, con
   }
 }
 
+// Both gradients for stride_1 = stride_2 = 1 as matrix products over the skewed grad layouts
+// (j = x + q0 + d is the right column of offset d at output column x):
+//   grad_left[c][x + qL]  += sum_t right[c][q0 + t] h[t][x]          (t = x + d)
+//   grad_right[c][j]      += sum_x left[c][x + qL] gt[x][j - x - q0]  (d = j - x - q0)
+// Each is an outer_block over MR channels x CW columns; the zeros of h and gt outside the
+// band make the rectangle exact.
+template <typename T, typename Tile>
+CRL_INLINE void grad_gemm_terms(const RowPlan& p, int64_t i, const T* gt, const T* h,
+                                const T* lb, const T* rb, T* glb, T* grb) {
+  constexpr int64_t kRows = Tile::kRows;
+  constexpr int64_t kCols = Tile::kVectors * Tile::kBytes / static_cast<int64_t>(sizeof(T));
+  const auto& g = p.g;
+  const int64_t D = g.out_channels, C = g.channels, W_out = g.out_width;
+  const int64_t q_left = p.left_off[i], q0 = p.right_off[i * D];
+  T tile[kRows * kCols];
+  const auto add_tile = [&](T* dst, int64_t c0) {
+    for (int64_t a = 0; a < std::min<int64_t>(kRows, C - c0); ++a) {
+      T* row = dst + (c0 + a) * p.phase_len;
+      for (int64_t v = 0; v < kCols; ++v) row[v] += tile[a * kCols + v];
+    }
+  };
+  for (int64_t x0 = 0; x0 < W_out; x0 += kCols) {
+    for (int64_t c0 = 0; c0 < C; c0 += kRows) {
+      outer_block<T, Tile::kBytes, kRows, Tile::kVectors>(
+          tile, kCols, rb + c0 * p.phase_len + q0 + x0, p.phase_len, 1,
+          h + x0 * p.h_stride + x0, p.h_stride, kCols + D - 1);
+      add_tile(glb + q_left + x0, c0);
+    }
+  }
+  for (int64_t j0 = q0; j0 < q0 + W_out + D - 1; j0 += kCols) {
+    const int64_t x_lo = std::max<int64_t>(0, j0 - q0 - D + 1);
+    const int64_t x_hi = std::min<int64_t>(W_out, j0 + kCols - q0);
+    if (x_lo >= x_hi) continue;
+    for (int64_t c0 = 0; c0 < C; c0 += kRows) {
+      outer_block<T, Tile::kBytes, kRows, Tile::kVectors>(
+          tile, kCols, lb + c0 * p.phase_len + q_left + x_lo, p.phase_len, 1,
+          gt + x_lo * p.gt_stride + (j0 - x_lo - q0 + kMaxBlock), p.gt_stride - 1,
+          x_hi - x_lo);
+      add_tile(grb + j0, c0);
+    }
+  }
+}
+
 // The per-row steps as one function per instruction set (isa.h); each inlines the kernels.
 template <typename T>
 struct RowKernels {
   using Forward = void (*)(const RowPlan&, int64_t, const T*, const T*, T*);
   using Grad = void (*)(const RowPlan&, int64_t, const T*, const T*, T*);
+  using GradGemm = void (*)(const RowPlan&, int64_t, const T*, const T*, const T*, const T*,
+                           T*, T*);
   Forward forward, forward_gemm;
   Grad grad_left, grad_right;
+  GradGemm grad_gemm;
 };
 
 template <typename T>
 void forward_default(const RowPlan& p, int64_t i, const T* lb, const T* rb, T* acc) {
   forward_terms<T, TilingDefault>(p, i, lb, rb, acc);
+}
+template <typename T>
+void grad_gemm_default(const RowPlan& p, int64_t i, const T* gt, const T* h, const T* lb,
+                         const T* rb, T* glb, T* grb) {
+  grad_gemm_terms<T, OuterDefault>(p, i, gt, h, lb, rb, glb, grb);
 }
 template <typename T>
 void forward_gemm_default(const RowPlan& p, int64_t i, const T* lb, const T* rb, T* acc) {
@@ -313,6 +398,11 @@ CRL_TARGET_AVX512 void forward_avx512(const RowPlan& p, int64_t i, const T* lb, 
   forward_terms<T, TilingAvx512>(p, i, lb, rb, acc);
 }
 template <typename T>
+CRL_TARGET_AVX512 void grad_gemm_avx512(const RowPlan& p, int64_t i, const T* gt, const T* h, const T* lb,
+                         const T* rb, T* glb, T* grb) {
+  grad_gemm_terms<T, GradOuterAvx512>(p, i, gt, h, lb, rb, glb, grb);
+}
+template <typename T>
 CRL_TARGET_AVX512 void forward_gemm_avx512(const RowPlan& p, int64_t i, const T* lb,
                                            const T* rb, T* acc) {
   forward_gemm_terms<T, OuterAvx512>(p, i, lb, rb, acc);
@@ -330,6 +420,11 @@ CRL_TARGET_AVX512 void grad_right_avx512(const RowPlan& p, int64_t i, const T* g
 template <typename T>
 CRL_TARGET_AVX2 void forward_avx2(const RowPlan& p, int64_t i, const T* lb, const T* rb, T* acc) {
   forward_terms<T, TilingAvx2>(p, i, lb, rb, acc);
+}
+template <typename T>
+CRL_TARGET_AVX2 void grad_gemm_avx2(const RowPlan& p, int64_t i, const T* gt, const T* h, const T* lb,
+                         const T* rb, T* glb, T* grb) {
+  grad_gemm_terms<T, OuterAvx2>(p, i, gt, h, lb, rb, glb, grb);
 }
 template <typename T>
 CRL_TARGET_AVX2 void forward_gemm_avx2(const RowPlan& p, int64_t i, const T* lb, const T* rb,
@@ -354,16 +449,16 @@ RowKernels<T> row_kernels() {
   switch (cpu_isa()) {
     case CpuIsa::kAvx512:
       return {&forward_avx512<T>, &forward_gemm_avx512<T>, &grad_left_avx512<T>,
-              &grad_right_avx512<T>};
+              &grad_right_avx512<T>, &grad_gemm_avx512<T>};
     case CpuIsa::kAvx2:
       return {&forward_avx2<T>, &forward_gemm_avx2<T>, &grad_left_avx2<T>,
-              &grad_right_avx2<T>};
+              &grad_right_avx2<T>, &grad_gemm_avx2<T>};
     default:
       break;
   }
 #endif
   return {&forward_default<T>, &forward_gemm_default<T>, &grad_left_default<T>,
-          &grad_right_default<T>};
+          &grad_right_default<T>, &grad_gemm_default<T>};
 }
 
 // Forward over all N * H_out output rows. T is the accumulation type (float for half/bf16).
@@ -381,7 +476,7 @@ void forward_cpu(const RowPlan& p, const at::Tensor& left, const at::Tensor& rig
   const auto ls = left.strides(), rs = right.strides(), os = out.strides();
   const T scale = static_cast<T>(correlation1d_scale(g));
   at::parallel_for(0, left.size(0) * g.out_height, 1, [&](int64_t begin, int64_t end) {
-    std::vector<T> lbuf(p.buffer_size()), rbuf(p.buffer_size());
+    std::vector<T> lbuf(p.buffer_alloc()), rbuf(p.buffer_alloc());
     std::vector<T> acc(g.out_channels * p.out_len);
     for (int64_t task = begin; task < end; ++task) {
       const int64_t n = task / g.out_height, y = task % g.out_height;
@@ -445,10 +540,12 @@ void backward_cpu(const RowPlan& p, const at::Tensor& grad_out, const at::Tensor
   const auto gs = grad_out.strides(), ls = left.strides(), rs = right.strides();
   const auto os = grad_left.strides();  // grad_left and grad_right are contiguous, alike
   const T scale = static_cast<T>(correlation1d_scale(g));
+  const bool gemm = g.stride_1 == 1 && g.stride_2 == 1;  // as in forward_cpu
   at::parallel_for(0, left.size(0) * g.height, 1, [&](int64_t begin, int64_t end) {
-    std::vector<T> lbuf(p.buffer_size()), rbuf(p.buffer_size());
+    std::vector<T> lbuf(p.buffer_alloc()), rbuf(p.buffer_alloc());
     std::vector<T> glbuf(p.buffer_size()), grbuf(p.buffer_size());
-    std::vector<T> gbuf(g.out_channels * p.grad_len);
+    std::vector<T> gbuf(gemm ? g.out_channels * g.out_width : g.out_channels * p.grad_len);
+    std::vector<T> gt(gemm ? p.gt_size : 0), h(gemm ? p.h_size : 0);
     for (int64_t task = begin; task < end; ++task) {
       const int64_t n = task / g.height, row = task % g.height;
       int64_t first = 0, last = -1;
@@ -460,6 +557,16 @@ void backward_cpu(const RowPlan& p, const at::Tensor& grad_out, const at::Tensor
         copy_row_to_buffer(p, rp + n * rs[0] + row * rs[2], rs[1], rs[3], rbuf.data());
       }
       for (int64_t y = first; y <= last; ++y) {
+        if (gemm) {
+          copy_grad_skewed(p, gp + n * gs[0] + y * gs[2], gs[1], gs[3], gbuf.data(), gt.data(),
+                           h.data());
+          for (int64_t i = 0; i < g.kernel_size; ++i) {
+            kernels.grad_gemm(p, i, gt.data(), h.data(), lbuf.data() + p.origin,
+                              rbuf.data() + p.origin, glbuf.data() + p.origin,
+                              grbuf.data() + p.origin);
+          }
+          continue;
+        }
         copy_grad_to_buffer(p, gp + n * gs[0] + y * gs[2], gs[1], gs[3], gbuf.data());
         const T* grad = gbuf.data() + p.grad_origin;
         for (int64_t i = 0; i < g.kernel_size; ++i) {
