@@ -1,0 +1,23 @@
+#!/usr/bin/env bash
+# Trains the default model that crl ships (crl/models/default.pt): CRL (DispFulNet ->
+# DispResNet) at 1/8 width, on the on-the-fly synthetic data, with the paper's staged
+# schedule 1S-2S-0S: stage 1 alone, stage 2 with stage 1 frozen, then the whole cascade.
+# Sized for 2 CPU cores (about 1.5 hours). Rerunning continues where a killed run stopped.
+#
+#   tools/train_default_model.sh [OUT]          (default OUT: runs/default_model)
+set -euo pipefail
+ROOT="$(cd "$(dirname "$0")/.." && pwd)"
+OUT="${1:-runs/default_model}"
+COMMON=(--net1 "$ROOT/prototxt/narrow/dispfulnet_w8.prototxt"
+        --net2 "$ROOT/prototxt/narrow/dispresnet_w8.prototxt"
+        --solver "$ROOT/prototxt/solver_default_model.prototxt"
+        --crop 256x512 --out "$OUT")
+TRAIN_PY=(--augment dispnet --workers 1 --val-every 500 --val-samples 16 --no-progress
+          --data-option length=200000 --data-option height=320 --data-option width=640
+          --data-option max_disparity=96)
+# One call per segment, each with its own length; train.sh skips the segments already done.
+"$ROOT/tools/train.sh" 1S       "${COMMON[@]}" --iters 3000 -- "${TRAIN_PY[@]}"
+"$ROOT/tools/train.sh" 1S-2S    "${COMMON[@]}" --iters 1500 -- "${TRAIN_PY[@]}"
+"$ROOT/tools/train.sh" 1S-2S-0S "${COMMON[@]}" --iters 1000 -- "${TRAIN_PY[@]}"
+"$ROOT/.venv/bin/python" -m crl.cli slim "$OUT/3_0S/model_final.pt" "$ROOT/crl/models/default.pt" \
+    --half --note "tools/train_default_model.sh: 1S 3000 + 2S 1500 + 0S 1000 iterations, synthetic"
