@@ -109,13 +109,24 @@ RowPlan make_row_plan(const Correlation1DGeometry& g) {
 // Copies image row `src` (C channels, strides in elements) into a row buffer, converting to
 // the accumulation type T. Only the image's own columns are written: the buffer starts out
 // zero, so the padding, the guards (Caffe's zero padding along x) stay zero for every row.
+//
+// `next` (or nullptr) is the row this thread copies next: its lines are prefetched channel by
+// channel, so that they arrive while this row is computed. The C channel rows of an image
+// row are C far-apart streams, too many for the hardware prefetcher; without this the copy
+// was a quarter of the forward's time, waiting on memory.
 template <typename scalar_t, typename T>
 void copy_row_to_buffer(const RowPlan& p, const scalar_t* src, int64_t stride_c,
-                        int64_t stride_x, T* buf) {
+                        int64_t stride_x, T* buf, const scalar_t* next = nullptr) {
   const auto& g = p.g;
   const int64_t shift = g.pad + p.margin;
+  constexpr int64_t kLine = 64 / sizeof(scalar_t);
   for (int64_t c = 0; c < g.channels; ++c) {
     const scalar_t* row = src + c * stride_c;
+    if (next != nullptr) {
+      for (int64_t col = 0; col < g.width * stride_x; col += kLine) {
+        __builtin_prefetch(next + c * stride_c + col);
+      }
+    }
     T* dst = buf + c * p.phase_len + p.origin;
     if (g.stride_1 == 1 && stride_x == 1) {
       // The common case as a plain, vectorisable copy.
@@ -461,6 +472,25 @@ RowKernels<T> row_kernels() {
           &grad_right_default<T>, &grad_gemm_default<T>};
 }
 
+// dst[d * dst_stride + x] = scale * src[x * D + d] for x < W_out, d < D, in 16 x 16 blocks
+// so that both sides stay within a few cache lines (a plain loop strides one of them).
+template <typename scalar_t, typename T>
+void store_transposed(const T* src, int64_t W_out, int64_t D, T scale, scalar_t* dst,
+                      int64_t dst_stride) {
+  constexpr int64_t kBlock = 16;
+  for (int64_t d0 = 0; d0 < D; d0 += kBlock) {
+    const int64_t d1 = std::min(D, d0 + kBlock);
+    for (int64_t x0 = 0; x0 < W_out; x0 += kBlock) {
+      const int64_t x1 = std::min(W_out, x0 + kBlock);
+      for (int64_t d = d0; d < d1; ++d) {
+        for (int64_t x = x0; x < x1; ++x) {
+          dst[d * dst_stride + x] = static_cast<scalar_t>(src[x * D + d] * scale);
+        }
+      }
+    }
+  }
+}
+
 // Forward over all N * H_out output rows. T is the accumulation type (float for half/bf16).
 template <typename scalar_t, typename T>
 void forward_cpu(const RowPlan& p, const at::Tensor& left, const at::Tensor& right,
@@ -483,21 +513,27 @@ void forward_cpu(const RowPlan& p, const at::Tensor& left, const at::Tensor& rig
       std::fill(acc.begin(), acc.end(), T(0));
       for (int64_t j = 0; j < g.kernel_size; ++j) {
         const int64_t row = correlation1d_window_y(g, y) + j;
-        copy_row_to_buffer(p, lp + n * ls[0] + row * ls[2], ls[1], ls[3], lbuf.data());
-        copy_row_to_buffer(p, rp + n * rs[0] + row * rs[2], rs[1], rs[3], rbuf.data());
+        // The next task's first window row (if this thread has one) is fetched meanwhile.
+        const bool prefetch = j + 1 == g.kernel_size && task + 1 < end;
+        const int64_t next_n = (task + 1) / g.out_height;
+        const int64_t next_row = correlation1d_window_y(g, (task + 1) % g.out_height);
+        copy_row_to_buffer(p, lp + n * ls[0] + row * ls[2], ls[1], ls[3], lbuf.data(),
+                           prefetch ? lp + next_n * ls[0] + next_row * ls[2] : nullptr);
+        copy_row_to_buffer(p, rp + n * rs[0] + row * rs[2], rs[1], rs[3], rbuf.data(),
+                           prefetch ? rp + next_n * rs[0] + next_row * rs[2] : nullptr);
         for (int64_t i = 0; i < g.kernel_size; ++i) {
           forward(p, i, lbuf.data() + p.origin, rbuf.data() + p.origin, acc.data());
         }
       }
-      for (int64_t d = 0; d < g.out_channels; ++d) {
-        scalar_t* dst = op + n * os[0] + d * os[1] + y * os[2];
-        if (gemm) {  // acc is x-major
-          for (int64_t x = 0; x < g.out_width; ++x) {
-            dst[x] = static_cast<scalar_t>(acc[x * g.out_channels + d] * scale);
-          }
-        } else {
+      scalar_t* dst = op + n * os[0] + y * os[2];
+      if (gemm) {
+        store_transposed(acc.data(), g.out_width, g.out_channels, scale, dst, os[1]);
+      } else {
+        for (int64_t d = 0; d < g.out_channels; ++d) {
           const T* src = acc.data() + d * p.out_len;
-          for (int64_t x = 0; x < g.out_width; ++x) dst[x] = static_cast<scalar_t>(src[x] * scale);
+          for (int64_t x = 0; x < g.out_width; ++x) {
+            dst[d * os[1] + x] = static_cast<scalar_t>(src[x] * scale);
+          }
         }
       }
     }
@@ -553,8 +589,12 @@ void backward_cpu(const RowPlan& p, const at::Tensor& grad_out, const at::Tensor
       zero_accumulated(p, glbuf.data());
       zero_accumulated(p, grbuf.data());
       if (first <= last) {
-        copy_row_to_buffer(p, lp + n * ls[0] + row * ls[2], ls[1], ls[3], lbuf.data());
-        copy_row_to_buffer(p, rp + n * rs[0] + row * rs[2], rs[1], rs[3], rbuf.data());
+        const bool prefetch = task + 1 < end;
+        const int64_t next_n = (task + 1) / g.height, next_row = (task + 1) % g.height;
+        copy_row_to_buffer(p, lp + n * ls[0] + row * ls[2], ls[1], ls[3], lbuf.data(),
+                           prefetch ? lp + next_n * ls[0] + next_row * ls[2] : nullptr);
+        copy_row_to_buffer(p, rp + n * rs[0] + row * rs[2], rs[1], rs[3], rbuf.data(),
+                           prefetch ? rp + next_n * rs[0] + next_row * rs[2] : nullptr);
       }
       for (int64_t y = first; y <= last; ++y) {
         if (gemm) {
