@@ -2,7 +2,10 @@
 # Trains the default model that crl ships (crl/models/default.pt): CRL (DispFulNet ->
 # DispResNet) at 1/8 width, on the on-the-fly synthetic data, with the paper's staged
 # schedule 1S-2S-0S: stage 1 alone, stage 2 with stage 1 frozen, then the whole cascade.
-# Sized for 2 CPU cores (about 1.5 hours). Rerunning continues where a killed run stopped.
+# Sized for 2 CPU cores (about 1.2 hours). Rerunning continues where a killed run stopped.
+# --workers 0: a loader process beside the two OpenMP threads oversubscribes 2 cores, and
+# the threads then spin at their barriers (measured here: 0.56 it/s with one worker, 2.3
+# it/s without, stage 1).
 #
 #   tools/train_default_model.sh [OUT]          (default OUT: runs/default_model)
 set -euo pipefail
@@ -12,7 +15,7 @@ COMMON=(--net1 "$ROOT/prototxt/narrow/dispfulnet_w8.prototxt"
         --net2 "$ROOT/prototxt/narrow/dispresnet_w8.prototxt"
         --solver "$ROOT/prototxt/solver_default_model.prototxt"
         --crop 256x512 --out "$OUT")
-TRAIN_PY=(--augment dispnet --workers 1 --val-every 500 --val-samples 16 --no-progress
+TRAIN_PY=(--augment dispnet --workers 0 --val-every 500 --val-samples 16 --no-progress
           --data-option length=200000 --data-option height=320 --data-option width=640
           --data-option max_disparity=96)
 # One call per segment, each with its own length; train.sh skips the segments already done.
