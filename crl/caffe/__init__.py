@@ -1,4 +1,5 @@
-"""Reading and writing Caffe's binary `.caffemodel` files (torch-free)."""
+"""Caffe's binary `.caffemodel` files: reading and writing (torch-free), and loading them
+into a CaffeNet built from the matching prototxt (`load_caffemodel`, needs torch)."""
 
 from .caffemodel import CaffeModelError, read_caffemodel, write_caffemodel
 
