@@ -3,7 +3,8 @@
 Each bench/<op>.py defines `run(report: Report) -> None` and calls `report.compare(...)` once
 per measured case; tools/bench_ops.py builds the Report (measuring the machine's roofline
 first) and calls every module's `run`. A case is timed as the median of repeated calls after
-a warm-up, and printed with its GFLOP/s, GB/s and the share of the roofline bound it reaches:
+a warm-up (the fastest call is shown too), and printed with its GFLOP/s, GB/s and the share of
+the roofline bound it reaches:
 
     bound_ms = max(flops / peak_flops, nbytes / peak_bandwidth)      % of bound = bound / time
 """
@@ -27,9 +28,9 @@ class Roofline:
         return max(flops / (self.gflops * 1e9), nbytes / (self.gbps * 1e9)) * 1e3
 
 
-def median_ms(fn: Callable[[], object], *, warmup: int = 2, repeats: int = 9,
-              budget_s: float = 6.0) -> float:
-    """Median wall time of `fn()` in milliseconds.
+def timings_ms(fn: Callable[[], object], *, warmup: int = 2, repeats: int = 9,
+               budget_s: float = 6.0) -> list[float]:
+    """Wall times of repeated `fn()` calls in milliseconds, after `warmup` untimed calls.
 
     Slow baselines (seconds per call) get fewer repeats so that one case stays within about
     `budget_s`; at least 3 timed calls are always made.
@@ -43,8 +44,13 @@ def median_ms(fn: Callable[[], object], *, warmup: int = 2, repeats: int = 9,
     for _ in range(n):
         t0 = time.perf_counter()
         fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times) * 1e3
+        times.append((time.perf_counter() - t0) * 1e3)
+    return times
+
+
+def median_ms(fn: Callable[[], object], **kwargs) -> float:
+    """Median of `timings_ms(fn, **kwargs)`."""
+    return statistics.median(timings_ms(fn, **kwargs))
 
 
 def measure_roofline(gemm_size: int = 2048, copy_mib: int = 256) -> Roofline:
@@ -75,7 +81,8 @@ class Row:
 
     case: str
     impl: str
-    ms: float
+    ms: float  # median
+    min_ms: float  # fastest call: on a shared machine, the least disturbed one
     gflops: float
     gbps: float
     percent_of_bound: float
@@ -102,29 +109,34 @@ class Report:
         """
         reference = ours()
         bound = self.roofline.bound_ms(flops, nbytes)
-        ours_ms = median_ms(ours)
-        rows = [self._row(title, ours_name, ours_ms, ours_ms, flops, nbytes, bound, 0.0)]
+        ours_times = timings_ms(ours)
+        ours_ms = statistics.median(ours_times)
+        rows = [self._row(title, ours_name, ours_times, ours_ms, flops, nbytes, bound, 0.0)]
         for name, fn in baselines.items():
             diff = max_abs_diff(reference, fn())
-            rows.append(self._row(title, name, median_ms(fn), ours_ms, flops, nbytes, bound, diff))
+            rows.append(self._row(title, name, timings_ms(fn), ours_ms, flops, nbytes, bound,
+                                  diff))
         self._print(title, bound, rows)
         self.rows.extend(rows)
         return rows
 
     @staticmethod
-    def _row(case, impl, ms, ours_ms, flops, nbytes, bound, diff) -> Row:
-        return Row(case=case, impl=impl, ms=ms, gflops=flops / (ms * 1e-3) / 1e9,
+    def _row(case, impl, times, ours_ms, flops, nbytes, bound, diff) -> Row:
+        ms = statistics.median(times)
+        return Row(case=case, impl=impl, ms=ms, min_ms=min(times),
+                   gflops=flops / (ms * 1e-3) / 1e9,
                    gbps=nbytes / (ms * 1e-3) / 1e9, percent_of_bound=100 * bound / ms,
                    ours_speedup=ms / ours_ms, max_abs_diff=diff)
 
     @staticmethod
     def _print(title: str, bound: float, rows: list[Row]) -> None:
         print(f"\n{title}   (bound {bound:.3f} ms)")
-        print(f"  {'impl':<28}{'ms':>10}{'crl speedup':>13}{'GFLOP/s':>10}{'GB/s':>8}"
-              f"{'% bound':>9}{'max|diff|':>11}")
+        print(f"  {'impl':<28}{'ms':>10}{'min ms':>10}{'crl speedup':>13}{'GFLOP/s':>10}"
+              f"{'GB/s':>8}{'% bound':>9}{'max|diff|':>11}")
         for r in rows:
-            print(f"  {r.impl:<28}{r.ms:>10.3f}{r.ours_speedup:>12.2f}x{r.gflops:>10.1f}"
-                  f"{r.gbps:>8.1f}{r.percent_of_bound:>8.1f}%{r.max_abs_diff:>11.2e}")
+            print(f"  {r.impl:<28}{r.ms:>10.3f}{r.min_ms:>10.3f}{r.ours_speedup:>12.2f}x"
+                  f"{r.gflops:>10.1f}{r.gbps:>8.1f}{r.percent_of_bound:>8.1f}%"
+                  f"{r.max_abs_diff:>11.2e}")
 
     def to_json(self) -> dict:
         return {"roofline": asdict(self.roofline), "rows": [asdict(r) for r in self.rows]}

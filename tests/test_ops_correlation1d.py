@@ -212,3 +212,18 @@ def test_backward_checks_grad_output_shape():
     with pytest.raises(RuntimeError, match="'grad_output' must have shape"):
         torch.ops.crl.correlation1d_backward(torch.zeros(1, 3, 3, 7, dtype=torch.float64),
                                              left, right, 1, 1, 1, 1, 1, 0)
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA build of torch and a GPU")
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_cuda_matches_cpu(dtype):
+    for combo in GRID[::7] + [(40, 1, 40, 1, 1, 0)]:
+        params = _params(combo)
+        left, right = _pair((2, 5, 7, 90), dtype)
+        out = correlation1d(left.cuda(), right.cuda(), **params)
+        torch.testing.assert_close(out.cpu(), correlation1d(left, right, **params))
+        grad = torch.randn_like(out)
+        cuda_grads = torch.ops.crl.correlation1d_backward(grad, left.cuda(), right.cuda(), *combo)
+        cpu_grads = torch.ops.crl.correlation1d_backward(grad.cpu(), left, right, *combo)
+        for got, want in zip(cuda_grads, cpu_grads):
+            torch.testing.assert_close(got.cpu(), want)
