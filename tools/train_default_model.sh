@@ -9,6 +9,9 @@
 #
 #   tools/train_default_model.sh [OUT]          (default OUT: runs/default_model)
 set -euo pipefail
+# Idle OpenMP threads sleep instead of spinning: on a busy 2-core machine spinning threads
+# steal the cores their peers need.
+export OMP_WAIT_POLICY="${OMP_WAIT_POLICY:-PASSIVE}"
 ROOT="$(cd "$(dirname "$0")/.." && pwd)"
 OUT="${1:-runs/default_model}"
 COMMON=(--net1 "$ROOT/prototxt/narrow/dispfulnet_w8.prototxt"
@@ -19,8 +22,8 @@ TRAIN_PY=(--augment dispnet --workers 0 --val-every 500 --val-samples 16 --no-pr
           --data-option length=200000 --data-option height=320 --data-option width=640
           --data-option max_disparity=96)
 # One call per segment, each with its own length; train.sh skips the segments already done.
-"$ROOT/tools/train.sh" 1S       "${COMMON[@]}" --iters 3000 -- "${TRAIN_PY[@]}"
-"$ROOT/tools/train.sh" 1S-2S    "${COMMON[@]}" --iters 1500 -- "${TRAIN_PY[@]}"
-"$ROOT/tools/train.sh" 1S-2S-0S "${COMMON[@]}" --iters 1000 -- "${TRAIN_PY[@]}"
+"$ROOT/tools/train.sh" 1S       "${COMMON[@]}" --iters 2000 -- "${TRAIN_PY[@]}"
+"$ROOT/tools/train.sh" 1S-2S    "${COMMON[@]}" --iters 1000 -- "${TRAIN_PY[@]}"
+"$ROOT/tools/train.sh" 1S-2S-0S "${COMMON[@]}" --iters 600 -- "${TRAIN_PY[@]}"
 "$ROOT/.venv/bin/python" -m crl.cli slim "$OUT/3_0S/model_final.pt" "$ROOT/crl/models/default.pt" \
-    --half --note "tools/train_default_model.sh: 1S 3000 + 2S 1500 + 0S 1000 iterations, synthetic"
+    --half --note "tools/train_default_model.sh: 1S 2000 + 2S 1000 + 0S 600 iterations, synthetic"
