@@ -48,7 +48,8 @@ def parse_size(text: str) -> tuple:
     except ValueError:
         height = width = 0
     if height <= 0 or width <= 0:
-        raise argparse.ArgumentTypeError(f"--size: expected HxW with positive sides, found {text!r}")
+        raise argparse.ArgumentTypeError(f"--size: expected HxW with positive sides, "
+                                         f"found {text!r}")
     return height, width
 
 
@@ -90,6 +91,20 @@ def time_alternating(runners: dict, repeats: int) -> dict:
     return samples
 
 
+def overhead_probe(stage1: bool, repeats: int) -> dict:
+    """The graph walk's own cost: both implementations at 1/16 width on a 64 x 128 pair,
+    where the arithmetic is small and what differs between them is Python. Returns
+    {"graph": ms, "hand": ms} medians of `repeats` alternating passes."""
+    left, right, _ = input_pair((64, 128), seed=1)
+    graph = build_graph(stage1, 16, tuple(left.shape)).eval()
+    hand = load_caffenet_weights(HandCRL(stage1, 16), graph).eval()
+    blobs = ["pr_s1"] if stage1 else ["pr_s1", graph.disparity_blob]
+    runners = {"graph": graph_runner(graph, left, right, blobs), "hand": lambda: hand(left, right)}
+    time_alternating(runners, 3)
+    samples = time_alternating(runners, repeats)
+    return {impl: statistics.median(times) * 1e3 for impl, times in samples.items()}
+
+
 def max_abs_diff(first, second) -> float:
     return max((a.double() - b.double()).abs().max().item() for a, b in zip(first, second))
 
@@ -105,6 +120,8 @@ def main(argv=None) -> int:
     parser.add_argument("--warmup", type=int, default=1, help="untimed passes of each (default 1)")
     parser.add_argument("--divide", type=int, default=1,
                         help="time the 1/D-width specs instead of the full-width ones")
+    parser.add_argument("--probe-repeats", type=int, default=40,
+                        help="passes of each in the graph-overhead probe (default 40; 0 skips)")
     parser.add_argument("--json", metavar="FILE", help="also write the results to FILE as JSON")
     args = parser.parse_args(argv)
     if args.repeats < 1:
@@ -139,6 +156,7 @@ def main(argv=None) -> int:
         time_alternating(runners, max(args.warmup - 1, 0))
         samples = time_alternating(runners, args.repeats)
         profiles = {impl: profile_pass(runner, macs) for impl, runner in runners.items()}
+        probe = overhead_probe(args.stage1, args.probe_repeats) if args.probe_repeats else None
 
     medians = {impl: statistics.median(times) * 1e3 for impl, times in samples.items()}
     print(f"\nforward pass, median of {args.repeats} (alternating):")
@@ -151,6 +169,12 @@ def main(argv=None) -> int:
     for impl in runners:
         print(f"\nwhere the time goes ({impl}, one profiled pass):")
         print(format_shares(*profiles[impl]))
+    if probe:
+        extra = probe["graph"] - probe["hand"]
+        print(f"\ngraph walk overhead probe (1/16 width, 1 x 3 x 64 x 128, median of "
+              f"{args.probe_repeats}): graph {probe['graph']:.2f} ms, hand {probe['hand']:.2f} ms, "
+              f"difference {extra:+.2f} ms per pass = {100 * extra / medians['hand']:+.3f}% of "
+              f"the timed pass above")
 
     if args.json:
         result = {"net": name, "divide": args.divide, "input_shape": shape,
@@ -159,7 +183,8 @@ def main(argv=None) -> int:
                   "macs": macs, "total_gmacs": total_gmacs, "max_abs_diff": diff,
                   "samples_ms": {impl: [t * 1e3 for t in times] for impl, times in samples.items()},
                   "median_ms": medians, "graph_over_hand": ratio,
-                  "profile": {impl: shares_to_json(*profiles[impl]) for impl in profiles}}
+                  "profile": {impl: shares_to_json(*profiles[impl]) for impl in profiles},
+                  "overhead_probe_ms": probe}
         Path(args.json).write_text(json.dumps(result, indent=1))
         print(f"\nwrote {args.json}")
     return 0

@@ -3,9 +3,9 @@
 import argparse
 import sys
 
-from crl.cli import demo, infer, slim
+from crl.cli import demo, export, infer, slim
 
-COMMANDS = {"infer": infer, "demo": demo, "slim": slim}
+COMMANDS = {"infer": infer, "demo": demo, "slim": slim, "export": export}
 
 
 def main(argv=None):

@@ -1,0 +1,61 @@
+"""Export a model file for deployment: TorchScript, torch.export (.pt2) or ONNX.
+
+    crl export crl.pt2 --size 384x1280                 # the shipped model
+    crl export crl.pt --checkpoint model_final.pt --size 384x1280
+    crl export crl.onnx --size 384x1280
+
+The exported net takes left, right N x 3 x H x W (RGB in [0, 1], at the net's input size:
+multiples of 64) and returns the final disparity N x 1 x H x W in pixels of that input.
+TorchScript and ONNX are fixed to --size; the .pt2 program takes any batch and any sides
+that are multiples of 64 unless --static. Loading .pt / .pt2 files needs `import crl.ops`
+first (crl.export.load does it). docs/export_and_speed.md has the details.
+"""
+
+HELP = "export a model to TorchScript, torch.export or ONNX"
+
+
+def add_arguments(parser):
+    from crl.export.exporters import FORMATS
+
+    parser.add_argument("output", help="the file to write (.pt, .pt2 or .onnx)")
+    parser.add_argument("--checkpoint",
+                        help="model file or training checkpoint (default: the shipped model)")
+    parser.add_argument("--format", choices=sorted(FORMATS),
+                        help="default: from the output's suffix (.pt torchscript, .pt2 export, "
+                             ".onnx onnx)")
+    parser.add_argument("--size", default="384x1280",
+                        help="net input HxW, multiples of 64 (default 384x1280: KITTI by the "
+                             "DispNet protocol)")
+    parser.add_argument("--batch", type=int, default=1, help="batch size to trace with (default 1)")
+    parser.add_argument("--static", action="store_true",
+                        help="export format: fix the batch and size instead of allowing any")
+
+
+def parse_size(text):
+    """`HxW` -> (H, W), checked by crl.export.check_size (positive multiples of 64)."""
+    from crl.export import check_size
+
+    try:
+        height, width = (int(side) for side in text.lower().split("x"))
+    except ValueError:
+        raise ValueError(f"--size: expected HxW, e.g. 384x1280, found {text!r}") from None
+    return check_size((height, width), argument="--size")
+
+
+def run(args):
+    import os
+
+    from crl.export import export_model_file, format_for
+    from crl.models import default_model_path
+
+    size = parse_size(args.size)
+    if args.batch < 1:
+        raise ValueError(f"--batch: expected at least 1, found {args.batch}")
+    file_format = format_for(args.output, args.format)
+    checkpoint = args.checkpoint or default_model_path()
+    path = export_model_file(checkpoint, args.output, size, file_format, batch=args.batch,
+                             dynamic=not args.static)
+    shapes = ("any batch, sides multiples of 64" if file_format == "export" and not args.static
+              else f"{args.batch} x 3 x {size[0]} x {size[1]}")
+    print(f"wrote {path} ({file_format}, {os.path.getsize(path) / 1e6:.1f} MB; inputs {shapes})")
+    return 0
