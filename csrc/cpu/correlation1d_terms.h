@@ -1,0 +1,202 @@
+// Correlation1D CPU kernel, part 2: the per-row sums over the row buffers of
+// correlation1d_rows.h, each an always-inline template over a register tiling so that
+// correlation1d_kernel.cpp can instantiate it once per instruction set.
+#pragma once
+
+#include <algorithm>
+#include <cstdint>
+
+#include "cpu/band_block.h"
+#include "cpu/correlation1d_rows.h"
+
+namespace crl {
+namespace correlation1d_kernels {
+
+// Register tilings: vector bytes, accumulator rows, vectors per row.
+template <int Bytes_, int Rows_, int Vectors_>
+struct Tiling {
+  static constexpr int kBytes = Bytes_, kRows = Rows_, kVectors = Vectors_;
+};
+// band_block (offset-blocked) tilings; 6 x 2 measured best on AVX-512 of 8x1 ... 12x1, 8x2.
+using TilingAvx512 = Tiling<64, 6, 2>;   // 12 zmm accumulators
+using TilingAvx2 = Tiling<32, 6, 2>;     // 12 of the 16 ymm registers
+using TilingDefault = Tiling<16, 4, 2>;  // 8 of the 16 xmm registers (SSE2 / NEON)
+// outer_block tilings: rows are output columns (forward) or channels (backward).
+using OuterAvx512 = Tiling<64, 8, 3>;      // 24 zmm accumulators
+using OuterAvx2 = Tiling<32, 4, 3>;        // 12 ymm
+using OuterDefault = Tiling<16, 4, 2>;     // 8 xmm
+using GradOuterAvx512 = Tiling<64, 12, 2>; // 24 zmm; 72% of its rectangle is band
+static_assert(OuterAvx512::kRows <= kMaxRows && GradOuterAvx512::kRows <= kMaxRows,
+              "row buffers keep kMaxRows spare rows for the last block of channels");
+
+template <typename T, typename Tile>
+constexpr int64_t block_width() {
+  return Tile::kVectors * Tile::kBytes / static_cast<int64_t>(sizeof(T));
+}
+
+// acc[d][x] += sum_c left_buf[c][x + qL_i] * right_buf[c][x + qR_{i,d}] for window column i;
+// acc is D x out_len. `lb`, `rb` point at the buffers' origins.
+template <typename T, typename Tile>
+CRL_INLINE void forward_terms(const RowPlan& p, int64_t i, const T* lb, const T* rb, T* acc) {
+  constexpr int64_t kWidth = block_width<T, Tile>();
+  const auto& g = p.g;
+  const int64_t D = g.out_channels;
+  // Channels in chunks, so that one chunk's rows of both buffers stay in L1 while x0 and
+  // the offset blocks sweep over them.
+  for (int64_t c0 = 0; c0 < g.channels; c0 += kChannelChunk) {
+    const int64_t nc = std::min<int64_t>(kChannelChunk, g.channels - c0);
+    const T* lc = lb + c0 * p.phase_len + p.left_off[i];
+    const T* rc = rb + c0 * p.phase_len;
+    for (int64_t x0 = 0; x0 < g.out_width; x0 += kWidth) {
+      for (int64_t d0 = 0; d0 < D; d0 += Tile::kRows) {
+        band_block_n<T, Tile::kBytes, Tile::kRows, Tile::kVectors>(
+            std::min<int64_t>(Tile::kRows, D - d0), acc + d0 * p.out_len + x0, p.out_len,
+            lc + x0, p.channel_off.data(), rc + x0, p.right_off.data() + i * D + d0,
+            p.channel_off.data(), nc);
+      }
+    }
+  }
+}
+
+// The forward for stride_1 = stride_2 = 1 (CRL's and DispNetC's settings) as a banded
+// matrix product: for MR output columns x0.. and a run of right columns j0.., the MR x CW
+// rectangle sum_c left[c][x + qL_i] right[c][j] is one outer_block; the entries with
+// j = x + qR_{i,d} are the band, added into acc[x][d] (x-major, so that the band's rows are
+// contiguous). About 84% of the rectangle is band at CRL's 81 offsets, and the product runs
+// near the fp32 peak.
+template <typename T, typename Tile>
+CRL_INLINE void forward_gemm_terms(const RowPlan& p, int64_t i, const T* lb, const T* rb,
+                                   T* acc) {
+  constexpr int64_t kRows = Tile::kRows;
+  constexpr int64_t kCols = Tile::kVectors * Tile::kBytes / static_cast<int64_t>(sizeof(T));
+  const auto& g = p.g;
+  const int64_t D = g.out_channels;
+  const int64_t q_left = p.left_off[i];           // one phase: offsets are plain columns
+  const int64_t q_first = p.right_off[i * D];     // right column of offset 0 at x = 0
+  const int64_t chunks = (kRows - 1 + D + kCols - 1) / kCols;
+  T tile[kRows * kCols];
+  // Channels in chunks (as in forward_terms) so a block's rows stay in L1.
+  for (int64_t c0 = 0; c0 < g.channels; c0 += kChannelChunk) {
+    const int64_t nc = std::min<int64_t>(kChannelChunk, g.channels - c0);
+    const T* lc = lb + c0 * p.phase_len + q_left;
+    const T* rc = rb + c0 * p.phase_len + q_first;
+    for (int64_t x0 = 0; x0 < g.out_width; x0 += kRows) {
+      const int64_t rows = std::min<int64_t>(kRows, g.out_width - x0);
+      for (int64_t chunk = 0; chunk < chunks; ++chunk) {
+        const int64_t d_first = chunk * kCols;  // offset of tile column 0 in row a = 0
+        outer_block<T, Tile::kBytes, kRows, Tile::kVectors>(
+            tile, kCols, lc + x0, 1, p.phase_len, rc + x0 + d_first, p.phase_len, nc);
+        for (int64_t a = 0; a < rows; ++a) {
+          // tile[a][l] holds offset d = d_first + l - a of output column x0 + a.
+          const int64_t d_lo = std::max<int64_t>(0, d_first - a);
+          const int64_t d_hi = std::min<int64_t>(D, d_first + kCols - a);
+          T* dst = acc + (x0 + a) * D;
+          const T* src = tile + a * kCols + a;
+          for (int64_t d = d_lo; d < d_hi; ++d) dst[d] += src[d - d_first];
+        }
+      }
+    }
+  }
+}
+
+// grad_left_buf[c][x + qL_i] += sum_d G[d][x] * right_buf[c][x + qR_{i,d}].
+template <typename T, typename Tile>
+CRL_INLINE void grad_left_terms(const RowPlan& p, int64_t i, const T* grad, const T* rb,
+                                T* glb) {
+  constexpr int64_t kWidth = block_width<T, Tile>();
+  const auto& g = p.g;
+  for (int64_t x0 = 0; x0 < g.out_width; x0 += kWidth) {
+    for (int64_t c0 = 0; c0 < g.channels; c0 += Tile::kRows) {
+      band_block_n<T, Tile::kBytes, Tile::kRows, Tile::kVectors>(
+          std::min<int64_t>(Tile::kRows, g.channels - c0),
+          glb + p.left_off[i] + c0 * p.phase_len + x0, p.phase_len, grad + x0,
+          p.grad_off.data(), rb + x0, p.channel_off.data() + c0,
+          p.right_off.data() + i * g.out_channels, g.out_channels);
+    }
+  }
+}
+
+// grad_right_buf[phase][c][m] += sum_d G[d][m - qR_{i,d}] * left_buf[c][m - qR_{i,d} + qL_i]
+// over the offsets d whose right read has that phase, in chunks of nearby offsets so the
+// range of m stays close to W_out.
+template <typename T, typename Tile>
+CRL_INLINE void grad_right_terms(const RowPlan& p, int64_t i, const T* grad, const T* lb,
+                                 T* grb) {
+  constexpr int64_t kWidth = block_width<T, Tile>();
+  constexpr int64_t kChunk = 16;
+  const auto& g = p.g;
+  const int64_t D = g.out_channels;
+  int64_t s_off[kChunk], t_off_b[kChunk];
+  for (int64_t phase = 0; phase < g.stride_1; ++phase) {
+    int64_t d = 0;
+    while (d < D) {
+      int64_t nb = 0, m_lo = 0, m_hi = 0;
+      for (; d < D && nb < kChunk; ++d) {
+        const int64_t t = i * D + d;
+        if (p.right_phase[t] != phase) continue;
+        const int64_t q = p.right_q[t];
+        m_lo = nb == 0 ? q : std::min(m_lo, q);
+        m_hi = nb == 0 ? q : std::max(m_hi, q);
+        s_off[nb] = p.grad_off[d] - q;
+        t_off_b[nb] = p.left_off[i] - q;
+        ++nb;
+      }
+      if (nb == 0) continue;
+      m_hi += g.out_width;
+      T* dst = grb + phase * p.phase_stride();
+      for (int64_t m0 = m_lo; m0 < m_hi; m0 += kWidth) {
+        for (int64_t c0 = 0; c0 < g.channels; c0 += Tile::kRows) {
+          band_block_n<T, Tile::kBytes, Tile::kRows, Tile::kVectors>(
+              std::min<int64_t>(Tile::kRows, g.channels - c0), dst + c0 * p.phase_len + m0,
+              p.phase_len, grad + m0, s_off, lb + m0, p.channel_off.data() + c0, t_off_b, nb);
+        }
+      }
+    }
+  }
+}
+
+// Both gradients for stride_1 = stride_2 = 1 as matrix products over the skewed grad layouts
+// (j = x + q0 + d is the right column of offset d at output column x):
+//   grad_left[c][x + qL]  += sum_t right[c][q0 + t] h[t][x]          (t = x + d)
+//   grad_right[c][j]      += sum_x left[c][x + qL] gt[x][j - x - q0]  (d = j - x - q0)
+// Each is an outer_block over MR channels x CW columns; the zeros of h and gt outside the
+// band make the rectangle exact.
+template <typename T, typename Tile>
+CRL_INLINE void grad_gemm_terms(const RowPlan& p, int64_t i, const T* gt, const T* h,
+                                const T* lb, const T* rb, T* glb, T* grb) {
+  constexpr int64_t kRows = Tile::kRows;
+  constexpr int64_t kCols = Tile::kVectors * Tile::kBytes / static_cast<int64_t>(sizeof(T));
+  const auto& g = p.g;
+  const int64_t D = g.out_channels, C = g.channels, W_out = g.out_width;
+  const int64_t q_left = p.left_off[i], q0 = p.right_off[i * D];
+  T tile[kRows * kCols];
+  const auto add_tile = [&](T* dst, int64_t c0) {
+    for (int64_t a = 0; a < std::min<int64_t>(kRows, C - c0); ++a) {
+      T* row = dst + (c0 + a) * p.phase_len;
+      for (int64_t v = 0; v < kCols; ++v) row[v] += tile[a * kCols + v];
+    }
+  };
+  for (int64_t x0 = 0; x0 < W_out; x0 += kCols) {
+    for (int64_t c0 = 0; c0 < C; c0 += kRows) {
+      outer_block<T, Tile::kBytes, kRows, Tile::kVectors>(
+          tile, kCols, rb + c0 * p.phase_len + q0 + x0, p.phase_len, 1,
+          h + x0 * p.h_stride + x0, p.h_stride, kCols + D - 1);
+      add_tile(glb + q_left + x0, c0);
+    }
+  }
+  for (int64_t j0 = q0; j0 < q0 + W_out + D - 1; j0 += kCols) {
+    const int64_t x_lo = std::max<int64_t>(0, j0 - q0 - D + 1);
+    const int64_t x_hi = std::min<int64_t>(W_out, j0 + kCols - q0);
+    if (x_lo >= x_hi) continue;
+    for (int64_t c0 = 0; c0 < C; c0 += kRows) {
+      outer_block<T, Tile::kBytes, kRows, Tile::kVectors>(
+          tile, kCols, lb + c0 * p.phase_len + q_left + x_lo, p.phase_len, 1,
+          gt + x_lo * p.gt_stride + (j0 - x_lo - q0 + kMaxBlock), p.gt_stride - 1,
+          x_hi - x_lo);
+      add_tile(grb + j0, c0);
+    }
+  }
+}
+
+}  // namespace correlation1d_kernels
+}  // namespace crl
