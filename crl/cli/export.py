@@ -7,7 +7,7 @@
 The exported net takes left, right N x 3 x H x W (RGB in [0, 1], at the net's input size:
 multiples of 64) and returns the final disparity N x 1 x H x W in pixels of that input.
 TorchScript and ONNX are fixed to --size; the .pt2 program takes any batch and any sides
-that are multiples of 64 unless --static. Loading .pt / .pt2 files needs `import crl.ops`
+that are multiples of 64 from 128 to 4096 unless --static. Loading .pt / .pt2 files needs `import crl.ops`
 first (crl.export.load does it). docs/export_and_speed.md has the details.
 """
 
@@ -55,7 +55,8 @@ def run(args):
     checkpoint = args.checkpoint or default_model_path()
     path = export_model_file(checkpoint, args.output, size, file_format, batch=args.batch,
                              dynamic=not args.static)
-    shapes = ("any batch, sides multiples of 64" if file_format == "export" and not args.static
+    dynamic = file_format == "export" and not args.static
+    shapes = ("any batch, sides multiples of 64 from 128 to 4096" if dynamic
               else f"{args.batch} x 3 x {size[0]} x {size[1]}")
     print(f"wrote {path} ({file_format}, {os.path.getsize(path) / 1e6:.1f} MB; inputs {shapes})")
     return 0

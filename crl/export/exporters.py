@@ -17,8 +17,10 @@ import torch
 import torch.nn as nn
 
 NET_MULTIPLE = 64  # six stride-2 levels (SPEC §1)
-# The largest side a dynamic-shape ExportedProgram accepts, in multiples of 64 (4096 pixels).
-MAX_SIDE_MULTIPLES = 64
+# The sides a dynamic-shape ExportedProgram accepts, in multiples of 64: 128 to 4096 pixels.
+# (A side of 64 makes the coarsest level 1 pixel, a size torch.export specialises; export
+# with dynamic=False for it.)
+MIN_SIDE_MULTIPLES, MAX_SIDE_MULTIPLES = 2, 64
 FORMATS = {"torchscript": ".pt", "export": ".pt2", "onnx": ".onnx"}
 
 
@@ -94,21 +96,24 @@ def to_torchscript(network, size, batch: int = 1) -> torch.jit.ScriptModule:
 
 
 def dynamic_shapes() -> dict:
-    """Any batch and any H, W multiple of 64 up to 4096, for both inputs."""
+    """Any batch and any H, W multiple of 64 from 128 to 4096, for both inputs."""
     dim = torch.export.Dim
     batch = dim("batch", min=1, max=1024)
-    height = NET_MULTIPLE * dim("height_64", min=1, max=MAX_SIDE_MULTIPLES)
-    width = NET_MULTIPLE * dim("width_64", min=1, max=MAX_SIDE_MULTIPLES)
+    height = NET_MULTIPLE * dim("height_64", min=MIN_SIDE_MULTIPLES, max=MAX_SIDE_MULTIPLES)
+    width = NET_MULTIPLE * dim("width_64", min=MIN_SIDE_MULTIPLES, max=MAX_SIDE_MULTIPLES)
     shape = {0: batch, 2: height, 3: width}
     return {"left": shape, "right": shape}
 
 
 def to_exported_program(network, size, batch: int = 1, dynamic: bool = True):
     """torch.export.export of the wrapped net; with `dynamic` the program takes any batch
-    and any sides that are multiples of 64 (the custom ops' register_fake give the shapes)."""
+    and any sides that are multiples of 64 from 128 to 4096 (the custom ops' register_fake
+    give the shapes), else exactly batch x 3 x H x W."""
     if dynamic:
-        # torch.export specialises sizes of 0 and 1, so a dynamic batch is traced with two.
-        return torch.export.export(_frozen(network), example_inputs(size, max(batch, 2)),
+        # torch.export specialises sizes of 0 and 1, so the trace needs a batch of two and
+        # sides of two multiples of 64 at least (the coarsest level is H / 64 x W / 64).
+        sides = tuple(max(side, MIN_SIDE_MULTIPLES * NET_MULTIPLE) for side in check_size(size))
+        return torch.export.export(_frozen(network), example_inputs(sides, max(batch, 2)),
                                    dynamic_shapes=dynamic_shapes())
     return torch.export.export(_frozen(network), example_inputs(size, batch))
 
