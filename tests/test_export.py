@@ -125,14 +125,18 @@ def test_single_stage_exports(tmp_path):
 
 _FRESH_LOAD = """
 import sys, torch
-{register}
-left, right, expected = torch.load(sys.argv[2])
-if sys.argv[1].endswith(".pt2"):
-    module = torch.export.load(sys.argv[1]).module()
-else:
-    module = torch.jit.load(sys.argv[1])
+path, case = sys.argv[1], sys.argv[2]
+read = (lambda: torch.export.load(path).module()) if path.endswith(".pt2") else (
+    lambda: torch.jit.load(path))
+try:
+    read()
+    print("loaded without the crl ops")
+except Exception as error:  # torch raises different types per format; the test reads the text
+    print("refused:", str(error).replace(chr(10), " ")[:2000])
+import crl.ops
+left, right, expected = torch.load(case)
 with torch.no_grad():
-    print(float((module(left, right) - expected).abs().max()))
+    print("max_abs_diff", float((read()(left, right) - expected).abs().max()))
 """
 
 
@@ -141,18 +145,16 @@ def test_files_load_in_a_fresh_process_once_the_ops_are_registered(cascade, tmp_
     path = export_network(cascade, tmp_path / f"crl{suffix}", (128, 128))
     left, right = pair(seed=5, size=(128, 128))
     torch.save((left, right, eager(cascade, left, right)), tmp_path / "case.pt")
-
-    def fresh(register):
-        return subprocess.run([sys.executable, "-c", _FRESH_LOAD.format(register=register),
-                               str(path), str(tmp_path / "case.pt")],
-                              capture_output=True, text=True, cwd=ROOT, timeout=120)
-
-    without = fresh("")
-    assert without.returncode != 0
-    assert "crl" in without.stderr and "correlation1d" in without.stderr
-    loaded = fresh("import crl.ops")
-    assert loaded.returncode == 0, loaded.stderr
-    assert float(loaded.stdout.split()[-1]) < 1e-5
+    fresh = subprocess.run([sys.executable, "-c", _FRESH_LOAD, str(path),
+                            str(tmp_path / "case.pt")],
+                           capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert fresh.returncode == 0, fresh.stderr
+    lines = fresh.stdout.splitlines()
+    # Without `import crl.ops` the file names the op it cannot resolve ...
+    assert lines[0].startswith("refused:") and "crl" in lines[0] + fresh.stderr
+    assert "correlation1d" in lines[0] + fresh.stderr
+    # ... and with it the file reproduces eager.
+    assert lines[-1].startswith("max_abs_diff") and float(lines[-1].split()[-1]) < 1e-5
 
 
 # --- ONNX ----------------------------------------------------------------------------------
@@ -180,6 +182,13 @@ def test_bad_sizes_and_formats_are_named():
         format_for("model.bin")
     with pytest.raises(ValueError, match="format: expected one of torchscript, export, onnx"):
         format_for("model.pt", "tflite")
+
+
+def test_command_names_every_format():
+    from crl.cli.export import FORMAT_NAMES
+    from crl.export import FORMATS
+
+    assert sorted(FORMAT_NAMES) == sorted(FORMATS)
 
 
 def test_crl_export_command(checkpoint, tmp_path, capsys):

@@ -7,20 +7,20 @@
 The exported net takes left, right N x 3 x H x W (RGB in [0, 1], at the net's input size:
 multiples of 64) and returns the final disparity N x 1 x H x W in pixels of that input.
 TorchScript and ONNX are fixed to --size; the .pt2 program takes any batch and any sides
-that are multiples of 64 from 128 to 4096 unless --static. Loading .pt / .pt2 files needs `import crl.ops`
-first (crl.export.load does it). docs/export_and_speed.md has the details.
+that are multiples of 64 from 128 to 4096 unless --static. Loading .pt / .pt2 files needs
+`import crl.ops` first (crl.export.load does it). docs/export_and_speed.md has the details.
 """
 
 HELP = "export a model to TorchScript, torch.export or ONNX"
+# The keys of crl.export.FORMATS, spelled out so that building the parser does not load torch.
+FORMAT_NAMES = ("export", "onnx", "torchscript")
 
 
 def add_arguments(parser):
-    from crl.export.exporters import FORMATS
-
     parser.add_argument("output", help="the file to write (.pt, .pt2 or .onnx)")
     parser.add_argument("--checkpoint",
                         help="model file or training checkpoint (default: the shipped model)")
-    parser.add_argument("--format", choices=sorted(FORMATS),
+    parser.add_argument("--format", choices=FORMAT_NAMES,
                         help="default: from the output's suffix (.pt torchscript, .pt2 export, "
                              ".onnx onnx)")
     parser.add_argument("--size", default="384x1280",
