@@ -165,7 +165,12 @@ def main(argv=None) -> int:
         print(f"  {label:<28}{medians[impl]:>10.1f} ms{rate:>9.1f} GMAC/s   samples "
               + " ".join(f"{t * 1e3:.0f}" for t in samples[impl]))
     ratio = medians["graph"] / medians["hand"]
-    print(f"  graph / hand: {ratio:.3f}")
+    # Each round's two passes ran next to each other, so their ratio sees the same machine
+    # state; the median of those ratios resists a busy neighbour better than the ratio of
+    # medians.
+    paired = statistics.median(g / h for g, h in zip(samples["graph"], samples["hand"]))
+    print(f"  graph / hand: {ratio:.3f} (ratio of medians), {paired:.3f} (median of the "
+          f"rounds' ratios)")
     for impl in runners:
         print(f"\nwhere the time goes ({impl}, one profiled pass):")
         print(format_shares(*profiles[impl]))
@@ -183,6 +188,7 @@ def main(argv=None) -> int:
                   "macs": macs, "total_gmacs": total_gmacs, "max_abs_diff": diff,
                   "samples_ms": {impl: [t * 1e3 for t in times] for impl, times in samples.items()},
                   "median_ms": medians, "graph_over_hand": ratio,
+                  "graph_over_hand_paired": paired,
                   "profile": {impl: shares_to_json(*profiles[impl]) for impl in profiles},
                   "overhead_probe_ms": probe}
         Path(args.json).write_text(json.dumps(result, indent=1))
