@@ -91,7 +91,9 @@ def to_torchscript(network, size, batch: int = 1) -> torch.jit.ScriptModule:
         # torch 2.13 marks jit.trace deprecated; it is still the way to a TorchScript file.
         warnings.filterwarnings("ignore", message=r".*torch\.jit\.trace.*deprecated")
         with torch.no_grad():
-            traced = torch.jit.trace(module, inputs)
+            # check_trace would rerun the net twice more (a minute at full width on 2 cores);
+            # tests/test_export.py compares traced and eager outputs instead.
+            traced = torch.jit.trace(module, inputs, check_trace=False)
     return torch.jit.script(SizeGuard(traced, *check_size(size)))
 
 
