@@ -63,8 +63,8 @@ CRL_TARGET_AVX512 void forward_avx512(const RowPlan& p, int64_t i, const T* lb, 
   forward_terms<T, TilingAvx512>(p, i, lb, rb, acc);
 }
 template <typename T>
-CRL_TARGET_AVX512 void grad_gemm_avx512(const RowPlan& p, int64_t i, const T* gt, const T* h,
-                                        const T* lb, const T* rb, T* glb, T* grb) {
+CRL_TARGET_AVX512 void grad_gemm_avx512(const RowPlan& p, int64_t i, const T* gt, const T* h, const T* lb,
+                         const T* rb, T* glb, T* grb) {
   grad_gemm_terms<T, GradOuterAvx512>(p, i, gt, h, lb, rb, glb, grb);
 }
 template <typename T>
@@ -87,8 +87,8 @@ CRL_TARGET_AVX2 void forward_avx2(const RowPlan& p, int64_t i, const T* lb, cons
   forward_terms<T, TilingAvx2>(p, i, lb, rb, acc);
 }
 template <typename T>
-CRL_TARGET_AVX2 void grad_gemm_avx2(const RowPlan& p, int64_t i, const T* gt, const T* h,
-                                    const T* lb, const T* rb, T* glb, T* grb) {
+CRL_TARGET_AVX2 void grad_gemm_avx2(const RowPlan& p, int64_t i, const T* gt, const T* h, const T* lb,
+                         const T* rb, T* glb, T* grb) {
   grad_gemm_terms<T, OuterAvx2>(p, i, gt, h, lb, rb, glb, grb);
 }
 template <typename T>
@@ -132,8 +132,8 @@ void forward_cpu(const RowPlan& p, const at::Tensor& left, const at::Tensor& rig
                  at::Tensor& out) {
   const auto& g = p.g;
   const auto kernels = row_kernels<T>();
-  // With stride_1 = 1 the volume is a diagonal band of a matrix product (forward_gemm_terms).
-  const bool gemm = g.stride_1 == 1;
+  // Unit strides make the band a plain diagonal band of a matrix product (forward_gemm_terms).
+  const bool gemm = g.stride_1 == 1 && g.stride_2 == 1;
   const auto forward = gemm ? kernels.forward_gemm : kernels.forward;
   const scalar_t* lp = left.const_data_ptr<scalar_t>();
   const scalar_t* rp = right.const_data_ptr<scalar_t>();
@@ -189,7 +189,7 @@ void backward_cpu(const RowPlan& p, const at::Tensor& grad_out, const at::Tensor
   const auto gs = grad_out.strides(), ls = left.strides(), rs = right.strides();
   const auto os = grad_left.strides();  // grad_left and grad_right are contiguous, alike
   const T scale = static_cast<T>(correlation1d_scale(g));
-  const bool gemm = g.stride_1 == 1;  // as in forward_cpu
+  const bool gemm = g.stride_1 == 1 && g.stride_2 == 1;  // as in forward_cpu
   at::parallel_for(0, left.size(0) * g.height, 1, [&](int64_t begin, int64_t end) {
     std::vector<T> lbuf(p.buffer_alloc()), rbuf(p.buffer_alloc());
     std::vector<T> glbuf(p.buffer_size()), grbuf(p.buffer_size());
@@ -256,9 +256,8 @@ std::tuple<at::Tensor, at::Tensor> correlation1d_backward_cpu(
   const auto g = check_correlation1d_backward_args(grad_output, left, right, pad, kernel_size,
                                                    max_displacement, stride_1, stride_2,
                                                    single_direction);
-  const auto contiguous = left.options().memory_format(at::MemoryFormat::Contiguous);
-  auto grad_left = at::empty(left.sizes(), contiguous);
-  auto grad_right = at::empty(left.sizes(), contiguous);
+  auto grad_left = at::empty(left.sizes(), left.options().memory_format(at::MemoryFormat::Contiguous));
+  auto grad_right = at::empty(left.sizes(), left.options().memory_format(at::MemoryFormat::Contiguous));
   if (grad_left.numel() == 0) return {grad_left, grad_right};
   const RowPlan plan = make_row_plan(g);
   AT_DISPATCH_FLOATING_TYPES_AND2(

@@ -33,10 +33,8 @@ struct RowPlan {
   int64_t grad_len;     // length of one row of the grad_output buffer
   int64_t grad_origin;  // index of x = 0 in it
   int64_t acc_extent;   // the gradient kernels write [origin, origin + acc_extent) of a row
-  // grad_output of one row in the two layouts of the stride_1 = 1 backward (grad_gemm_terms),
-  // zero outside the band:
-  // gt[x][kMaxBlock + d stride_2] = G[d][x] and h[d stride_2 + x][x] = G[d][x].
-  int64_t band_cols;  // (D - 1) stride_2 + 1: right columns one output's offsets span
+  // grad_output of one row in the two layouts of the unit-stride backward (grad_gemm_terms):
+  // gt[x][kMaxBlock + d] = G[d][x] and h[d + x][x] = G[d][x], zero elsewhere.
   int64_t gt_stride, gt_size, h_stride, h_size;
   std::vector<int64_t> left_off;   // [i]: offset of left window column i (phase * C * len + q)
   std::vector<int64_t> right_off;  // [i * D + d]: the same for the right read of offset d
@@ -82,11 +80,10 @@ inline RowPlan make_row_plan(const Correlation1DGeometry& g) {
   p.grad_origin = span + kMaxBlock;
   p.grad_len = p.grad_origin + p.out_len + span + 2 * kMaxBlock;
   p.acc_extent = q_max + p.out_len + kMaxBlock;
-  p.band_cols = (D - 1) * g.stride_2 + 1;
-  p.gt_stride = p.band_cols + 2 * kMaxBlock;
+  p.gt_stride = D + 2 * kMaxBlock;
   p.gt_size = p.out_len * p.gt_stride;
   p.h_stride = p.out_len + kMaxBlock;
-  p.h_size = (p.out_len + p.band_cols + kMaxBlock) * p.h_stride;
+  p.h_size = (p.out_len + D + kMaxBlock) * p.h_stride;
   p.left_off.resize(k);
   for (int64_t i = 0; i < k; ++i) p.left_off[i] = left_phase[i] * p.phase_stride() + left_q[i];
   p.right_off.resize(k * D);
@@ -150,19 +147,18 @@ void copy_grad_to_buffer(const RowPlan& p, const scalar_t* src, int64_t stride_d
 template <typename scalar_t, typename T>
 void copy_grad_skewed(const RowPlan& p, const scalar_t* src, int64_t stride_d, int64_t stride_x,
                       T* rows, T* gt, T* h) {
-  const int64_t D = p.g.out_channels, W_out = p.g.out_width, s2 = p.g.stride_2;
+  const int64_t D = p.g.out_channels, W_out = p.g.out_width;
   for (int64_t d = 0; d < D; ++d) {
     for (int64_t x = 0; x < W_out; ++x) rows[d * W_out + x] = T(src[d * stride_d + x * stride_x]);
   }
   for (int64_t x = 0; x < W_out; ++x) {
     T* dst = gt + x * p.gt_stride + kMaxBlock;
-    for (int64_t d = 0; d < D; ++d) dst[d * s2] = rows[d * W_out + x];
+    for (int64_t d = 0; d < D; ++d) dst[d] = rows[d * W_out + x];
   }
-  for (int64_t t = 0; t < W_out + p.band_cols - 1; ++t) {  // h[t][x] = G[(t - x) / s2][x]
+  for (int64_t t = 0; t < W_out + D - 1; ++t) {  // h[t][x] = G[t - x][x]
     T* dst = h + t * p.h_stride;
-    int64_t x = std::max<int64_t>(0, t - p.band_cols + 1);
-    x += (t - x) % s2;  // the first x with t - x a multiple of s2
-    for (; x < std::min<int64_t>(W_out, t + 1); x += s2) dst[x] = rows[(t - x) / s2 * W_out + x];
+    const int64_t x_lo = std::max<int64_t>(0, t - D + 1), x_hi = std::min<int64_t>(W_out, t + 1);
+    for (int64_t x = x_lo; x < x_hi; ++x) dst[x] = rows[(t - x) * W_out + x];
   }
 }
 

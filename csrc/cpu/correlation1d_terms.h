@@ -58,22 +58,22 @@ CRL_INLINE void forward_terms(const RowPlan& p, int64_t i, const T* lb, const T*
   }
 }
 
-// The forward for stride_1 = 1 (CRL's and DispNetC's settings) as a banded matrix product:
-// for MR output columns x0.. and a run of right columns j0.., the MR x CW rectangle
-// sum_c left[c][x + qL_i] right[c][j] is one outer_block; the entries with
-// j = x + qR_{i,d} = x + q0 + d stride_2 are the band, added into acc[x][d] (x-major, so that
-// the band's rows are contiguous). At CRL's 81 offsets 84% of the rectangle is band (half
-// that for stride_2 = 2), and the product runs near the fp32 peak.
+// The forward for stride_1 = stride_2 = 1 (CRL's and DispNetC's settings) as a banded
+// matrix product: for MR output columns x0.. and a run of right columns j0.., the MR x CW
+// rectangle sum_c left[c][x + qL_i] right[c][j] is one outer_block; the entries with
+// j = x + qR_{i,d} are the band, added into acc[x][d] (x-major, so that the band's rows are
+// contiguous). About 84% of the rectangle is band at CRL's 81 offsets, and the product runs
+// near the fp32 peak.
 template <typename T, typename Tile>
 CRL_INLINE void forward_gemm_terms(const RowPlan& p, int64_t i, const T* lb, const T* rb,
                                    T* acc) {
   constexpr int64_t kRows = Tile::kRows;
   constexpr int64_t kCols = Tile::kVectors * Tile::kBytes / static_cast<int64_t>(sizeof(T));
   const auto& g = p.g;
-  const int64_t D = g.out_channels, s2 = g.stride_2;
+  const int64_t D = g.out_channels;
   const int64_t q_left = p.left_off[i];           // one phase: offsets are plain columns
   const int64_t q_first = p.right_off[i * D];     // right column of offset 0 at x = 0
-  const int64_t chunks = (kRows - 1 + p.band_cols + kCols - 1) / kCols;
+  const int64_t chunks = (kRows - 1 + D + kCols - 1) / kCols;
   T tile[kRows * kCols];
   // Channels in chunks (as in forward_terms) so a block's rows stay in L1.
   for (int64_t c0 = 0; c0 < g.channels; c0 += kChannelChunk) {
@@ -83,17 +83,16 @@ CRL_INLINE void forward_gemm_terms(const RowPlan& p, int64_t i, const T* lb, con
     for (int64_t x0 = 0; x0 < g.out_width; x0 += kRows) {
       const int64_t rows = std::min<int64_t>(kRows, g.out_width - x0);
       for (int64_t chunk = 0; chunk < chunks; ++chunk) {
-        const int64_t col_first = chunk * kCols;  // tile column 0, right of x0 + q_first
+        const int64_t d_first = chunk * kCols;  // offset of tile column 0 in row a = 0
         outer_block<T, Tile::kBytes, kRows, Tile::kVectors>(
-            tile, kCols, lc + x0, 1, p.phase_len, rc + x0 + col_first, p.phase_len, nc);
+            tile, kCols, lc + x0, 1, p.phase_len, rc + x0 + d_first, p.phase_len, nc);
         for (int64_t a = 0; a < rows; ++a) {
-          // tile[a][l] is offset d of output column x0 + a where l = a + d s2 - col_first.
-          const int64_t lo = col_first - a, hi = col_first + kCols - a;  // range of d s2
-          const int64_t d_lo = lo > 0 ? (lo + s2 - 1) / s2 : 0;
-          const int64_t d_hi = std::min<int64_t>(D, hi > 0 ? (hi + s2 - 1) / s2 : 0);
+          // tile[a][l] holds offset d = d_first + l - a of output column x0 + a.
+          const int64_t d_lo = std::max<int64_t>(0, d_first - a);
+          const int64_t d_hi = std::min<int64_t>(D, d_first + kCols - a);
           T* dst = acc + (x0 + a) * D;
-          const T* src = tile + a * kCols - lo;
-          for (int64_t d = d_lo; d < d_hi; ++d) dst[d] += src[d * s2];
+          const T* src = tile + a * kCols + a;
+          for (int64_t d = d_lo; d < d_hi; ++d) dst[d] += src[d - d_first];
         }
       }
     }
@@ -156,10 +155,10 @@ CRL_INLINE void grad_right_terms(const RowPlan& p, int64_t i, const T* grad, con
   }
 }
 
-// Both gradients for stride_1 = 1 as matrix products over the skewed grad layouts
-// (j = x + q0 + d s2 is the right column of offset d at output column x; B = band_cols):
-//   grad_left[c][x + qL]  += sum_t right[c][q0 + t] h[t][x]          (t = x + d s2)
-//   grad_right[c][j]      += sum_x left[c][x + qL] gt[x][j - x - q0]  (j - x - q0 = d s2)
+// Both gradients for stride_1 = stride_2 = 1 as matrix products over the skewed grad layouts
+// (j = x + q0 + d is the right column of offset d at output column x):
+//   grad_left[c][x + qL]  += sum_t right[c][q0 + t] h[t][x]          (t = x + d)
+//   grad_right[c][j]      += sum_x left[c][x + qL] gt[x][j - x - q0]  (d = j - x - q0)
 // Each is an outer_block over MR channels x CW columns; the zeros of h and gt outside the
 // band make the rectangle exact.
 template <typename T, typename Tile>
@@ -168,7 +167,7 @@ CRL_INLINE void grad_gemm_terms(const RowPlan& p, int64_t i, const T* gt, const 
   constexpr int64_t kRows = Tile::kRows;
   constexpr int64_t kCols = Tile::kVectors * Tile::kBytes / static_cast<int64_t>(sizeof(T));
   const auto& g = p.g;
-  const int64_t D = g.out_channels, C = g.channels, W_out = g.out_width, B = p.band_cols;
+  const int64_t D = g.out_channels, C = g.channels, W_out = g.out_width;
   const int64_t q_left = p.left_off[i], q0 = p.right_off[i * D];
   T tile[kRows * kCols];
   const auto add_tile = [&](T* dst, int64_t c0) {
@@ -181,12 +180,12 @@ CRL_INLINE void grad_gemm_terms(const RowPlan& p, int64_t i, const T* gt, const 
     for (int64_t c0 = 0; c0 < C; c0 += kRows) {
       outer_block<T, Tile::kBytes, kRows, Tile::kVectors>(
           tile, kCols, rb + c0 * p.phase_len + q0 + x0, p.phase_len, 1,
-          h + x0 * p.h_stride + x0, p.h_stride, kCols + B - 1);
+          h + x0 * p.h_stride + x0, p.h_stride, kCols + D - 1);
       add_tile(glb + q_left + x0, c0);
     }
   }
-  for (int64_t j0 = q0; j0 < q0 + W_out + B - 1; j0 += kCols) {
-    const int64_t x_lo = std::max<int64_t>(0, j0 - q0 - B + 1);
+  for (int64_t j0 = q0; j0 < q0 + W_out + D - 1; j0 += kCols) {
+    const int64_t x_lo = std::max<int64_t>(0, j0 - q0 - D + 1);
     const int64_t x_hi = std::min<int64_t>(W_out, j0 + kCols - q0);
     if (x_lo >= x_hi) continue;
     for (int64_t c0 = 0; c0 < C; c0 += kRows) {
