@@ -10,6 +10,7 @@ ops registered first: `import crl.ops` (or torch.ops.load_library on crl/_C*.so)
 does that. The ONNX file uses standard operators only (crl/export/portable_ops.py).
 """
 
+import copy
 import warnings
 from pathlib import Path
 
@@ -79,8 +80,9 @@ def example_inputs(size, batch: int = 1) -> tuple:
 
 
 def _frozen(network) -> FinalDisparity:
-    """The wrapped net in eval mode with gradients off (the export is for inference)."""
-    return FinalDisparity(network.eval().requires_grad_(False)).eval()
+    """A copy of the net, wrapped, in eval mode with gradients off (the export is for
+    inference; the caller's net keeps its mode and its requires_grad flags)."""
+    return FinalDisparity(copy.deepcopy(network).eval().requires_grad_(False)).eval()
 
 
 def to_torchscript(network, size, batch: int = 1) -> torch.jit.ScriptModule:
