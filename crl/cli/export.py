@@ -53,8 +53,11 @@ def run(args):
         raise ValueError(f"--batch: expected at least 1, found {args.batch}")
     file_format = format_for(args.output, args.format)
     checkpoint = args.checkpoint or default_model_path()
-    path = export_model_file(checkpoint, args.output, size, file_format, batch=args.batch,
-                             dynamic=not args.static)
+    try:
+        path = export_model_file(checkpoint, args.output, size, file_format, batch=args.batch,
+                                 dynamic=not args.static)
+    except ImportError as error:  # a missing optional package (onnx): say which, no traceback
+        raise ValueError(str(error)) from error
     dynamic = file_format == "export" and not args.static
     shapes = ("any batch, sides multiples of 64 from 128 to 4096" if dynamic
               else f"{args.batch} x 3 x {size[0]} x {size[1]}")

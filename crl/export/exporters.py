@@ -11,6 +11,7 @@ does that. The ONNX file uses standard operators only (crl/export/portable_ops.p
 """
 
 import copy
+import importlib.util
 import warnings
 from pathlib import Path
 
@@ -127,6 +128,10 @@ def to_onnx(network, size, batch: int = 1):
     standard-operator formulas (portable_ops). Needs the onnx and onnxscript packages."""
     from crl.export.portable_ops import decompositions
 
+    missing = [name for name in ("onnx", "onnxscript") if importlib.util.find_spec(name) is None]
+    if missing:
+        raise ImportError(f"ONNX export needs {' and '.join(missing)}, not installed here: "
+                          f"pip install onnx onnxscript")
     program = to_exported_program(network, size, batch, dynamic=False)
     portable = program.run_decompositions(decompositions())
     return torch.onnx.export(portable, example_inputs(size, batch), dynamo=True,
