@@ -40,7 +40,7 @@ void forward_default(const RowPlan& p, int64_t i, const T* lb, const T* rb, T* a
 }
 template <typename T>
 void grad_gemm_default(const RowPlan& p, int64_t i, const T* gt, const T* h, const T* lb,
-                         const T* rb, T* glb, T* grb) {
+                       const T* rb, T* glb, T* grb) {
   grad_gemm_terms<T, OuterDefault>(p, i, gt, h, lb, rb, glb, grb);
 }
 template <typename T>
@@ -63,8 +63,8 @@ CRL_TARGET_AVX512 void forward_avx512(const RowPlan& p, int64_t i, const T* lb, 
   forward_terms<T, TilingAvx512>(p, i, lb, rb, acc);
 }
 template <typename T>
-CRL_TARGET_AVX512 void grad_gemm_avx512(const RowPlan& p, int64_t i, const T* gt, const T* h, const T* lb,
-                         const T* rb, T* glb, T* grb) {
+CRL_TARGET_AVX512 void grad_gemm_avx512(const RowPlan& p, int64_t i, const T* gt, const T* h,
+                                        const T* lb, const T* rb, T* glb, T* grb) {
   grad_gemm_terms<T, GradOuterAvx512>(p, i, gt, h, lb, rb, glb, grb);
 }
 template <typename T>
@@ -87,8 +87,8 @@ CRL_TARGET_AVX2 void forward_avx2(const RowPlan& p, int64_t i, const T* lb, cons
   forward_terms<T, TilingAvx2>(p, i, lb, rb, acc);
 }
 template <typename T>
-CRL_TARGET_AVX2 void grad_gemm_avx2(const RowPlan& p, int64_t i, const T* gt, const T* h, const T* lb,
-                         const T* rb, T* glb, T* grb) {
+CRL_TARGET_AVX2 void grad_gemm_avx2(const RowPlan& p, int64_t i, const T* gt, const T* h,
+                                    const T* lb, const T* rb, T* glb, T* grb) {
   grad_gemm_terms<T, OuterAvx2>(p, i, gt, h, lb, rb, glb, grb);
 }
 template <typename T>
@@ -256,8 +256,9 @@ std::tuple<at::Tensor, at::Tensor> correlation1d_backward_cpu(
   const auto g = check_correlation1d_backward_args(grad_output, left, right, pad, kernel_size,
                                                    max_displacement, stride_1, stride_2,
                                                    single_direction);
-  auto grad_left = at::empty(left.sizes(), left.options().memory_format(at::MemoryFormat::Contiguous));
-  auto grad_right = at::empty(left.sizes(), left.options().memory_format(at::MemoryFormat::Contiguous));
+  const auto contiguous = left.options().memory_format(at::MemoryFormat::Contiguous);
+  auto grad_left = at::empty(left.sizes(), contiguous);
+  auto grad_right = at::empty(left.sizes(), contiguous);
   if (grad_left.numel() == 0) return {grad_left, grad_right};
   const RowPlan plan = make_row_plan(g);
   AT_DISPATCH_FLOATING_TYPES_AND2(
