@@ -1,15 +1,14 @@
 """crl.ops.correlation1d (SPEC §2 Correlation1D): reference equality, gradients, errors."""
 
 import itertools
-import os
-import subprocess
-import sys
 
 import pytest
 import torch
 
 from crl.ops import Correlation1D, correlation1d
 from crl.ops import reference
+
+from isa_paths import run_under_every_isa
 
 # pad, kernel_size, max_displacement, stride_1, stride_2, single_direction (issue 2's grid).
 GRID = list(itertools.product([0, 3], [1, 3], [0, 1, 4], [1, 2], [1, 2], [-1, 0, 1]))
@@ -148,12 +147,7 @@ def test_every_cpu_instruction_set_path_matches_reference():
         " reference.correlation1d(l, r, **p), rtol=0, atol=1e-13)\n"
         "    torch.testing.assert_close(correlation1d(l.float(), r.float(), **p),"
         " reference.correlation1d(l, r, **p).float(), rtol=1e-5, atol=1e-6)\n")
-    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    for isa in ("default", "avx2"):
-        env = dict(os.environ, CRL_CPU_ISA=isa, PYTHONPATH=root)
-        done = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True,
-                              text=True, timeout=120)
-        assert done.returncode == 0, f"CRL_CPU_ISA={isa}:\n{done.stderr}"
+    run_under_every_isa(script, isas=("default", "avx2"))
 
 
 def test_module_uses_caffe_parameter_names():

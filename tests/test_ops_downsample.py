@@ -3,9 +3,6 @@ level, odd and non-integer factors, NaNs), the degenerate sizes, gradcheck, opch
 errors, empty batches, reduced precision, determinism."""
 
 import math
-import os
-import subprocess
-import sys
 
 import pytest
 import torch
@@ -13,6 +10,8 @@ import torch.nn.functional as F
 
 from crl import ops
 from crl.ops import reference
+
+from isa_paths import run_under_every_isa
 
 TOLERANCE = {torch.float32: dict(rtol=1e-5, atol=1e-6), torch.float64: dict(rtol=1e-12, atol=1e-13)}
 
@@ -235,12 +234,7 @@ def test_every_cpu_instruction_set_path_matches_reference():
         "        torch.testing.assert_close(out, ref, rtol=1e-5, atol=1e-6, equal_nan=True)\n"
         "        out.backward(grad); ref.backward(grad)\n"
         "        torch.testing.assert_close(a.grad, b.grad, rtol=1e-5, atol=1e-6)\n")
-    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    for isa in ("default", "avx2", "avx512"):
-        env = dict(os.environ, CRL_CPU_ISA=isa, PYTHONPATH=root)
-        done = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True,
-                              text=True, timeout=120)
-        assert done.returncode == 0, f"CRL_CPU_ISA={isa}:\n{done.stderr}"
+    run_under_every_isa(script)
 
 
 def test_traces_with_fake_tensors():

@@ -1,9 +1,6 @@
 """crl.ops.warp: forward and backward against the slow reference and grid_sample, gradcheck,
 opcheck, argument errors, empty batches, reduced precision, determinism."""
 
-import os
-import subprocess
-import sys
 
 import pytest
 import torch
@@ -11,6 +8,8 @@ import torch.nn.functional as F
 
 from crl import ops
 from crl.ops import reference
+
+from isa_paths import run_under_every_isa
 
 # (N, C, H, W): odd sizes, N > 1, C > 1, widths around the kernel's 16-column blocks.
 SHAPES = [(1, 1, 1, 1), (2, 3, 5, 7), (1, 4, 3, 16), (3, 2, 4, 33), (1, 3, 9, 50)]
@@ -252,12 +251,7 @@ def test_every_cpu_instruction_set_path_matches_reference():
         "            torch.testing.assert_close(u.grad, v.grad, rtol=1e-5, atol=1e-5)\n"
         "        torch.testing.assert_close(warp(img, d), reference.warp(img, d),"
         " rtol=1e-5, atol=1e-5)\n")
-    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    for isa in ("default", "avx2", "avx512"):
-        env = dict(os.environ, CRL_CPU_ISA=isa, PYTHONPATH=root)
-        done = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True,
-                              text=True, timeout=120)
-        assert done.returncode == 0, f"CRL_CPU_ISA={isa}:\n{done.stderr}"
+    run_under_every_isa(script)
 
 
 def test_traces_with_fake_tensors():

@@ -8,7 +8,6 @@ changes predictions by far less than a pixel (measured by the tests).
 
 from pathlib import Path
 
-import torch
 
 from crl.inference.predictor import read_model_file
 from crl.train.checkpoint import atomic_torch_save
