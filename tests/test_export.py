@@ -124,8 +124,8 @@ def test_single_stage_exports(tmp_path):
 
 
 _FRESH_LOAD = """
-import sys, torch
-path, case = sys.argv[1], sys.argv[2]
+import glob, sys, torch
+path, case, register = sys.argv[1:4]
 read = (lambda: torch.export.load(path).module()) if path.endswith(".pt2") else (
     lambda: torch.jit.load(path))
 try:
@@ -133,27 +133,32 @@ try:
     print("loaded without the crl ops")
 except Exception as error:  # torch raises different types per format; the test reads the text
     print("refused:", str(error).replace(chr(10), " ")[:2000])
-import crl.ops
+if register == "import":
+    import crl.ops
+else:  # the compiled library alone, without crl's Python package
+    torch.ops.load_library(glob.glob("crl/_C*.so")[0])
 left, right, expected = torch.load(case)
 with torch.no_grad():
     print("max_abs_diff", float((read()(left, right) - expected).abs().max()))
 """
 
 
-@pytest.mark.parametrize("suffix", [".pt", ".pt2"])
-def test_files_load_in_a_fresh_process_once_the_ops_are_registered(cascade, tmp_path, suffix):
+@pytest.mark.parametrize("suffix, register", [(".pt", "import"), (".pt2", "import"),
+                                              (".pt2", "load_library")])
+def test_files_load_in_a_fresh_process_once_the_ops_are_registered(cascade, tmp_path, suffix,
+                                                                   register):
     path = export_network(cascade, tmp_path / f"crl{suffix}", (128, 128))
     left, right = pair(seed=5, size=(128, 128))
     torch.save((left, right, eager(cascade, left, right)), tmp_path / "case.pt")
     fresh = subprocess.run([sys.executable, "-c", _FRESH_LOAD, str(path),
-                            str(tmp_path / "case.pt")],
+                            str(tmp_path / "case.pt"), register],
                            capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert fresh.returncode == 0, fresh.stderr
     lines = fresh.stdout.splitlines()
-    # Without `import crl.ops` the file names the op it cannot resolve ...
+    # Without the ops registered the file names the op it cannot resolve ...
     assert lines[0].startswith("refused:") and "crl" in lines[0] + fresh.stderr
     assert "correlation1d" in lines[0] + fresh.stderr
-    # ... and with it the file reproduces eager.
+    # ... and with them it reproduces eager.
     assert lines[-1].startswith("max_abs_diff") and float(lines[-1].split()[-1]) < 1e-5
 
 
