@@ -1,4 +1,4 @@
-"""The `crl` command: `crl infer`, `crl demo`, `crl slim`."""
+"""The `crl` command: `crl infer`, `crl demo`, `crl slim`, `crl export`."""
 
 import argparse
 import sys
