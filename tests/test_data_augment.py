@@ -2,21 +2,13 @@
 
 import pytest
 import torch
-import torch.nn.functional as F
 
 from crl.data import Compose, DispNetAugment, RandomCrop, SyntheticStereo
 from crl.data.augment import apply_spatial
 
+from grid_warp import warp_right_to_left
+
 NO_COLOUR = dict(gamma=(1, 1), contrast=(1, 1), brightness=(0, 0), colour=(1, 1), noise_std=0.0)
-
-
-def warp_right_to_left(right, disparity):
-    """right (3 x H x W) sampled at x - d, bilinear, zeros outside (independent of crl.ops)."""
-    height, width = disparity.shape[-2:]
-    xs = torch.arange(width, dtype=torch.float32)[None, :] - disparity[0]
-    ys = torch.arange(height, dtype=torch.float32)[:, None].expand(height, width)
-    grid = torch.stack((2 * xs / (width - 1) - 1, 2 * ys / (height - 1) - 1), dim=-1)[None]
-    return F.grid_sample(right[None], grid, mode="bilinear", padding_mode="zeros", align_corners=True)[0]
 
 
 def visible_error(sample, disparity=None):

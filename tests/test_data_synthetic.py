@@ -3,23 +3,15 @@
 import numpy as np
 import pytest
 import torch
-import torch.nn.functional as F
 
 from crl.data import FlyingThings3D, SyntheticStereo, make_dataset
 from crl.data.synthetic_render import render
 from crl.data.synthetic_scene import Layer
 from crl.data.write_synthetic import write_sceneflow
 
+from grid_warp import warp_right_to_left
+
 HEIGHT, WIDTH, MAX_DISPARITY = 96, 192, 40.0
-
-
-def warp_right_to_left(right, disparity):
-    """right (3 x H x W) sampled at x - d, bilinear, zeros outside (independent of crl.ops)."""
-    height, width = disparity.shape[-2:]
-    xs = torch.arange(width, dtype=torch.float32)[None, :] - disparity[0]
-    ys = torch.arange(height, dtype=torch.float32)[:, None].expand(height, width)
-    grid = torch.stack((2 * xs / (width - 1) - 1, 2 * ys / (height - 1) - 1), dim=-1)[None]
-    return F.grid_sample(right[None], grid, mode="bilinear", padding_mode="zeros", align_corners=True)[0]
 
 
 @pytest.fixture(scope="module")
