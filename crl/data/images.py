@@ -11,15 +11,20 @@ import torch
 from crl.data.errors import StereoDataError
 
 
-def read_rgb(path: str | os.PathLike) -> np.ndarray:
-    """Reads an 8-bit (or 16-bit, rescaled) colour or grey image as H x W x 3 uint8 RGB."""
+def imread_checked(path: str | os.PathLike, flags: int) -> np.ndarray:
+    """cv2.imread that names the file when it is missing, unreadable or truncated."""
     path = os.fspath(path)
     if not os.path.isfile(path):
         raise StereoDataError(f"{path}: image file not found")
-    bgr = cv2.imread(path, cv2.IMREAD_COLOR)
-    if bgr is None:
+    image = cv2.imread(path, flags)
+    if image is None:
         raise StereoDataError(f"{path}: unreadable or truncated image file")
-    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+    return image
+
+
+def read_rgb(path: str | os.PathLike) -> np.ndarray:
+    """Reads an 8-bit (or 16-bit, rescaled) colour or grey image as H x W x 3 uint8 RGB."""
+    return cv2.cvtColor(imread_checked(path, cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
 
 
 def write_rgb(path: str | os.PathLike, rgb: np.ndarray) -> None:

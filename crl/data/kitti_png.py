@@ -12,6 +12,7 @@ import cv2
 import numpy as np
 
 from crl.data.errors import StereoDataError
+from crl.data.images import imread_checked
 
 _SCALE = 256.0
 _MAX_VALUE = 65535
@@ -19,13 +20,7 @@ _MAX_VALUE = 65535
 
 def read_png_unchanged(path: str | os.PathLike) -> np.ndarray:
     """Reads a PNG with its stored depth and channels, raising a clear error if unreadable."""
-    path = os.fspath(path)
-    if not os.path.isfile(path):
-        raise StereoDataError(f"{path}: file not found")
-    image = cv2.imread(path, cv2.IMREAD_UNCHANGED)
-    if image is None:
-        raise StereoDataError(f"{path}: unreadable or truncated image file")
-    return image
+    return imread_checked(path, cv2.IMREAD_UNCHANGED)
 
 
 def read_kitti_disparity(path: str | os.PathLike) -> np.ndarray:

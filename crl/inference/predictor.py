@@ -51,9 +51,10 @@ def read_model_file(path):
         payload = torch.load(path, map_location="cpu", weights_only=False)
     except Exception as error:  # torch raises many types for a corrupt file; name the file
         raise ModelFileError(f"{path}: not a readable checkpoint ({error})") from error
-    missing = [key for key in ("model", "spec_text") if key not in payload]
-    if not isinstance(payload, dict) or missing:
-        raise ModelFileError(f"{path}: not a crl checkpoint (missing {missing or 'everything'})")
+    missing = [key for key in ("model", "spec_text") if key not in payload] \
+        if isinstance(payload, dict) else ["model", "spec_text"]
+    if missing:
+        raise ModelFileError(f"{path}: not a crl checkpoint (missing {missing})")
     return payload
 
 
