@@ -109,4 +109,34 @@ CRL_INLINE void outer_block(T* out, int64_t out_stride, const T* a0, int64_t a_s
     for (int v = 0; v < NV; ++v) std::memcpy(out + a * out_stride + v * kLanes, &sum[a][v], sizeof(V));
 }
 
+// outer_block that adds its rectangle into `out` instead of storing it (unaligned vectors).
+// With out_stride = row stride - 1 each row a lands a columns to the left of row a - 1,
+// which turns the rectangle's diagonals into rows: the forward's band falls into place.
+template <typename T, int Bytes, int MR, int NV>
+CRL_INLINE void outer_block_add(T* out, int64_t out_stride, const T* a0, int64_t a_stride,
+                                int64_t a_step, const T* b0, int64_t b_step, int64_t nb) {
+  using V = typename VecOf<T, Bytes>::type;
+  constexpr int kLanes = Bytes / sizeof(T);
+  V sum[MR][NV];
+  for (int a = 0; a < MR; ++a)
+    for (int v = 0; v < NV; ++v) sum[a][v] = V{};
+  for (int64_t b = 0; b < nb; ++b) {
+    const T* ap = a0 + b * a_step;
+    const T* bp = b0 + b * b_step;
+    V bv[NV];
+    for (int v = 0; v < NV; ++v) bv[v] = load_vec<V>(bp + v * kLanes);
+    for (int a = 0; a < MR; ++a) {
+      const T scalar = ap[a * a_stride];
+      for (int v = 0; v < NV; ++v) sum[a][v] += scalar * bv[v];
+    }
+  }
+  for (int a = 0; a < MR; ++a) {
+    for (int v = 0; v < NV; ++v) {
+      T* dst = out + a * out_stride + v * kLanes;
+      const V total = load_vec<V>(dst) + sum[a][v];
+      std::memcpy(dst, &total, sizeof(V));
+    }
+  }
+}
+
 }  // namespace crl

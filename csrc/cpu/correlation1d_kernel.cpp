@@ -26,10 +26,12 @@ namespace {
 template <typename T>
 struct RowKernels {
   using Forward = void (*)(const RowPlan&, int64_t, const T*, const T*, T*);
+  using ForwardGemm = void (*)(const RowPlan&, int64_t, const T*, const T*, T*, bool);
   using Grad = void (*)(const RowPlan&, int64_t, const T*, const T*, T*);
   using GradGemm = void (*)(const RowPlan&, int64_t, const T*, const T*, const T*, const T*,
                            T*, T*);
-  Forward forward, forward_gemm;
+  Forward forward;
+  ForwardGemm forward_gemm;
   Grad grad_left, grad_right;
   GradGemm grad_gemm;
 };
@@ -44,8 +46,8 @@ void grad_gemm_default(const RowPlan& p, int64_t i, const T* gt, const T* h, con
   grad_gemm_terms<T, OuterDefault>(p, i, gt, h, lb, rb, glb, grb);
 }
 template <typename T>
-void forward_gemm_default(const RowPlan& p, int64_t i, const T* lb, const T* rb, T* acc) {
-  forward_gemm_terms<T, OuterDefault>(p, i, lb, rb, acc);
+void forward_gemm_default(const RowPlan& p, int64_t i, const T* lb, const T* rb, T* acc, bool first) {
+  forward_gemm_terms<T, OuterDefault>(p, i, lb, rb, acc, first);
 }
 template <typename T>
 void grad_left_default(const RowPlan& p, int64_t i, const T* grad, const T* rb, T* glb) {
@@ -58,8 +60,7 @@ void grad_right_default(const RowPlan& p, int64_t i, const T* grad, const T* lb,
 
 #if CRL_HAS_X86_ISA_DISPATCH
 template <typename T>
-CRL_TARGET_AVX512 void forward_avx512(const RowPlan& p, int64_t i, const T* lb, const T* rb,
-                                      T* acc) {
+CRL_TARGET_AVX512 void forward_avx512(const RowPlan& p, int64_t i, const T* lb, const T* rb, T* acc) {
   forward_terms<T, TilingAvx512>(p, i, lb, rb, acc);
 }
 template <typename T>
@@ -68,9 +69,8 @@ CRL_TARGET_AVX512 void grad_gemm_avx512(const RowPlan& p, int64_t i, const T* gt
   grad_gemm_terms<T, GradOuterAvx512>(p, i, gt, h, lb, rb, glb, grb);
 }
 template <typename T>
-CRL_TARGET_AVX512 void forward_gemm_avx512(const RowPlan& p, int64_t i, const T* lb,
-                                           const T* rb, T* acc) {
-  forward_gemm_terms<T, OuterAvx512>(p, i, lb, rb, acc);
+CRL_TARGET_AVX512 void forward_gemm_avx512(const RowPlan& p, int64_t i, const T* lb, const T* rb, T* acc, bool first) {
+  forward_gemm_terms<T, OuterAvx512>(p, i, lb, rb, acc, first);
 }
 template <typename T>
 CRL_TARGET_AVX512 void grad_left_avx512(const RowPlan& p, int64_t i, const T* grad, const T* rb,
@@ -92,9 +92,8 @@ CRL_TARGET_AVX2 void grad_gemm_avx2(const RowPlan& p, int64_t i, const T* gt, co
   grad_gemm_terms<T, OuterAvx2>(p, i, gt, h, lb, rb, glb, grb);
 }
 template <typename T>
-CRL_TARGET_AVX2 void forward_gemm_avx2(const RowPlan& p, int64_t i, const T* lb, const T* rb,
-                                       T* acc) {
-  forward_gemm_terms<T, OuterAvx2>(p, i, lb, rb, acc);
+CRL_TARGET_AVX2 void forward_gemm_avx2(const RowPlan& p, int64_t i, const T* lb, const T* rb, T* acc, bool first) {
+  forward_gemm_terms<T, OuterAvx2>(p, i, lb, rb, acc, first);
 }
 template <typename T>
 CRL_TARGET_AVX2 void grad_left_avx2(const RowPlan& p, int64_t i, const T* grad, const T* rb,
@@ -134,7 +133,6 @@ void forward_cpu(const RowPlan& p, const at::Tensor& left, const at::Tensor& rig
   const auto kernels = row_kernels<T>();
   // Unit strides make the band a plain diagonal band of a matrix product (forward_gemm_terms).
   const bool gemm = g.stride_1 == 1 && g.stride_2 == 1;
-  const auto forward = gemm ? kernels.forward_gemm : kernels.forward;
   const scalar_t* lp = left.const_data_ptr<scalar_t>();
   const scalar_t* rp = right.const_data_ptr<scalar_t>();
   scalar_t* op = out.mutable_data_ptr<scalar_t>();
@@ -142,27 +140,27 @@ void forward_cpu(const RowPlan& p, const at::Tensor& left, const at::Tensor& rig
   const T scale = static_cast<T>(correlation1d_scale(g));
   at::parallel_for(0, left.size(0) * g.out_height, 1, [&](int64_t begin, int64_t end) {
     std::vector<T> lbuf(p.buffer_alloc()), rbuf(p.buffer_alloc());
-    std::vector<T> acc(g.out_channels * p.out_len);
+    std::vector<T> acc(gemm ? p.out_len * p.fwd_stride : g.out_channels * p.out_len);
     for (int64_t task = begin; task < end; ++task) {
       const int64_t n = task / g.out_height, y = task % g.out_height;
-      std::fill(acc.begin(), acc.end(), T(0));
+      if (!gemm) std::fill(acc.begin(), acc.end(), T(0));
       for (int64_t j = 0; j < g.kernel_size; ++j) {
         const int64_t row = correlation1d_window_y(g, y) + j;
-        // The next task's first window row (if this thread has one) is fetched meanwhile.
-        const bool prefetch = j + 1 == g.kernel_size && task + 1 < end;
-        const int64_t next_n = (task + 1) / g.out_height;
-        const int64_t next_row = correlation1d_window_y(g, (task + 1) % g.out_height);
-        copy_row_to_buffer(p, lp + n * ls[0] + row * ls[2], ls[1], ls[3], lbuf.data(),
-                           prefetch ? lp + next_n * ls[0] + next_row * ls[2] : nullptr);
-        copy_row_to_buffer(p, rp + n * rs[0] + row * rs[2], rs[1], rs[3], rbuf.data(),
-                           prefetch ? rp + next_n * rs[0] + next_row * rs[2] : nullptr);
+        copy_row_to_buffer(p, lp + n * ls[0] + row * ls[2], ls[1], ls[3], lbuf.data());
+        copy_row_to_buffer(p, rp + n * rs[0] + row * rs[2], rs[1], rs[3], rbuf.data());
         for (int64_t i = 0; i < g.kernel_size; ++i) {
-          forward(p, i, lbuf.data() + p.origin, rbuf.data() + p.origin, acc.data());
+          if (gemm) {
+            kernels.forward_gemm(p, i, lbuf.data() + p.origin, rbuf.data() + p.origin,
+                                 acc.data(), i == 0 && j == 0);
+          } else {
+            kernels.forward(p, i, lbuf.data() + p.origin, rbuf.data() + p.origin, acc.data());
+          }
         }
       }
       scalar_t* dst = op + n * os[0] + y * os[2];
       if (gemm) {
-        store_transposed(acc.data(), g.out_width, g.out_channels, scale, dst, os[1]);
+        store_transposed(acc.data() + p.fwd_guard, p.fwd_stride, g.out_width, g.out_channels,
+                         scale, dst, os[1]);
       } else {
         for (int64_t d = 0; d < g.out_channels; ++d) {
           const T* src = acc.data() + d * p.out_len;
@@ -202,12 +200,8 @@ void backward_cpu(const RowPlan& p, const at::Tensor& grad_out, const at::Tensor
       zero_accumulated(p, glbuf.data());
       zero_accumulated(p, grbuf.data());
       if (first <= last) {
-        const bool prefetch = task + 1 < end;
-        const int64_t next_n = (task + 1) / g.height, next_row = (task + 1) % g.height;
-        copy_row_to_buffer(p, lp + n * ls[0] + row * ls[2], ls[1], ls[3], lbuf.data(),
-                           prefetch ? lp + next_n * ls[0] + next_row * ls[2] : nullptr);
-        copy_row_to_buffer(p, rp + n * rs[0] + row * rs[2], rs[1], rs[3], rbuf.data(),
-                           prefetch ? rp + next_n * rs[0] + next_row * rs[2] : nullptr);
+        copy_row_to_buffer(p, lp + n * ls[0] + row * ls[2], ls[1], ls[3], lbuf.data());
+        copy_row_to_buffer(p, rp + n * rs[0] + row * rs[2], rs[1], rs[3], rbuf.data());
       }
       for (int64_t y = first; y <= last; ++y) {
         if (gemm) {

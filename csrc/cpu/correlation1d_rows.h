@@ -9,16 +9,21 @@
 
 #include <algorithm>
 #include <cstdint>
+#include <type_traits>
 #include <vector>
 
 #include "correlation1d.h"
+#include "cpu/isa.h"
+#include "cpu/transpose.h"
+#include "macros.h"
 
 namespace crl {
 namespace correlation1d_kernels {
 
 // Widest block (in elements) of any tiling (correlation1d_terms.h); sizes the buffer guards.
 constexpr int64_t kMaxBlock = 64;
-// Channels per pass of the forward (see forward_terms).
+// Channels per pass of the forward (see forward_terms; 32, 64 and 128 measured alike for
+// forward_gemm_terms).
 constexpr int64_t kChannelChunk = 32;
 // Most accumulator rows of any outer_block tiling (correlation1d_terms.h).
 constexpr int64_t kMaxRows = 12;
@@ -33,6 +38,9 @@ struct RowPlan {
   int64_t grad_len;     // length of one row of the grad_output buffer
   int64_t grad_origin;  // index of x = 0 in it
   int64_t acc_extent;   // the gradient kernels write [origin, origin + acc_extent) of a row
+  // The unit-stride forward's x-major accumulator: row x at x * fwd_stride, offset d at
+  // column fwd_guard + d; the guards take the rectangle's entries outside the band.
+  int64_t fwd_stride, fwd_guard;
   // grad_output of one row in the two layouts of the unit-stride backward (grad_gemm_terms):
   // gt[x][kMaxBlock + d] = G[d][x] and h[d + x][x] = G[d][x], zero elsewhere.
   int64_t gt_stride, gt_size, h_stride, h_size;
@@ -80,6 +88,8 @@ inline RowPlan make_row_plan(const Correlation1DGeometry& g) {
   p.grad_origin = span + kMaxBlock;
   p.grad_len = p.grad_origin + p.out_len + span + 2 * kMaxBlock;
   p.acc_extent = q_max + p.out_len + kMaxBlock;
+  p.fwd_guard = kMaxRows;
+  p.fwd_stride = kMaxRows + D + kMaxRows + kMaxBlock;
   p.gt_stride = D + 2 * kMaxBlock;
   p.gt_size = p.out_len * p.gt_stride;
   p.h_stride = p.out_len + kMaxBlock;
@@ -100,24 +110,13 @@ inline RowPlan make_row_plan(const Correlation1DGeometry& g) {
 // Copies image row `src` (C channels, strides in elements) into a row buffer, converting to
 // the accumulation type T. Only the image's own columns are written: the buffer starts out
 // zero, so the padding, the guards (Caffe's zero padding along x) stay zero for every row.
-//
-// `next` (or nullptr) is the row this thread copies next: its lines are prefetched channel by
-// channel, so that they arrive while this row is computed. The C channel rows of an image
-// row are C far-apart streams, too many for the hardware prefetcher; without this the copy
-// was a quarter of the forward's time, waiting on memory.
 template <typename scalar_t, typename T>
 void copy_row_to_buffer(const RowPlan& p, const scalar_t* src, int64_t stride_c,
-                        int64_t stride_x, T* buf, const scalar_t* next = nullptr) {
+                        int64_t stride_x, T* buf) {
   const auto& g = p.g;
   const int64_t shift = g.pad + p.margin;
-  constexpr int64_t kLine = 64 / sizeof(scalar_t);
   for (int64_t c = 0; c < g.channels; ++c) {
     const scalar_t* row = src + c * stride_c;
-    if (next != nullptr) {
-      for (int64_t col = 0; col < g.width * stride_x; col += kLine) {
-        __builtin_prefetch(next + c * stride_c + col);
-      }
-    }
     T* dst = buf + c * p.phase_len + p.origin;
     if (g.stride_1 == 1 && stride_x == 1) {
       // The common case as a plain, vectorisable copy.
@@ -193,11 +192,20 @@ void store_row_buffer(const RowPlan& p, const T* buf, T scale, scalar_t* dst, in
   }
 }
 
-// dst[d * dst_stride + x] = scale * src[x * D + d] for x < W_out, d < D, in 16 x 16 blocks
-// so that both sides stay within a few cache lines (a plain loop strides one of them).
+// dst[d * dst_stride + x] = scale * src[x * src_stride + d] for x < W_out, d < D: AVX
+// blocks for float (cpu/transpose.h), else 16 x 16 blocks so that both sides stay within a
+// few cache lines (a plain loop strides one of them).
 template <typename scalar_t, typename T>
-void store_transposed(const T* src, int64_t W_out, int64_t D, T scale, scalar_t* dst,
-                      int64_t dst_stride) {
+void store_transposed(const T* src, int64_t src_stride, int64_t W_out, int64_t D, T scale,
+                      scalar_t* dst, int64_t dst_stride) {
+#if CRL_HAS_X86_ISA_DISPATCH
+  if constexpr (std::is_same_v<scalar_t, float> && std::is_same_v<T, float>) {
+    if (cpu_isa() != CpuIsa::kDefault) {
+      transpose_scaled_avx2(src, src_stride, W_out, D, scale, dst, dst_stride);
+      return;
+    }
+  }
+#endif
   constexpr int64_t kBlock = 16;
   for (int64_t d0 = 0; d0 < D; d0 += kBlock) {
     const int64_t d1 = std::min(D, d0 + kBlock);
@@ -205,7 +213,7 @@ void store_transposed(const T* src, int64_t W_out, int64_t D, T scale, scalar_t*
       const int64_t x1 = std::min(W_out, x0 + kBlock);
       for (int64_t d = d0; d < d1; ++d) {
         for (int64_t x = x0; x < x1; ++x) {
-          dst[d * dst_stride + x] = static_cast<scalar_t>(src[x * D + d] * scale);
+          dst[d * dst_stride + x] = static_cast<scalar_t>(src[x * src_stride + d] * scale);
         }
       }
     }

@@ -60,39 +60,41 @@ CRL_INLINE void forward_terms(const RowPlan& p, int64_t i, const T* lb, const T*
 
 // The forward for stride_1 = stride_2 = 1 (CRL's and DispNetC's settings) as a banded
 // matrix product: for MR output columns x0.. and a run of right columns j0.., the MR x CW
-// rectangle sum_c left[c][x + qL_i] right[c][j] is one outer_block; the entries with
-// j = x + qR_{i,d} are the band, added into acc[x][d] (x-major, so that the band's rows are
-// contiguous). About 84% of the rectangle is band at CRL's 81 offsets, and the product runs
-// near the fp32 peak.
+// rectangle sum_c left[c][x + qL_i] right[c][j] is one outer_block; its entries with
+// j = x + qR_{i,d} are the band. acc is x-major (acc[x][d] at x * fwd_stride + fwd_guard + d)
+// and the rectangle is added with a row stride one short (outer_block_add), so each of its
+// rows lands on its own offsets; what falls outside 0 <= d < D goes into the guard columns.
+// About 84% of the rectangle is band at CRL's 81 offsets. With `first` the first chunk of
+// channels stores instead of adding (every acc entry of the band is written once per
+// chunk), so acc needs no zeroing.
 template <typename T, typename Tile>
 CRL_INLINE void forward_gemm_terms(const RowPlan& p, int64_t i, const T* lb, const T* rb,
-                                   T* acc) {
+                                   T* acc, bool first) {
   constexpr int64_t kRows = Tile::kRows;
   constexpr int64_t kCols = Tile::kVectors * Tile::kBytes / static_cast<int64_t>(sizeof(T));
+  static_assert(kRows <= kMaxRows && kCols <= kMaxBlock, "RowPlan's guards are too small");
   const auto& g = p.g;
   const int64_t D = g.out_channels;
   const int64_t q_left = p.left_off[i];           // one phase: offsets are plain columns
   const int64_t q_first = p.right_off[i * D];     // right column of offset 0 at x = 0
   const int64_t chunks = (kRows - 1 + D + kCols - 1) / kCols;
-  T tile[kRows * kCols];
-  // Channels in chunks (as in forward_terms) so a block's rows stay in L1.
   for (int64_t c0 = 0; c0 < g.channels; c0 += kChannelChunk) {
     const int64_t nc = std::min<int64_t>(kChannelChunk, g.channels - c0);
     const T* lc = lb + c0 * p.phase_len + q_left;
     const T* rc = rb + c0 * p.phase_len + q_first;
+    const bool store = first && c0 == 0;
     for (int64_t x0 = 0; x0 < g.out_width; x0 += kRows) {
-      const int64_t rows = std::min<int64_t>(kRows, g.out_width - x0);
       for (int64_t chunk = 0; chunk < chunks; ++chunk) {
-        const int64_t d_first = chunk * kCols;  // offset of tile column 0 in row a = 0
-        outer_block<T, Tile::kBytes, kRows, Tile::kVectors>(
-            tile, kCols, lc + x0, 1, p.phase_len, rc + x0 + d_first, p.phase_len, nc);
-        for (int64_t a = 0; a < rows; ++a) {
-          // tile[a][l] holds offset d = d_first + l - a of output column x0 + a.
-          const int64_t d_lo = std::max<int64_t>(0, d_first - a);
-          const int64_t d_hi = std::min<int64_t>(D, d_first + kCols - a);
-          T* dst = acc + (x0 + a) * D;
-          const T* src = tile + a * kCols + a;
-          for (int64_t d = d_lo; d < d_hi; ++d) dst[d] += src[d - d_first];
+          const int64_t d_first = chunk * kCols;  // offset of rectangle column 0 in row 0
+        T* dst = acc + x0 * p.fwd_stride + p.fwd_guard + d_first;
+        const T* a0 = lc + x0;
+        const T* b0 = rc + x0 + d_first;
+        if (store) {
+          outer_block<T, Tile::kBytes, kRows, Tile::kVectors>(dst, p.fwd_stride - 1, a0, 1,
+                                                              p.phase_len, b0, p.phase_len, nc);
+        } else {
+          outer_block_add<T, Tile::kBytes, kRows, Tile::kVectors>(
+              dst, p.fwd_stride - 1, a0, 1, p.phase_len, b0, p.phase_len, nc);
         }
       }
     }
