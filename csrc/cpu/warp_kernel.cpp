@@ -5,13 +5,20 @@
 // channels. The backward scatters into the image gradient sequentially inside its row, so no
 // two threads touch the same element and the result is bitwise deterministic (no atomics).
 //
-// Speed: columns go in blocks of kBlock. Where a block's left taps are consecutive
-// (x0(x + 1) = x0(x) + 1, true almost everywhere for a disparity that changes by less than a
-// pixel per pixel) the two taps of the block are two contiguous vectors: the forward and the
-// disparity gradient use plain vector loads instead of gathers, and the image-gradient
-// scatter becomes a vector add of (1 - a) g plus a g shifted by one column. Other blocks gather
-// their taps (hardware gathers on AVX2 / AVX-512) and scatter column by column; both give the
-// same sums up to the order of additions.
+// Speed: columns go in blocks of kBlock, classified once per row (shared by the C channels):
+// - consecutive: x0(x + 1) = x0(x) + 1 across the block (a disparity that is locally constant).
+//   The two taps are two contiguous vectors: plain vector loads, and the image-gradient scatter
+//   is a vector add of (1 - a) g plus a g shifted by one column.
+// - window: every left tap lies within [x0(first), x0(first) + 2 kLanes - 2] (any smooth
+//   disparity: about 80% of the blocks of a real map, which changes by 0.1-0.3 px per pixel, so
+//   its taps repeat or skip). On AVX-512 the taps come from two vector loads permuted in
+//   registers (vpermt2ps), which is several times cheaper than a hardware gather.
+// - gather: anything else (occlusion edges, noise): hardware gathers on AVX2 / AVX-512.
+// Blocks that are not consecutive scatter column by column into kStreams accumulator rows,
+// column x into row x mod kStreams, summed at the end: neighbouring columns hit the same or
+// adjacent elements, and one row would chain every store to the next load (store forwarding
+// latency, or memory-ordering stalls where the aliasing is irregular). All paths give the same
+// sums up to the order of additions, which is fixed by W alone (not by the thread count).
 #include <ATen/ATen.h>
 #include <ATen/Dispatch.h>
 #include <ATen/OpMathType.h>
@@ -34,20 +41,47 @@ namespace {
 constexpr int64_t kBlock = 16;
 
 // Each channel row is copied into a zero-padded buffer, row[k] = I(k - 3) with zeros at
-// k = 0, 1, 2 and W + 3, W + 4, W + 5, so that the clamped taps x0 in [-2, W+1] and x0 + 1
-// (warp_sample) read row[x0 + 3] and row[x0 + 4] with no bounds test.
+// k < 3 and k >= W + 3, so that the clamped taps x0 in [-2, W+1] and x0 + 1 (warp_sample) read
+// row[x0 + 3] and row[x0 + 4] with no bounds test. The right pad also covers a window block's
+// two vector loads, row[b .. b + 2 kBlock - 1] for b <= W + 4.
 constexpr int32_t kPadLeft = 3;
-constexpr int64_t kPadTotal = 6;
+constexpr int64_t kPadRight = 2 * kBlock + 1;
+constexpr int64_t kPadTotal = kPadLeft + kPadRight;
 
-// The samples of one image row: padded tap index, fraction, and which blocks are consecutive.
+// Accumulator rows of the non-consecutive image-gradient scatter (see the top of the file).
+constexpr int64_t kStreams = 4;
+
+// How a block of kBlock columns reads its taps (see the top of the file).
+enum class BlockKind : uint8_t { kConsecutive, kWindow, kGather };
+
+// Columns per AVX-512 register (16 floats, 8 doubles); a window block reads 2 kLanes taps from
+// each group of kLanes columns.
+template <typename acc_t>
+constexpr int32_t kLanes = static_cast<int32_t>(64 / sizeof(acc_t));
+
+// The kind of the block of left taps b[0 .. kBlock): consecutive, window (each group of
+// kLanes columns within [b[g], b[g] + 2 kLanes - 2] of its first column g), or gather.
+template <typename acc_t>
+CRL_INLINE BlockKind classify_block(const int32_t* b) {
+  int32_t not_consecutive = 0, outside_window = 0;
+#pragma omp simd reduction(+ : not_consecutive, outside_window)
+  for (int32_t k = 0; k < kBlock; ++k) {
+    not_consecutive += b[k] != b[0] + k;
+    const int32_t offset = b[k] - b[k / kLanes<acc_t> * kLanes<acc_t>];
+    outside_window += offset < 0 || offset > 2 * kLanes<acc_t> - 2;
+  }
+  if (not_consecutive == 0) return BlockKind::kConsecutive;
+  return outside_window == 0 ? BlockKind::kWindow : BlockKind::kGather;
+}
+
+// The samples of one image row: padded tap index, fraction, and the kind of every full block.
 template <typename acc_t>
 struct RowSamples {
   std::vector<int32_t> base;  // x0 + kPadLeft, an index into the padded row
   std::vector<acc_t> frac;
-  std::vector<uint8_t> consecutive;  // per full block of kBlock columns
+  std::vector<BlockKind> kind;  // per full block of kBlock columns
 
-  explicit RowSamples(int64_t width)
-      : base(width), frac(width), consecutive(width / kBlock) {}
+  explicit RowSamples(int64_t width) : base(width), frac(width), kind(width / kBlock) {}
 
   template <typename scalar_t>
   CRL_INLINE void fill(const scalar_t* disparity, int64_t width) {
@@ -62,13 +96,7 @@ struct RowSamples {
       b[x] = left + kPadLeft;
     }
     for (int64_t block = 0; block < width / kBlock; ++block) {
-      const int32_t* bb = b + block * kBlock;
-      int32_t mismatches = 0;
-#pragma omp simd reduction(+ : mismatches)
-      for (int32_t k = 0; k < kBlock; ++k) {
-        mismatches += bb[k] != bb[0] + k;
-      }
-      consecutive[block] = mismatches == 0;
+      kind[block] = classify_block<acc_t>(b + block * kBlock);
     }
   }
 };
@@ -118,6 +146,30 @@ CRL_TARGET_AVX2 inline void gather_block_avx2(const double* row, const int32_t* 
     _mm256_storeu_pd(right + k, _mm256_i32gather_pd(row + 1, index, 8));
   }
 }
+
+// The taps of a window block from two vector loads at its first tap, permuted in registers.
+CRL_TARGET_AVX512 inline void window_block_avx512(const float* row, const int32_t* b,
+                                                  float* left, float* right) {
+  const __m512 low = _mm512_loadu_ps(row + b[0]);
+  const __m512 high = _mm512_loadu_ps(row + b[0] + 16);
+  const __m512i local = _mm512_sub_epi32(_mm512_loadu_si512(b), _mm512_set1_epi32(b[0]));
+  const __m512i next = _mm512_add_epi32(local, _mm512_set1_epi32(1));
+  _mm512_storeu_ps(left, _mm512_permutex2var_ps(low, local, high));
+  _mm512_storeu_ps(right, _mm512_permutex2var_ps(low, next, high));
+}
+CRL_TARGET_AVX512 inline void window_block_avx512(const double* row, const int32_t* b,
+                                                  double* left, double* right) {
+  for (int64_t k = 0; k < kBlock; k += 8) {
+    const __m512d low = _mm512_loadu_pd(row + b[k]);
+    const __m512d high = _mm512_loadu_pd(row + b[k] + 8);
+    const __m256i offset = _mm256_sub_epi32(
+        _mm256_loadu_si256(reinterpret_cast<const __m256i*>(b + k)), _mm256_set1_epi32(b[k]));
+    const __m512i local = _mm512_cvtepi32_epi64(offset);
+    const __m512i next = _mm512_add_epi64(local, _mm512_set1_epi64(1));
+    _mm512_storeu_pd(left + k, _mm512_permutex2var_pd(low, local, high));
+    _mm512_storeu_pd(right + k, _mm512_permutex2var_pd(low, next, high));
+  }
+}
 #endif
 
 template <CpuIsa Isa, typename acc_t>
@@ -136,20 +188,29 @@ CRL_INLINE void gather_block(const acc_t* row, const int32_t* b, acc_t* left, ac
 }
 
 // The left and right taps of block `x` (kBlock columns from x): two vectors of the padded row
-// when the block is consecutive, else gathered into `left_buffer` / `right_buffer`.
+// when the block is consecutive, else permuted (window blocks on AVX-512) or gathered into
+// `left_buffer` / `right_buffer`.
 template <CpuIsa Isa, typename acc_t>
 CRL_INLINE void block_taps(const RowSamples<acc_t>& samples, const acc_t* row, int64_t x,
                            acc_t* left_buffer, acc_t* right_buffer, const acc_t*& left,
                            const acc_t*& right) {
   const int32_t* b = samples.base.data() + x;
-  if (samples.consecutive[x / kBlock]) {
+  const BlockKind kind = samples.kind[x / kBlock];
+  if (kind == BlockKind::kConsecutive) {
     left = row + b[0];
     right = row + b[0] + 1;
-  } else {
-    gather_block<Isa>(row, b, left_buffer, right_buffer);
-    left = left_buffer;
-    right = right_buffer;
+    return;
   }
+  left = left_buffer;
+  right = right_buffer;
+#if CRL_HAS_X86_ISA_DISPATCH
+  if constexpr (Isa == CpuIsa::kAvx512) {
+    if (kind == BlockKind::kWindow) {
+      return window_block_avx512(row, b, left_buffer, right_buffer);
+    }
+  }
+#endif
+  gather_block<Isa>(row, b, left_buffer, right_buffer);
 }
 
 // top = (1 - a) left + a right for the kBlock columns of a block.
@@ -189,15 +250,42 @@ CRL_INLINE void slope_tail(const acc_t* row, const int32_t* b, const scalar_t* g
   }
 }
 
-// grad_row[b] += (1 - a) g and grad_row[b + 1] += a g for columns [0, n), in column order.
-// Sequential: two columns may hit the same element, so this loop must never be `omp simd`.
+// shares[2k] = (1 - a) g and shares[2k + 1] = a g: what column k adds to its two taps.
 template <typename scalar_t, typename acc_t>
-CRL_INLINE void scatter_general(const int32_t* b, const acc_t* a, const scalar_t* g,
-                                acc_t* grad_row, int64_t n) {
-  for (int64_t x = 0; x < n; ++x) {
-    const acc_t gx = static_cast<acc_t>(g[x]);
-    grad_row[b[x]] += (acc_t(1) - a[x]) * gx;
-    grad_row[b[x] + 1] += a[x] * gx;
+CRL_INLINE void shares_of(const acc_t* a, const scalar_t* g, acc_t* shares, int64_t n) {
+#pragma omp simd
+  for (int64_t k = 0; k < n; ++k) {
+    const acc_t gk = static_cast<acc_t>(g[k]);
+    shares[2 * k] = (acc_t(1) - a[k]) * gk;
+    shares[2 * k + 1] = a[k] * gk;
+  }
+}
+
+// dst[0 .. 2) += pair[0 .. 2); both loads come first so the compiler can make this one
+// two-element vector add.
+template <typename acc_t>
+CRL_INLINE void add_pair(acc_t* dst, const acc_t* pair) {
+  const acc_t left = dst[0] + pair[0];
+  const acc_t right = dst[1] + pair[1];
+  dst[0] = left;
+  dst[1] = right;
+}
+
+// acc[x mod kStreams][b] += (1 - a) g and acc[x mod kStreams][b + 1] += a g for columns
+// [0, n) (shares from shares_of), in column order within each accumulator row; `acc` holds
+// kStreams rows `stride` apart. Never `omp simd`: two columns may hit the same element.
+template <typename acc_t>
+CRL_INLINE void scatter_streams(const int32_t* b, const acc_t* shares, acc_t* acc,
+                                int64_t stride, int64_t n) {
+  int64_t x = 0;
+  for (; x + kStreams <= n; x += kStreams) {
+#pragma GCC unroll 4
+    for (int64_t s = 0; s < kStreams; ++s) {
+      add_pair(acc + s * stride + b[x + s], shares + 2 * (x + s));
+    }
+  }
+  for (; x < n; ++x) {
+    add_pair(acc + (x % kStreams) * stride + b[x], shares + 2 * x);
   }
 }
 
@@ -263,21 +351,54 @@ CRL_INLINE void forward_rows(const WarpArgs<scalar_t>& args, int64_t begin, int6
   }
 }
 
+// The image gradient of one channel row: accumulates into kStreams zeroed rows `stride` apart
+// (consecutive blocks into the first), then stores their sum. Also adds the channel's share of
+// the disparity gradient to grad_d.
+template <CpuIsa Isa, typename scalar_t, typename acc_t>
+CRL_INLINE void backward_channel_row(const RowSamples<acc_t>& samples, const acc_t* row,
+                                     const scalar_t* g, acc_t* acc, int64_t stride,
+                                     acc_t* grad_d, scalar_t* gi, int64_t width) {
+  const int64_t tail = width / kBlock * kBlock;
+  const int32_t* b = samples.base.data();
+  const acc_t* a = samples.frac.data();
+  alignas(64) acc_t left_buffer[kBlock];
+  alignas(64) acc_t right_buffer[kBlock];
+  alignas(64) acc_t shares[2 * kBlock];
+  std::fill(acc, acc + kStreams * stride, acc_t(0));
+  for (int64_t x = 0; x < tail; x += kBlock) {
+    const acc_t *left, *right;
+    block_taps<Isa>(samples, row, x, left_buffer, right_buffer, left, right);
+    slope_block(left, right, g + x, grad_d + x);
+    if (samples.kind[x / kBlock] == BlockKind::kConsecutive) {
+      scatter_block(a + x, g + x, acc + b[x]);
+    } else {
+      shares_of(a + x, g + x, shares, kBlock);
+      scatter_streams(b + x, shares, acc, stride, kBlock);
+    }
+  }
+  slope_tail(row, b + tail, g + tail, grad_d + tail, width - tail);
+  shares_of(a + tail, g + tail, shares, width - tail);
+  scatter_streams(b + tail, shares, acc, stride, width - tail);
+  static_assert(kStreams == 4, "the sum below adds four rows");
+  const acc_t* s0 = acc + kPadLeft;
+  const acc_t* s1 = s0 + stride;
+  const acc_t* s2 = s1 + stride;
+  const acc_t* s3 = s2 + stride;
+#pragma omp simd
+  for (int64_t x = 0; x < width; ++x) {
+    gi[x] = static_cast<scalar_t>((s0[x] + s1[x]) + (s2[x] + s3[x]));
+  }
+}
+
 template <CpuIsa Isa, typename scalar_t>
 CRL_INLINE void backward_rows(const WarpArgs<scalar_t>& args, int64_t begin, int64_t end) {
   using acc_t = at::opmath_type<scalar_t>;
   const int64_t channels = args.channels, height = args.height, width = args.width;
-  const int64_t tail = width / kBlock * kBlock;
+  const int64_t stride = width + kPadTotal;
   RowSamples<acc_t> samples(width);
-  std::vector<acc_t> padded(width + kPadTotal, acc_t(0));
-  std::vector<acc_t> grad_padded(width + kPadTotal);
+  std::vector<acc_t> padded(stride, acc_t(0));
+  std::vector<acc_t> accumulators(kStreams * stride);
   std::vector<acc_t> grad_d(width);
-  const int32_t* b = samples.base.data();
-  const acc_t* a = samples.frac.data();
-  const acc_t* row = padded.data();
-  acc_t* grad_row = grad_padded.data();
-  alignas(64) acc_t left_buffer[kBlock];
-  alignas(64) acc_t right_buffer[kBlock];
   for (int64_t r = begin; r < end; ++r) {
     const int64_t n = r / height, y = r % height;
     samples.fill(args.disparity + r * width, width);
@@ -285,25 +406,9 @@ CRL_INLINE void backward_rows(const WarpArgs<scalar_t>& args, int64_t begin, int
     for (int64_t c = 0; c < channels; ++c) {
       const int64_t offset = ((n * channels + c) * height + y) * width;
       load_padded(args.image + offset, padded.data(), width);
-      std::fill(grad_padded.begin(), grad_padded.end(), acc_t(0));
-      const scalar_t* g = args.grad_top + offset;
-      for (int64_t x = 0; x < tail; x += kBlock) {
-        const acc_t *left, *right;
-        block_taps<Isa>(samples, row, x, left_buffer, right_buffer, left, right);
-        slope_block(left, right, g + x, grad_d.data() + x);
-        if (samples.consecutive[x / kBlock]) {
-          scatter_block(a + x, g + x, grad_row + b[x]);
-        } else {
-          scatter_general(b + x, a + x, g + x, grad_row, kBlock);
-        }
-      }
-      slope_tail(row, b + tail, g + tail, grad_d.data() + tail, width - tail);
-      scatter_general(b + tail, a + tail, g + tail, grad_row, width - tail);
-      scalar_t* gi = args.grad_image + offset;
-#pragma omp simd
-      for (int64_t x = 0; x < width; ++x) {
-        gi[x] = static_cast<scalar_t>(grad_row[x + kPadLeft]);
-      }
+      backward_channel_row<Isa>(samples, padded.data(), args.grad_top + offset,
+                                accumulators.data(), stride, grad_d.data(),
+                                args.grad_image + offset, width);
     }
     scalar_t* gd = args.grad_disparity + r * width;
 #pragma omp simd
