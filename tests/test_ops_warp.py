@@ -254,6 +254,34 @@ def test_every_cpu_instruction_set_path_matches_reference():
     run_under_every_isa(script)
 
 
+def test_every_block_kind_matches_reference_under_every_instruction_set():
+    # One row per kind of 16-column block of the CPU kernel (csrc/cpu/warp_kernel.cpp), plus
+    # a 7-column tail: consecutive (constant d), window (d changing by 0.3 px per pixel: taps
+    # repeat or skip, within 32 of the block's first), gather (an occlusion-like jump back,
+    # and noise). Each is checked against the reference on every vector path.
+    script = (
+        "import torch; from crl.ops import warp, reference\n"
+        "g = torch.Generator().manual_seed(2)\n"
+        "w = 16 * 5 + 7\n"
+        "x = torch.arange(w, dtype=torch.float64)\n"
+        "rows = [torch.full((w,), 7.25, dtype=torch.float64), 9.5 + 8 * torch.sin(x / 9),"
+        " 4.0 + 0.3 * x, 20.0 - 0.3 * x, 10.0 + 12.0 * (x % 16 >= 8),"
+        " torch.rand(w, generator=g, dtype=torch.float64) * 60 - 10]\n"
+        "for dt in (torch.float32, torch.float64):\n"
+        "    d = torch.stack(rows).to(dt).view(1, 1, len(rows), w).expand(2, 1, -1, -1)"
+        ".contiguous()\n"
+        "    img = torch.randn(2, 3, len(rows), w, generator=g, dtype=torch.float64).to(dt)\n"
+        "    grad = torch.randn(2, 3, len(rows), w, generator=g, dtype=torch.float64).to(dt)\n"
+        "    a = [t.clone().requires_grad_() for t in (img, d)]\n"
+        "    b = [t.clone().requires_grad_() for t in (img, d)]\n"
+        "    warp(*a).backward(grad); reference.warp(*b).backward(grad)\n"
+        "    for u, v in zip(a, b):\n"
+        "        torch.testing.assert_close(u.grad, v.grad, rtol=1e-5, atol=1e-5)\n"
+        "    torch.testing.assert_close(warp(img, d), reference.warp(img, d),"
+        " rtol=1e-5, atol=1e-5)\n")
+    run_under_every_isa(script)
+
+
 def test_traces_with_fake_tensors():
     image, disparity = torch.randn(1, 3, 4, 11), torch.rand(1, 1, 4, 11) * 5
     exported = torch.export.export(ops.Warp(), (image, disparity))

@@ -9,9 +9,9 @@
 // - consecutive: x0(x + 1) = x0(x) + 1 across the block (a disparity that is locally constant).
 //   The two taps are two contiguous vectors: plain vector loads, and the image-gradient scatter
 //   is a vector add of (1 - a) g plus a g shifted by one column.
-// - window: every left tap lies within [x0(first), x0(first) + 2 kLanes - 2] (any smooth
-//   disparity: about 80% of the blocks of a real map, which changes by 0.1-0.3 px per pixel, so
-//   its taps repeat or skip). On AVX-512 the taps come from two vector loads permuted in
+// - window: every left tap lies within [x0(first), x0(first) + 2 kLanes - 2] (a smooth
+//   disparity whose taps repeat or skip: 78% of the blocks of bench/warp.py's smooth map, which
+//   changes by up to 0.26 px per pixel, against 22% consecutive). On AVX-512 the taps come from two vector loads permuted in
 //   registers (vpermt2ps), which is several times cheaper than a hardware gather.
 // - gather: anything else (occlusion edges, noise): hardware gathers on AVX2 / AVX-512.
 // Blocks that are not consecutive scatter column by column into kStreams accumulator rows,
