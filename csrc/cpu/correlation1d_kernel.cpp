@@ -17,6 +17,7 @@
 #include "cpu/correlation1d_rows.h"
 #include "cpu/correlation1d_terms.h"
 #include "cpu/isa.h"
+#include "cpu/parallel_dynamic.h"
 
 namespace crl {
 namespace correlation1d_kernels {
@@ -138,10 +139,10 @@ void forward_cpu(const RowPlan& p, const at::Tensor& left, const at::Tensor& rig
   scalar_t* op = out.mutable_data_ptr<scalar_t>();
   const auto ls = left.strides(), rs = right.strides(), os = out.strides();
   const T scale = static_cast<T>(correlation1d_scale(g));
-  at::parallel_for(0, left.size(0) * g.out_height, 1, [&](int64_t begin, int64_t end) {
-    std::vector<T> lbuf(p.buffer_alloc()), rbuf(p.buffer_alloc());
-    std::vector<T> acc(gemm ? p.out_len * p.fwd_stride : g.out_channels * p.out_len);
-    for (int64_t task = begin; task < end; ++task) {
+  parallel_dynamic(left.size(0) * g.out_height, [&] {
+    return [&, lbuf = std::vector<T>(p.buffer_alloc()), rbuf = std::vector<T>(p.buffer_alloc()),
+            acc = std::vector<T>(gemm ? p.out_len * p.fwd_stride : g.out_channels * p.out_len)](
+               int64_t task) mutable {
       const int64_t n = task / g.out_height, y = task % g.out_height;
       if (!gemm) std::fill(acc.begin(), acc.end(), T(0));
       for (int64_t j = 0; j < g.kernel_size; ++j) {
@@ -169,7 +170,7 @@ void forward_cpu(const RowPlan& p, const at::Tensor& left, const at::Tensor& rig
           }
         }
       }
-    }
+    };
   });
 }
 
@@ -188,12 +189,13 @@ void backward_cpu(const RowPlan& p, const at::Tensor& grad_out, const at::Tensor
   const auto os = grad_left.strides();  // grad_left and grad_right are contiguous, alike
   const T scale = static_cast<T>(correlation1d_scale(g));
   const bool gemm = g.stride_1 == 1 && g.stride_2 == 1;  // as in forward_cpu
-  at::parallel_for(0, left.size(0) * g.height, 1, [&](int64_t begin, int64_t end) {
-    std::vector<T> lbuf(p.buffer_alloc()), rbuf(p.buffer_alloc());
-    std::vector<T> glbuf(p.buffer_size()), grbuf(p.buffer_size());
-    std::vector<T> gbuf(gemm ? g.out_channels * g.out_width : g.out_channels * p.grad_len);
-    std::vector<T> gt(gemm ? p.gt_size : 0), h(gemm ? p.h_size : 0);
-    for (int64_t task = begin; task < end; ++task) {
+  parallel_dynamic(left.size(0) * g.height, [&] {
+    return [&, lbuf = std::vector<T>(p.buffer_alloc()), rbuf = std::vector<T>(p.buffer_alloc()),
+            glbuf = std::vector<T>(p.buffer_size()), grbuf = std::vector<T>(p.buffer_size()),
+            gbuf = std::vector<T>(gemm ? g.out_channels * g.out_width
+                                       : g.out_channels * p.grad_len),
+            gt = std::vector<T>(gemm ? p.gt_size : 0),
+            h = std::vector<T>(gemm ? p.h_size : 0)](int64_t task) mutable {
       const int64_t n = task / g.height, row = task % g.height;
       int64_t first = 0, last = -1;
       correlation1d_rows_using(g, row, &first, &last);
@@ -223,7 +225,7 @@ void backward_cpu(const RowPlan& p, const at::Tensor& grad_out, const at::Tensor
       }
       store_row_buffer(p, glbuf.data(), scale, glp + n * os[0] + row * os[2], os[1]);
       store_row_buffer(p, grbuf.data(), scale, grp + n * os[0] + row * os[2], os[1]);
-    }
+    };
   });
 }
 
