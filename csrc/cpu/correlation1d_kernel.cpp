@@ -30,7 +30,7 @@ struct RowKernels {
   using ForwardGemm = void (*)(const RowPlan&, int64_t, const T*, const T*, T*, bool);
   using Grad = void (*)(const RowPlan&, int64_t, const T*, const T*, T*);
   using GradGemm = void (*)(const RowPlan&, int64_t, const T*, const T*, const T*, const T*,
-                           T*, T*);
+                           T*, T*, bool);
   Forward forward;
   ForwardGemm forward_gemm;
   Grad grad_left, grad_right;
@@ -43,8 +43,8 @@ void forward_default(const RowPlan& p, int64_t i, const T* lb, const T* rb, T* a
 }
 template <typename T>
 void grad_gemm_default(const RowPlan& p, int64_t i, const T* gt, const T* h, const T* lb,
-                       const T* rb, T* glb, T* grb) {
-  grad_gemm_terms<T, OuterDefault>(p, i, gt, h, lb, rb, glb, grb);
+                       const T* rb, T* glb, T* grb, bool first) {
+  grad_gemm_terms<T, OuterDefault>(p, i, gt, h, lb, rb, glb, grb, first);
 }
 template <typename T>
 void forward_gemm_default(const RowPlan& p, int64_t i, const T* lb, const T* rb, T* acc, bool first) {
@@ -66,8 +66,8 @@ CRL_TARGET_AVX512 void forward_avx512(const RowPlan& p, int64_t i, const T* lb, 
 }
 template <typename T>
 CRL_TARGET_AVX512 void grad_gemm_avx512(const RowPlan& p, int64_t i, const T* gt, const T* h,
-                                        const T* lb, const T* rb, T* glb, T* grb) {
-  grad_gemm_terms<T, GradOuterAvx512>(p, i, gt, h, lb, rb, glb, grb);
+                                        const T* lb, const T* rb, T* glb, T* grb, bool first) {
+  grad_gemm_terms<T, GradOuterAvx512>(p, i, gt, h, lb, rb, glb, grb, first);
 }
 template <typename T>
 CRL_TARGET_AVX512 void forward_gemm_avx512(const RowPlan& p, int64_t i, const T* lb, const T* rb, T* acc, bool first) {
@@ -89,8 +89,8 @@ CRL_TARGET_AVX2 void forward_avx2(const RowPlan& p, int64_t i, const T* lb, cons
 }
 template <typename T>
 CRL_TARGET_AVX2 void grad_gemm_avx2(const RowPlan& p, int64_t i, const T* gt, const T* h,
-                                    const T* lb, const T* rb, T* glb, T* grb) {
-  grad_gemm_terms<T, OuterAvx2>(p, i, gt, h, lb, rb, glb, grb);
+                                    const T* lb, const T* rb, T* glb, T* grb, bool first) {
+  grad_gemm_terms<T, OuterAvx2>(p, i, gt, h, lb, rb, glb, grb, first);
 }
 template <typename T>
 CRL_TARGET_AVX2 void forward_gemm_avx2(const RowPlan& p, int64_t i, const T* lb, const T* rb, T* acc, bool first) {
@@ -189,9 +189,17 @@ void backward_cpu(const RowPlan& p, const at::Tensor& grad_out, const at::Tensor
   const auto os = grad_left.strides();  // grad_left and grad_right are contiguous, alike
   const T scale = static_cast<T>(correlation1d_scale(g));
   const bool gemm = g.stride_1 == 1 && g.stride_2 == 1;  // as in forward_cpu
+  // Whether the first grad_gemm call of a row writes every column store_row_buffer reads
+  // (true for pad >= max_displacement, e.g. CRL's and DispNetC's), so the row buffers need
+  // no zeroing first.
+  const int64_t read_lo = g.pad + p.margin, read_hi = read_lo + g.width;
+  const int64_t q_left = p.left_off[0], q0 = p.right_off[0];
+  const bool gemm_covers_rows = gemm && g.kernel_size == 1 && q_left <= read_lo &&
+                                q_left + g.out_width >= read_hi && q0 <= read_lo &&
+                                q0 + g.out_width + g.out_channels - 1 >= read_hi;
   parallel_dynamic(left.size(0) * g.height, [&] {
     return [&, lbuf = std::vector<T>(p.buffer_alloc()), rbuf = std::vector<T>(p.buffer_alloc()),
-            glbuf = std::vector<T>(p.buffer_size()), grbuf = std::vector<T>(p.buffer_size()),
+            glbuf = std::vector<T>(p.buffer_alloc()), grbuf = std::vector<T>(p.buffer_alloc()),
             gbuf = std::vector<T>(gemm ? g.out_channels * g.out_width
                                        : g.out_channels * p.grad_len),
             gt = std::vector<T>(gemm ? p.gt_size : 0),
@@ -199,8 +207,10 @@ void backward_cpu(const RowPlan& p, const at::Tensor& grad_out, const at::Tensor
       const int64_t n = task / g.height, row = task % g.height;
       int64_t first = 0, last = -1;
       correlation1d_rows_using(g, row, &first, &last);
-      zero_accumulated(p, glbuf.data());
-      zero_accumulated(p, grbuf.data());
+      if (!(first <= last && gemm_covers_rows)) {
+        zero_accumulated(p, glbuf.data());
+        zero_accumulated(p, grbuf.data());
+      }
       if (first <= last) {
         copy_row_to_buffer(p, lp + n * ls[0] + row * ls[2], ls[1], ls[3], lbuf.data());
         copy_row_to_buffer(p, rp + n * rs[0] + row * rs[2], rs[1], rs[3], rbuf.data());
@@ -212,7 +222,7 @@ void backward_cpu(const RowPlan& p, const at::Tensor& grad_out, const at::Tensor
           for (int64_t i = 0; i < g.kernel_size; ++i) {
             kernels.grad_gemm(p, i, gt.data(), h.data(), lbuf.data() + p.origin,
                               rbuf.data() + p.origin, glbuf.data() + p.origin,
-                              grbuf.data() + p.origin);
+                              grbuf.data() + p.origin, y == first && i == 0);
           }
           continue;
         }

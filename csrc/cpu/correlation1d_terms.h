@@ -157,45 +157,53 @@ CRL_INLINE void grad_right_terms(const RowPlan& p, int64_t i, const T* grad, con
   }
 }
 
+// One rectangle of grad_gemm_terms: MR channel rows (a0, phase_len apart) times nb rows of
+// b, stored into or added to dst. (A function, not a lambda: a lambda is not always-inline,
+// and out of line it would lose the caller's instruction set.)
+template <typename T, typename Tile>
+CRL_INLINE void grad_product(const RowPlan& p, bool store, T* dst, const T* a0, const T* b0,
+                             int64_t b_step, int64_t nb) {
+  if (store) {
+    outer_block<T, Tile::kBytes, Tile::kRows, Tile::kVectors>(dst, p.phase_len, a0,
+                                                              p.phase_len, 1, b0, b_step, nb);
+  } else {
+    outer_block_add<T, Tile::kBytes, Tile::kRows, Tile::kVectors>(
+        dst, p.phase_len, a0, p.phase_len, 1, b0, b_step, nb);
+  }
+}
+
 // Both gradients for stride_1 = stride_2 = 1 as matrix products over the skewed grad layouts
 // (j = x + q0 + d is the right column of offset d at output column x):
 //   grad_left[c][x + qL]  += sum_t right[c][q0 + t] h[t][x]          (t = x + d)
 //   grad_right[c][j]      += sum_x left[c][x + qL] gt[x][j - x - q0]  (d = j - x - q0)
-// Each is an outer_block over MR channels x CW columns; the zeros of h and gt outside the
-// band make the rectangle exact.
+// Each is an outer_block over MR channels x CW columns, added straight into the gradient
+// row buffers (which keep kMaxRows spare rows for the last block of channels); the zeros of
+// h and gt outside the band make the rectangle exact. The rectangles of one call are
+// disjoint, so with `first` (the row's first contribution) they are stored, not added, and
+// the buffers need no zeroing where they cover them (backward_cpu).
 template <typename T, typename Tile>
 CRL_INLINE void grad_gemm_terms(const RowPlan& p, int64_t i, const T* gt, const T* h,
-                                const T* lb, const T* rb, T* glb, T* grb) {
+                                const T* lb, const T* rb, T* glb, T* grb, bool first) {
   constexpr int64_t kRows = Tile::kRows;
   constexpr int64_t kCols = Tile::kVectors * Tile::kBytes / static_cast<int64_t>(sizeof(T));
   const auto& g = p.g;
   const int64_t D = g.out_channels, C = g.channels, W_out = g.out_width;
   const int64_t q_left = p.left_off[i], q0 = p.right_off[i * D];
-  T tile[kRows * kCols];
-  const auto add_tile = [&](T* dst, int64_t c0) {
-    for (int64_t a = 0; a < std::min<int64_t>(kRows, C - c0); ++a) {
-      T* row = dst + (c0 + a) * p.phase_len;
-      for (int64_t v = 0; v < kCols; ++v) row[v] += tile[a * kCols + v];
-    }
-  };
   for (int64_t x0 = 0; x0 < W_out; x0 += kCols) {
     for (int64_t c0 = 0; c0 < C; c0 += kRows) {
-      outer_block<T, Tile::kBytes, kRows, Tile::kVectors>(
-          tile, kCols, rb + c0 * p.phase_len + q0 + x0, p.phase_len, 1,
-          h + x0 * p.h_stride + x0, p.h_stride, kCols + D - 1);
-      add_tile(glb + q_left + x0, c0);
+      grad_product<T, Tile>(p, first, glb + c0 * p.phase_len + q_left + x0,
+                            rb + c0 * p.phase_len + q0 + x0, h + x0 * p.h_stride + x0,
+                            p.h_stride, kCols + D - 1);
     }
   }
   for (int64_t j0 = q0; j0 < q0 + W_out + D - 1; j0 += kCols) {
     const int64_t x_lo = std::max<int64_t>(0, j0 - q0 - D + 1);
     const int64_t x_hi = std::min<int64_t>(W_out, j0 + kCols - q0);
-    if (x_lo >= x_hi) continue;
     for (int64_t c0 = 0; c0 < C; c0 += kRows) {
-      outer_block<T, Tile::kBytes, kRows, Tile::kVectors>(
-          tile, kCols, lb + c0 * p.phase_len + q_left + x_lo, p.phase_len, 1,
-          gt + x_lo * p.gt_stride + (j0 - x_lo - q0 + kMaxBlock), p.gt_stride - 1,
-          x_hi - x_lo);
-      add_tile(grb + j0, c0);
+      grad_product<T, Tile>(p, first, grb + c0 * p.phase_len + j0,
+                            lb + c0 * p.phase_len + q_left + x_lo,
+                            gt + x_lo * p.gt_stride + (j0 - x_lo - q0 + kMaxBlock),
+                            p.gt_stride - 1, x_hi - x_lo);
     }
   }
 }
