@@ -14,6 +14,7 @@
 
 #include "correlation1d.h"
 #include "cpu/isa.h"
+#include "cpu/stream_store.h"
 #include "cpu/transpose.h"
 #include "macros.h"
 
@@ -170,7 +171,8 @@ void zero_accumulated(const RowPlan& p, T* buf) {
   }
 }
 
-// Writes scale * buffer back into row `dst` of a grad tensor (inverse of copy_row_to_buffer).
+// Writes scale * buffer back into row `dst` of a grad tensor (inverse of copy_row_to_buffer),
+// float rows with streaming stores (cpu/stream_store.h: the caller fences).
 template <typename scalar_t, typename T>
 void store_row_buffer(const RowPlan& p, const T* buf, T scale, scalar_t* dst, int64_t stride_c) {
   const auto& g = p.g;
@@ -178,6 +180,12 @@ void store_row_buffer(const RowPlan& p, const T* buf, T scale, scalar_t* dst, in
   for (int64_t c = 0; c < g.channels; ++c) {
     const T* src = buf + c * p.phase_len + p.origin;
     scalar_t* row = dst + c * stride_c;
+    if constexpr (std::is_same_v<scalar_t, float> && std::is_same_v<T, float>) {
+      if (g.stride_1 == 1) {
+        store_scaled_streaming(src + shift, scale, row, g.width);
+        continue;
+      }
+    }
     if (g.stride_1 == 1) {
       for (int64_t col = 0; col < g.width; ++col) {
         row[col] = static_cast<scalar_t>(scale * src[col + shift]);

@@ -13,6 +13,8 @@
 #include <atomic>
 #include <cstdint>
 
+#include "cpu/stream_store.h"
+
 namespace crl {
 
 // Runs work(task) for every task in [0, total) where `work = make_worker()` is created once
@@ -25,6 +27,7 @@ void parallel_dynamic(int64_t total, const MakeWorker& make_worker) {
   at::parallel_for(0, threads, 1, [&](int64_t, int64_t) {
     auto work = make_worker();
     for (int64_t task = next++; task < total; task = next++) work(task);
+    stream_fence();  // the kernels' streaming stores are visible once the op returns
   });
 }
 
