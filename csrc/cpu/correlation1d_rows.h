@@ -141,6 +141,34 @@ void copy_grad_to_buffer(const RowPlan& p, const scalar_t* src, int64_t stride_d
   }
 }
 
+// dst[d * dst_stride + x] = scale * src[x * src_stride + d] for x < W_out, d < D: AVX
+// blocks for float (cpu/transpose.h), else 16 x 16 blocks so that both sides stay within a
+// few cache lines (a plain loop strides one of them).
+template <typename scalar_t, typename T>
+void store_transposed(const T* src, int64_t src_stride, int64_t W_out, int64_t D, T scale,
+                      scalar_t* dst, int64_t dst_stride) {
+#if CRL_HAS_X86_ISA_DISPATCH
+  if constexpr (std::is_same_v<scalar_t, float> && std::is_same_v<T, float>) {
+    if (cpu_isa() != CpuIsa::kDefault) {
+      transpose_scaled_avx2(src, src_stride, W_out, D, scale, dst, dst_stride);
+      return;
+    }
+  }
+#endif
+  constexpr int64_t kBlock = 16;
+  for (int64_t d0 = 0; d0 < D; d0 += kBlock) {
+    const int64_t d1 = std::min(D, d0 + kBlock);
+    for (int64_t x0 = 0; x0 < W_out; x0 += kBlock) {
+      const int64_t x1 = std::min(W_out, x0 + kBlock);
+      for (int64_t d = d0; d < d1; ++d) {
+        for (int64_t x = x0; x < x1; ++x) {
+          dst[d * dst_stride + x] = static_cast<scalar_t>(src[x * src_stride + d] * scale);
+        }
+      }
+    }
+  }
+}
+
 // Writes grad_output[n, :, y, :] into the gt and h layouts of RowPlan (their other entries
 // stay zero from the allocation). The row is first copied to `rows` (D x W_out, contiguous),
 // then both layouts are written in their own order, so the stores are contiguous.
@@ -151,10 +179,7 @@ void copy_grad_skewed(const RowPlan& p, const scalar_t* src, int64_t stride_d, i
   for (int64_t d = 0; d < D; ++d) {
     for (int64_t x = 0; x < W_out; ++x) rows[d * W_out + x] = T(src[d * stride_d + x * stride_x]);
   }
-  for (int64_t x = 0; x < W_out; ++x) {
-    T* dst = gt + x * p.gt_stride + kMaxBlock;
-    for (int64_t d = 0; d < D; ++d) dst[d] = rows[d * W_out + x];
-  }
+  store_transposed(rows, W_out, D, W_out, T(1), gt + kMaxBlock, p.gt_stride);
   for (int64_t t = 0; t < W_out + D - 1; ++t) {  // h[t][x] = G[t - x][x]
     T* dst = h + t * p.h_stride;
     const int64_t x_lo = std::max<int64_t>(0, t - D + 1), x_hi = std::min<int64_t>(W_out, t + 1);
@@ -196,34 +221,6 @@ void store_row_buffer(const RowPlan& p, const T* buf, T scale, scalar_t* dst, in
       const int64_t u = col + shift;
       row[col] = static_cast<scalar_t>(
           scale * src[(u % g.stride_1) * p.phase_stride() + u / g.stride_1]);
-    }
-  }
-}
-
-// dst[d * dst_stride + x] = scale * src[x * src_stride + d] for x < W_out, d < D: AVX
-// blocks for float (cpu/transpose.h), else 16 x 16 blocks so that both sides stay within a
-// few cache lines (a plain loop strides one of them).
-template <typename scalar_t, typename T>
-void store_transposed(const T* src, int64_t src_stride, int64_t W_out, int64_t D, T scale,
-                      scalar_t* dst, int64_t dst_stride) {
-#if CRL_HAS_X86_ISA_DISPATCH
-  if constexpr (std::is_same_v<scalar_t, float> && std::is_same_v<T, float>) {
-    if (cpu_isa() != CpuIsa::kDefault) {
-      transpose_scaled_avx2(src, src_stride, W_out, D, scale, dst, dst_stride);
-      return;
-    }
-  }
-#endif
-  constexpr int64_t kBlock = 16;
-  for (int64_t d0 = 0; d0 < D; d0 += kBlock) {
-    const int64_t d1 = std::min(D, d0 + kBlock);
-    for (int64_t x0 = 0; x0 < W_out; x0 += kBlock) {
-      const int64_t x1 = std::min(W_out, x0 + kBlock);
-      for (int64_t d = d0; d < d1; ++d) {
-        for (int64_t x = x0; x < x1; ++x) {
-          dst[d * dst_stride + x] = static_cast<scalar_t>(src[x * src_stride + d] * scale);
-        }
-      }
     }
   }
 }
