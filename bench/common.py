@@ -3,8 +3,8 @@
 Each bench/<op>.py defines `run(report: Report) -> None` and calls `report.compare(...)` once
 per measured case; tools/bench_ops.py builds the Report (measuring the machine's roofline
 first) and calls every module's `run`. A case is timed as the median of repeated calls after
-a warm-up (the fastest call is shown too), and printed with its GFLOP/s, GB/s and the share of
-the roofline bound it reaches:
+a warm-up (the fastest call is shown too), ours and its baselines called in turn round by
+round, and printed with its GFLOP/s, GB/s and the share of the roofline bound it reaches:
 
     bound_ms = max(flops / peak_flops, nbytes / peak_bandwidth)      % of bound = bound / time
 """
@@ -28,6 +28,21 @@ class Roofline:
         return max(flops / (self.gflops * 1e9), nbytes / (self.gbps * 1e9)) * 1e3
 
 
+def _calls_for(fn: Callable[[], object], warmup: int, repeats: int, budget_s: float) -> int:
+    """Runs `warmup` untimed calls; returns how many timed calls fit in `budget_s` (3 ... repeats)."""
+    start = time.perf_counter()
+    for _ in range(warmup):
+        fn()
+    per_call = (time.perf_counter() - start) / max(warmup, 1)
+    return max(3, min(repeats, int(budget_s / max(per_call, 1e-9))))
+
+
+def _time_ms(fn: Callable[[], object]) -> float:
+    t0 = time.perf_counter()
+    fn()
+    return (time.perf_counter() - t0) * 1e3
+
+
 def timings_ms(fn: Callable[[], object], *, warmup: int = 2, repeats: int = 9,
                budget_s: float = 6.0) -> list[float]:
     """Wall times of repeated `fn()` calls in milliseconds, after `warmup` untimed calls.
@@ -35,16 +50,24 @@ def timings_ms(fn: Callable[[], object], *, warmup: int = 2, repeats: int = 9,
     Slow baselines (seconds per call) get fewer repeats so that one case stays within about
     `budget_s`; at least 3 timed calls are always made.
     """
-    start = time.perf_counter()
-    for _ in range(warmup):
-        fn()
-    per_call = (time.perf_counter() - start) / max(warmup, 1)
-    n = max(3, min(repeats, int(budget_s / max(per_call, 1e-9))))
-    times = []
-    for _ in range(n):
-        t0 = time.perf_counter()
-        fn()
-        times.append((time.perf_counter() - t0) * 1e3)
+    n = _calls_for(fn, warmup, repeats, budget_s)
+    return [_time_ms(fn) for _ in range(n)]
+
+
+def interleaved_timings_ms(fns: dict[str, Callable[[], object]], *, warmup: int = 2,
+                           repeats: int = 15, budget_s: float = 6.0) -> dict[str, list[float]]:
+    """timings_ms for several implementations of one case, called in turn, round by round.
+
+    On a shared machine the speed drifts by tens of percent within seconds; timing one
+    implementation after the other let the drift land on one of them and move the ratio.
+    Called in turn, each round sees about the same conditions for all of them.
+    """
+    counts = {name: _calls_for(fn, warmup, repeats, budget_s) for name, fn in fns.items()}
+    times: dict[str, list[float]] = {name: [] for name in fns}
+    for round_index in range(max(counts.values())):
+        for name, fn in fns.items():
+            if round_index < counts[name]:
+                times[name].append(_time_ms(fn))
     return times
 
 
@@ -100,7 +123,7 @@ class Report:
     def compare(self, title: str, ours: Callable[[], object],
                 baselines: dict[str, Callable[[], object]], *, flops: float, nbytes: float,
                 ours_name: str = "crl") -> list[Row]:
-        """Times `ours` and each baseline, prints a table and returns its rows.
+        """Times `ours` and each baseline (interleaved), prints a table and returns its rows.
 
         Each callable runs the whole case (forward, or forward + backward) and returns its
         result tensors, which are compared with ours (column max|diff|). `flops` and `nbytes`
@@ -109,13 +132,14 @@ class Report:
         """
         reference = ours()
         bound = self.roofline.bound_ms(flops, nbytes)
-        ours_times = timings_ms(ours)
-        ours_ms = statistics.median(ours_times)
-        rows = [self._row(title, ours_name, ours_times, ours_ms, flops, nbytes, bound, 0.0)]
-        for name, fn in baselines.items():
-            diff = max_abs_diff(reference, fn())
-            rows.append(self._row(title, name, timings_ms(fn), ours_ms, flops, nbytes, bound,
-                                  diff))
+        diffs = {name: max_abs_diff(reference, fn()) for name, fn in baselines.items()}
+        times = interleaved_timings_ms({ours_name: ours, **baselines})
+        ours_ms = statistics.median(times[ours_name])
+        rows = [self._row(title, ours_name, times[ours_name], ours_ms, flops, nbytes, bound,
+                          0.0)]
+        for name in baselines:
+            rows.append(self._row(title, name, times[name], ours_ms, flops, nbytes, bound,
+                                  diffs[name]))
         self._print(title, bound, rows)
         self.rows.extend(rows)
         return rows

@@ -51,6 +51,33 @@ def test_float32_matches_reference_on_odd_sizes(shape):
                                rtol=1e-5, atol=1e-6)
 
 
+# The unit-stride float32 paths of the CPU kernel (csrc/cpu/correlation1d_kernel.cpp): the
+# rectangle products, the 8 x 8 AVX transposes and their ragged edges (D and W not multiples
+# of 8), streaming stores into rows that are not 16-byte aligned (odd W), and the backward's
+# store-first rows (pad >= max_displacement) beside rows that are zeroed first (pad <
+# max_displacement, kernel_size 3, a one-sided band).
+@pytest.mark.parametrize("params", [
+    dict(pad=20, max_displacement=20),                      # CRL-like: 41 offsets
+    dict(pad=6, max_displacement=6, single_direction=-1),
+    dict(pad=2, max_displacement=9),
+    dict(pad=3, kernel_size=3, max_displacement=5),
+], ids=["pad=md", "one-sided", "pad<md", "kernel3"])
+@pytest.mark.parametrize("width", [67, 96])
+def test_float32_unit_stride_paths_match_reference(params, width):
+    left, right = _pair((2, 37, 3, width), torch.float32, seed=3)
+    expected = reference.correlation1d(left.double(), right.double(), **params)
+    out = correlation1d(left, right, **params)
+    torch.testing.assert_close(out, expected.float(), rtol=1e-5, atol=1e-5)
+
+    grad = torch.randn(expected.shape, generator=torch.Generator().manual_seed(4))
+    l_ref, r_ref = left.double().requires_grad_(), right.double().requires_grad_()
+    reference.correlation1d(l_ref, r_ref, **params).backward(grad.double())
+    combo = [params.get(name, default) for name, default in zip(NAMES, (0, 1, 1, 1, 1, 0))]
+    grad_left, grad_right = torch.ops.crl.correlation1d_backward(grad, left, right, *combo)
+    torch.testing.assert_close(grad_left, l_ref.grad.float(), rtol=1e-5, atol=1e-5)
+    torch.testing.assert_close(grad_right, r_ref.grad.float(), rtol=1e-5, atol=1e-5)
+
+
 def test_output_shape_and_zero_offset_channel_at_crl_settings():
     # CRL: pad 40, kernel 1, max_displacement 40 -> 81 channels at the input's H x W.
     left, right = _pair((1, 4, 3, 90), torch.float32)
