@@ -69,6 +69,35 @@ def test_in_place_top_rebinds_the_blob():
     torch.testing.assert_close(out["cat"][:, :4], out["conv1a"])
 
 
+def test_forward_drops_each_blob_after_its_last_reader():
+    # At full resolution the blobs of a whole net do not fit beside each other: forward lets
+    # go of a blob once no later layer reads it, unless it is an output or requested.
+    import weakref
+    net = build_net(NET, "TEST")
+    seen, alive_at_pr = {}, {}
+
+    def remember(name):
+        def hook(module, args, output):
+            seen[name] = weakref.ref(output)
+        return hook
+
+    def check(module, args, output):
+        alive_at_pr.update({name: ref() is not None for name, ref in seen.items()})
+
+    net.conv1b.register_forward_hook(remember("conv1b"))
+    net.cat.register_forward_hook(remember("cat"))
+    net.pr.register_forward_hook(check)
+    with torch.no_grad():
+        net(**inputs(train=False))
+    # conv1b's last reader is cat, which ran before pr; cat is pr's own input.
+    assert alive_at_pr == {"conv1b": False, "cat": True}
+    alive_at_pr.clear()
+    seen.clear()
+    with torch.no_grad():
+        out = net(blobs=["conv1b"], **inputs(train=False))
+    assert alive_at_pr["conv1b"] and set(out) == {"pr", "conv1b"}
+
+
 def test_param_groups_honour_multipliers_and_skip_lr_zero():
     net = build_net(NET, "TRAIN")
     groups = net.param_groups(base_lr=1e-4, weight_decay=4e-4)

@@ -117,8 +117,14 @@ class CaffeNet(nn.Module):
         if unknown or missing:
             raise TypeError(f"{self.name or 'net'} ({self.phase}): expected inputs "
                             f"{self.input_names}, missing {missing}, unexpected {unknown}")
+        keep = set(self.output_names)
+        for name in blobs or ():
+            if name not in self._blob_names():
+                raise KeyError(f"blobs: no blob named {name!r} in {self.name or 'net'} "
+                               f"({self.phase}); blobs are {sorted(self.blob_shapes)}")
+            keep.add(name)
         values = dict(inputs)
-        for module, bottoms, tops, detach in self._steps:
+        for (module, bottoms, tops, detach), done in zip(self._steps, self._last_reads()):
             if detach is None:
                 result = module(*[values[b] for b in bottoms])
             else:
@@ -128,13 +134,31 @@ class CaffeNet(nn.Module):
                 values[tops[0]] = result
             else:
                 values.update(zip(tops, result))
-        outputs = {name: values[name] for name in self.output_names}
-        for name in blobs or ():
-            if name not in values:
-                raise KeyError(f"blobs: no blob named {name!r} in {self.name or 'net'} "
-                               f"({self.phase}); blobs are {sorted(self.blob_shapes)}")
-            outputs[name] = values[name]
-        return outputs
+            # Drop the blobs no later layer reads, so that each can be freed as soon as
+            # nothing else holds it (autograd keeps what backward needs): at full resolution
+            # the peak is then the widest cut of the graph, not the sum of every blob.
+            for name in done:
+                if name not in keep:
+                    values.pop(name, None)
+        return {name: values[name] for name in [*self.output_names, *(blobs or ())]}
+
+    def _last_reads(self) -> list:
+        """Per step, the blobs it is the last step to read (cached until a step is added)."""
+        plan = getattr(self, "_last_read_plan", None)
+        if plan is None or len(plan) != len(self._steps):
+            last = {}
+            for index, step in enumerate(self._steps):
+                for name in step.bottoms:
+                    last[name] = index
+            plan = [[] for _ in self._steps]
+            for name, index in last.items():
+                plan[index].append(name)
+            self._last_read_plan = plan
+        return plan
+
+    def _blob_names(self) -> set:
+        """Every blob the forward binds: the inputs and each step's tops."""
+        return {*self.input_names, *(top for step in self._steps for top in step.tops)}
 
     def total_loss(self, outputs: dict) -> torch.Tensor:
         """sum of loss_weight x loss top over this net's loss tops."""
