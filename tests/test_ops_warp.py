@@ -231,26 +231,32 @@ def test_backward_grad_shape_error():
                                     torch.randn(1, 1, 4, 5))
 
 
+# The start of the ISA subprocess scripts: check(img, d, grad) compares our forward and both
+# gradients with the reference.
+_CHECK_AGAINST_REFERENCE = (
+    "import torch; from crl.ops import warp, reference\n"
+    "def check(img, d, grad):\n"
+    "    a = [t.clone().requires_grad_() for t in (img, d)]\n"
+    "    b = [t.clone().requires_grad_() for t in (img, d)]\n"
+    "    warp(*a).backward(grad); reference.warp(*b).backward(grad)\n"
+    "    for u, v in zip(a, b):\n"
+    "        torch.testing.assert_close(u.grad, v.grad, rtol=1e-5, atol=1e-5)\n"
+    "    torch.testing.assert_close(warp(img, d), reference.warp(img, d), rtol=1e-5,"
+    " atol=1e-5)\n")
+
+
 def test_every_cpu_instruction_set_path_matches_reference():
     # CRL_CPU_ISA picks the kernel's vector path at load time (csrc/cpu/isa.h); each runs in a
     # fresh process (a path the CPU lacks falls back). W = 37: gathered, consecutive and tail
     # columns; a smooth and a random disparity.
-    script = (
-        "import torch; from crl.ops import warp, reference\n"
+    script = _CHECK_AGAINST_REFERENCE + (
         "g = torch.Generator().manual_seed(1)\n"
         "for dt in (torch.float32, torch.float64):\n"
         "    img = torch.randn(2, 3, 4, 37, generator=g, dtype=dt)\n"
         "    x = torch.arange(37, dtype=dt)\n"
         "    for d in (torch.rand(2, 1, 4, 37, generator=g, dtype=dt) * 50 - 5,"
         " (2.3 + 0.01 * x).expand(2, 1, 4, 37).contiguous()):\n"
-        "        grad = torch.randn(2, 3, 4, 37, generator=g, dtype=dt)\n"
-        "        a = [t.clone().requires_grad_() for t in (img, d)]\n"
-        "        b = [t.clone().requires_grad_() for t in (img, d)]\n"
-        "        warp(*a).backward(grad); reference.warp(*b).backward(grad)\n"
-        "        for u, v in zip(a, b):\n"
-        "            torch.testing.assert_close(u.grad, v.grad, rtol=1e-5, atol=1e-5)\n"
-        "        torch.testing.assert_close(warp(img, d), reference.warp(img, d),"
-        " rtol=1e-5, atol=1e-5)\n")
+        "        check(img, d, torch.randn(2, 3, 4, 37, generator=g, dtype=dt))\n")
     run_under_every_isa(script)
 
 
@@ -259,8 +265,7 @@ def test_every_block_kind_matches_reference_under_every_instruction_set():
     # a 7-column tail: consecutive (constant d), window (d changing by 0.3 px per pixel: taps
     # repeat or skip, within 32 of the block's first), gather (an occlusion-like jump back,
     # and noise). Each is checked against the reference on every vector path.
-    script = (
-        "import torch; from crl.ops import warp, reference\n"
+    script = _CHECK_AGAINST_REFERENCE + (
         "g = torch.Generator().manual_seed(2)\n"
         "w = 16 * 5 + 7\n"
         "x = torch.arange(w, dtype=torch.float64)\n"
@@ -271,14 +276,8 @@ def test_every_block_kind_matches_reference_under_every_instruction_set():
         "    d = torch.stack(rows).to(dt).view(1, 1, len(rows), w).expand(2, 1, -1, -1)"
         ".contiguous()\n"
         "    img = torch.randn(2, 3, len(rows), w, generator=g, dtype=torch.float64).to(dt)\n"
-        "    grad = torch.randn(2, 3, len(rows), w, generator=g, dtype=torch.float64).to(dt)\n"
-        "    a = [t.clone().requires_grad_() for t in (img, d)]\n"
-        "    b = [t.clone().requires_grad_() for t in (img, d)]\n"
-        "    warp(*a).backward(grad); reference.warp(*b).backward(grad)\n"
-        "    for u, v in zip(a, b):\n"
-        "        torch.testing.assert_close(u.grad, v.grad, rtol=1e-5, atol=1e-5)\n"
-        "    torch.testing.assert_close(warp(img, d), reference.warp(img, d),"
-        " rtol=1e-5, atol=1e-5)\n")
+        "    check(img, d, torch.randn(2, 3, len(rows), w, generator=g,"
+        " dtype=torch.float64).to(dt))\n")
     run_under_every_isa(script)
 
 

@@ -80,41 +80,21 @@ CRL_INLINE void band_block_n(int64_t count, T* acc, int64_t acc_stride, const T*
 
 namespace crl {
 
-// The outer-product (GEMM) inner kernel of the Correlation1D forward: MR rows of NV vectors,
+// The outer-product (GEMM) inner kernel of the unit-stride Correlation1D forward and backward:
+// MR rows of NV vectors,
 //
 //   out[a * out_stride + v] = sum_{b < nb} a0[a * a_stride + b * a_step] * b0[b * b_step + v]
 //
 // for v < NV * lanes. Per b it broadcasts MR scalars and loads NV vectors for MR NV fused
 // multiply-adds, so it is bound by the multiply-adds, not by (misaligned) loads as
 // band_block is; the price is computing a rectangle that is only partly inside the band.
-template <typename T, int Bytes, int MR, int NV>
+//
+// With Add the rectangle is added into `out` instead (unaligned vectors). With out_stride =
+// row stride - 1 each row a lands a columns to the left of row a - 1, which turns the
+// rectangle's diagonals into rows: the forward's band falls into place.
+template <typename T, int Bytes, int MR, int NV, bool Add = false>
 CRL_INLINE void outer_block(T* out, int64_t out_stride, const T* a0, int64_t a_stride,
                             int64_t a_step, const T* b0, int64_t b_step, int64_t nb) {
-  using V = typename VecOf<T, Bytes>::type;
-  constexpr int kLanes = Bytes / sizeof(T);
-  V sum[MR][NV];
-  for (int a = 0; a < MR; ++a)
-    for (int v = 0; v < NV; ++v) sum[a][v] = V{};
-  for (int64_t b = 0; b < nb; ++b) {
-    const T* ap = a0 + b * a_step;
-    const T* bp = b0 + b * b_step;
-    V bv[NV];
-    for (int v = 0; v < NV; ++v) bv[v] = load_vec<V>(bp + v * kLanes);
-    for (int a = 0; a < MR; ++a) {
-      const T scalar = ap[a * a_stride];
-      for (int v = 0; v < NV; ++v) sum[a][v] += scalar * bv[v];
-    }
-  }
-  for (int a = 0; a < MR; ++a)
-    for (int v = 0; v < NV; ++v) std::memcpy(out + a * out_stride + v * kLanes, &sum[a][v], sizeof(V));
-}
-
-// outer_block that adds its rectangle into `out` instead of storing it (unaligned vectors).
-// With out_stride = row stride - 1 each row a lands a columns to the left of row a - 1,
-// which turns the rectangle's diagonals into rows: the forward's band falls into place.
-template <typename T, int Bytes, int MR, int NV>
-CRL_INLINE void outer_block_add(T* out, int64_t out_stride, const T* a0, int64_t a_stride,
-                                int64_t a_step, const T* b0, int64_t b_step, int64_t nb) {
   using V = typename VecOf<T, Bytes>::type;
   constexpr int kLanes = Bytes / sizeof(T);
   V sum[MR][NV];
@@ -133,7 +113,8 @@ CRL_INLINE void outer_block_add(T* out, int64_t out_stride, const T* a0, int64_t
   for (int a = 0; a < MR; ++a) {
     for (int v = 0; v < NV; ++v) {
       T* dst = out + a * out_stride + v * kLanes;
-      const V total = load_vec<V>(dst) + sum[a][v];
+      V total = sum[a][v];
+      if constexpr (Add) total += load_vec<V>(dst);
       std::memcpy(dst, &total, sizeof(V));
     }
   }

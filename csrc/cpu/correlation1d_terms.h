@@ -62,7 +62,7 @@ CRL_INLINE void forward_terms(const RowPlan& p, int64_t i, const T* lb, const T*
 // matrix product: for MR output columns x0.. and a run of right columns j0.., the MR x CW
 // rectangle sum_c left[c][x + qL_i] right[c][j] is one outer_block; its entries with
 // j = x + qR_{i,d} are the band. acc is x-major (acc[x][d] at x * fwd_stride + fwd_guard + d)
-// and the rectangle is added with a row stride one short (outer_block_add), so each of its
+// and the rectangle is added with a row stride one short (outer_block with Add), so each of its
 // rows lands on its own offsets; what falls outside 0 <= d < D goes into the guard columns.
 // About 84% of the rectangle is band at CRL's 81 offsets. With `first` the first chunk of
 // channels stores instead of adding (every acc entry of the band is written once per
@@ -93,7 +93,7 @@ CRL_INLINE void forward_gemm_terms(const RowPlan& p, int64_t i, const T* lb, con
           outer_block<T, Tile::kBytes, kRows, Tile::kVectors>(dst, p.fwd_stride - 1, a0, 1,
                                                               p.phase_len, b0, p.phase_len, nc);
         } else {
-          outer_block_add<T, Tile::kBytes, kRows, Tile::kVectors>(
+          outer_block<T, Tile::kBytes, kRows, Tile::kVectors, true>(
               dst, p.fwd_stride - 1, a0, 1, p.phase_len, b0, p.phase_len, nc);
         }
       }
@@ -167,7 +167,7 @@ CRL_INLINE void grad_product(const RowPlan& p, bool store, T* dst, const T* a0, 
     outer_block<T, Tile::kBytes, Tile::kRows, Tile::kVectors>(dst, p.phase_len, a0,
                                                               p.phase_len, 1, b0, b_step, nb);
   } else {
-    outer_block_add<T, Tile::kBytes, Tile::kRows, Tile::kVectors>(
+    outer_block<T, Tile::kBytes, Tile::kRows, Tile::kVectors, true>(
         dst, p.phase_len, a0, p.phase_len, 1, b0, b_step, nb);
   }
 }
