@@ -3,7 +3,7 @@
 import pytest
 import torch
 
-from crl.inference import ModelFileError, load_predictor
+from crl.inference import ModelFileError, Predictor, load_predictor
 from crl.inference.model_file import slim_model_file
 from crl.net import build_cascade
 
@@ -35,6 +35,17 @@ def test_prediction_equals_the_test_net_at_net_size(cascade_checkpoint):
         expected = network(left=left, right=right)["pr_s2"]
     got = load_predictor(cascade_checkpoint).predict(left, right).disparity
     torch.testing.assert_close(got, expected)
+
+
+def test_channels_last_and_nchw_predictions_agree(cascade_checkpoint):
+    left, right = torch.rand(3, 70, 130), torch.rand(3, 70, 130)
+    fast = load_predictor(cascade_checkpoint)
+    plain = Predictor.from_checkpoint(cascade_checkpoint, memory_format=torch.contiguous_format)
+    assert next(fast.network.parameters()).dim() == 4  # a conv weight: converted in place
+    assert next(fast.network.parameters()).is_contiguous(memory_format=torch.channels_last)
+    got, expected = fast(left, right), plain(left, right)
+    assert got.is_contiguous()
+    torch.testing.assert_close(got, expected, rtol=1e-4, atol=1e-4)
 
 
 def test_single_stage_checkpoint(tmp_path):

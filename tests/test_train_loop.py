@@ -86,14 +86,16 @@ def dataset():
     return make_dataset("synthetic", None, "train", length=6, height=48, width=96, max_disparity=16)
 
 
-def make_trainer(out, model, dataset, solver, stop_after=0, resume=False, start=0):
+def make_trainer(out, model, dataset, solver, stop_after=0, resume=False, start=0,
+                 memory_format=torch.contiguous_format):
     def batches(first):
         return training_batches(dataset, 2, transform=RandomCrop((32, 64)), seed=5, start_iteration=first)
 
     run_log = RunLog(out, total=solver.max_iter, start=start, tensorboard=False, progress=False,
                      resume=resume)
     return Trainer(model, solver, batches, run_log=run_log, run_info={"segment": "1S"},
-                   settings=LoopSettings(out_dir=out, stop_after=stop_after))
+                   settings=LoopSettings(out_dir=out, stop_after=stop_after),
+                   memory_format=memory_format)
 
 
 def read_losses(path):
@@ -130,6 +132,30 @@ def test_resumed_run_reproduces_uninterrupted_losses(tmp_path, dataset):
     final_a = ckpt.load_checkpoint(tmp_path / "whole" / ckpt.FINAL_NAME)["model"]
     final_b = ckpt.load_checkpoint(tmp_path / "killed" / ckpt.FINAL_NAME)["model"]
     assert all(torch.equal(final_a[k], final_b[k]) for k in final_a)
+
+
+def test_channels_last_training_matches_nchw(tmp_path, dataset):
+    # tools/train.py trains channels_last by default (faster oneDNN convolutions): the batches
+    # must reach the net in that layout and the run must follow the NCHW one to rounding.
+    layouts = []
+    model = standin_model(1)
+    model.network.register_forward_pre_hook(
+        lambda module, args, kwargs: layouts.append(
+            kwargs["left"].is_contiguous(memory_format=torch.channels_last)), with_kwargs=True)
+    model.to(memory_format=torch.channels_last)
+    fast = make_trainer(tmp_path / "cl", model, dataset, SOLVER,
+                        memory_format=torch.channels_last)
+    fast.train()
+    fast.run_log.close()
+    plain = make_trainer(tmp_path / "nchw", standin_model(1), dataset, SOLVER)
+    plain.train()
+    plain.run_log.close()
+    assert layouts and all(layouts)
+    got = read_losses(tmp_path / "cl" / "train_log.csv")
+    expected = read_losses(tmp_path / "nchw" / "train_log.csv")
+    assert sorted(got) == sorted(expected) == list(range(8))
+    for iteration in got:
+        assert got[iteration] == pytest.approx(expected[iteration], rel=1e-4)
 
 
 def test_checkpoint_contents_and_atomic_write(tmp_path, dataset):

@@ -78,6 +78,8 @@ def build_parser():
     p.add_argument("--snapshot", type=int, default=-1, help="override the solver's snapshot")
     p.add_argument("--display", type=int, default=-1, help="override the solver's display")
     p.add_argument("--device", default="", help="cpu or cuda (default: cuda when available)")
+    p.add_argument("--no-channels-last", action="store_true",
+                   help="keep weights and batches NCHW (default: channels_last, faster here)")
     return p
 
 
@@ -93,7 +95,7 @@ def options_from_args(args):
         val_split=args.val_split, no_validation=args.no_validation,
         tensorboard=not args.no_tensorboard, progress=not args.no_progress,
         image_every=args.image_every, snapshot=args.snapshot, display=args.display,
-        device=args.device)
+        device=args.device, channels_last=not args.no_channels_last)
 
 
 def main(argv=None):

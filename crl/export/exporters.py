@@ -174,7 +174,8 @@ def export_model_file(model_path, path, size, file_format=None, batch: int = 1,
     """A crl checkpoint / model file -> `path` (the net rebuilt from its stored specs)."""
     from crl.inference.predictor import Predictor
 
-    network = Predictor.from_checkpoint(model_path).network
+    network = Predictor.from_checkpoint(model_path,
+                                        memory_format=torch.contiguous_format).network
     return export_network(network, path, size, file_format, batch, dynamic)
 
 

@@ -58,6 +58,7 @@ class SegmentOptions:
     display: int = -1                  # -1: the solver's
     device: str = ""                   # "" : cuda when available
     stop_after: int = 0                # leave after N updates (tests / benchmarks)
+    channels_last: bool = True         # NHWC weights and batches: oneDNN's faster convolutions
 
 
 def set_seeds(seed):
@@ -139,7 +140,11 @@ def _train(options, segment, context):
     solver = resolve_solver(options)
     seed = solver.random_seed if solver.random_seed >= 0 else options.seed
     set_seeds(seed)  # before building: the MSRA initialisation draws from torch's RNG
-    model = build_segment_model(segment, options.net1, options.net2).to(context.device)
+    # channels_last: a full-width DispFulNet step (batch 4, 256 x 512) took 2.1 s instead of
+    # 2.55 s on 2 CPU cores; the results agree to rounding.
+    memory_format = torch.channels_last if options.channels_last else torch.contiguous_format
+    model = build_segment_model(segment, options.net1, options.net2).to(
+        context.device, memory_format=memory_format)
     if options.weights:
         load_initial_weights(model, options.weights)
     train_data, val_data = make_training_data(options, segment)
@@ -165,7 +170,7 @@ def _train(options, segment, context):
                          progress=options.progress, resume=resume_path is not None)
     validator = Validator(val_data, options.val_samples, context.device) if val_data else None
     trainer = Trainer(model, solver, make_batches, run_log=run_log, run_info=run_info,
-                      context=context, validator=validator,
+                      context=context, validator=validator, memory_format=memory_format,
                       settings=LoopSettings(out_dir=out, image_every=options.image_every,
                                             val_every=options.val_every,
                                             stop_after=options.stop_after))

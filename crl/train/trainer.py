@@ -66,8 +66,9 @@ class Trainer:
     """
 
     def __init__(self, model, solver, make_batches, *, settings, run_log, run_info,
-                 context=DistContext(), validator=None):
+                 context=DistContext(), validator=None, memory_format=torch.contiguous_format):
         self.model, self.solver, self.settings = model, solver, settings
+        self.memory_format = memory_format  # of the batches' images, as of the model's weights
         self.make_batches, self.run_log, self.run_info = make_batches, run_log, run_info
         self.context, self.validator = context, validator
         self.optimizer = make_optimizer(solver, model.param_groups())
@@ -227,8 +228,15 @@ class Trainer:
     # ---- helpers -----------------------------------------------------------------------
     def _to_device(self, batch):
         device = self.context.device
-        return {k: v.to(device, non_blocking=True) if torch.is_tensor(v) else v
-                for k, v in batch.items()}
+
+        def move(value):
+            if not torch.is_tensor(value):
+                return value
+            if value.dim() == 4:
+                return value.to(device, memory_format=self.memory_format, non_blocking=True)
+            return value.to(device, non_blocking=True)
+
+        return {k: move(v) for k, v in batch.items()}
 
     def _now(self):
         # CUDA work is asynchronous; synchronise so each phase is charged its own time.
