@@ -63,8 +63,11 @@ def test_float32_matches_reference_on_odd_sizes(shape):
     dict(pad=3, kernel_size=3, max_displacement=5),
 ], ids=["pad=md", "one-sided", "pad<md", "kernel3"])
 @pytest.mark.parametrize("width", [67, 96])
-def test_float32_unit_stride_paths_match_reference(params, width):
-    left, right = _pair((2, 37, 3, width), torch.float32, seed=3)
+@pytest.mark.parametrize("layout", [torch.contiguous_format, torch.channels_last],
+                         ids=["nchw", "nhwc"])  # NHWC rows are copied in by transposes
+def test_float32_unit_stride_paths_match_reference(params, width, layout):
+    left, right = (t.contiguous(memory_format=layout)
+                   for t in _pair((2, 37, 3, width), torch.float32, seed=3))
     expected = reference.correlation1d(left.double(), right.double(), **params)
     out = correlation1d(left, right, **params)
     torch.testing.assert_close(out, expected.float(), rtol=1e-5, atol=1e-5)

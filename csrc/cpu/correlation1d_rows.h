@@ -108,39 +108,6 @@ inline RowPlan make_row_plan(const Correlation1DGeometry& g) {
   return p;
 }
 
-// Copies image row `src` (C channels, strides in elements) into a row buffer, converting to
-// the accumulation type T. Only the image's own columns are written: the buffer starts out
-// zero, so the padding, the guards (Caffe's zero padding along x) stay zero for every row.
-template <typename scalar_t, typename T>
-void copy_row_to_buffer(const RowPlan& p, const scalar_t* src, int64_t stride_c,
-                        int64_t stride_x, T* buf) {
-  const auto& g = p.g;
-  const int64_t shift = g.pad + p.margin;
-  for (int64_t c = 0; c < g.channels; ++c) {
-    const scalar_t* row = src + c * stride_c;
-    T* dst = buf + c * p.phase_len + p.origin;
-    if (g.stride_1 == 1 && stride_x == 1) {
-      // The common case as a plain, vectorisable copy.
-      for (int64_t col = 0; col < g.width; ++col) dst[col + shift] = T(row[col]);
-    } else {
-      for (int64_t col = 0; col < g.width; ++col) {
-        const int64_t u = col + shift;
-        dst[(u % g.stride_1) * p.phase_stride() + u / g.stride_1] = T(row[col * stride_x]);
-      }
-    }
-  }
-}
-
-// Copies grad_output[n, :, y, :] into the body of a zero-guarded D x grad_len buffer.
-template <typename scalar_t, typename T>
-void copy_grad_to_buffer(const RowPlan& p, const scalar_t* src, int64_t stride_d,
-                         int64_t stride_x, T* buf) {
-  for (int64_t d = 0; d < p.g.out_channels; ++d) {
-    T* dst = buf + d * p.grad_len + p.grad_origin;
-    for (int64_t x = 0; x < p.g.out_width; ++x) dst[x] = T(src[d * stride_d + x * stride_x]);
-  }
-}
-
 // dst[d * dst_stride + x] = scale * src[x * src_stride + d] for x < W_out, d < D: AVX
 // blocks for float (cpu/transpose.h), else 16 x 16 blocks so that both sides stay within a
 // few cache lines (a plain loop strides one of them).
@@ -166,6 +133,45 @@ void store_transposed(const T* src, int64_t src_stride, int64_t W_out, int64_t D
         }
       }
     }
+  }
+}
+
+// Copies image row `src` (C channels, strides in elements) into a row buffer, converting to
+// the accumulation type T. Only the image's own columns are written: the buffer starts out
+// zero, so the padding, the guards (Caffe's zero padding along x) stay zero for every row.
+template <typename scalar_t, typename T>
+void copy_row_to_buffer(const RowPlan& p, const scalar_t* src, int64_t stride_c,
+                        int64_t stride_x, T* buf) {
+  const auto& g = p.g;
+  const int64_t shift = g.pad + p.margin;
+  if (stride_c == 1 && g.stride_1 == 1 && g.channels > 1) {
+    // Channels-last input (the nets run NHWC on CPU): the row is W x C, transposed in blocks.
+    store_transposed<T, scalar_t>(src, stride_x, g.width, g.channels, scalar_t(1),
+                                  buf + p.origin + shift, p.phase_len);
+    return;
+  }
+  for (int64_t c = 0; c < g.channels; ++c) {
+    const scalar_t* row = src + c * stride_c;
+    T* dst = buf + c * p.phase_len + p.origin;
+    if (g.stride_1 == 1 && stride_x == 1) {
+      // The common case as a plain, vectorisable copy.
+      for (int64_t col = 0; col < g.width; ++col) dst[col + shift] = T(row[col]);
+    } else {
+      for (int64_t col = 0; col < g.width; ++col) {
+        const int64_t u = col + shift;
+        dst[(u % g.stride_1) * p.phase_stride() + u / g.stride_1] = T(row[col * stride_x]);
+      }
+    }
+  }
+}
+
+// Copies grad_output[n, :, y, :] into the body of a zero-guarded D x grad_len buffer.
+template <typename scalar_t, typename T>
+void copy_grad_to_buffer(const RowPlan& p, const scalar_t* src, int64_t stride_d,
+                         int64_t stride_x, T* buf) {
+  for (int64_t d = 0; d < p.g.out_channels; ++d) {
+    T* dst = buf + d * p.grad_len + p.grad_origin;
+    for (int64_t x = 0; x < p.g.out_width; ++x) dst[x] = T(src[d * stride_d + x * stride_x]);
   }
 }
 
