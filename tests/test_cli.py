@@ -64,6 +64,18 @@ def test_infer_pad_mode(checkpoint, tmp_path):
     assert np.load(out / "a.npy").shape == (64, 100)
 
 
+def test_infer_bf16_writes_a_disparity_close_to_float32(checkpoint, tmp_path):
+    left, right = write_pair(tmp_path, "b")
+    maps = {}
+    for flag in ([], ["--bf16"]):
+        out = tmp_path / ("out" + "".join(flag))
+        assert main(["infer", "--left", str(left), "--right", str(right), "--checkpoint",
+                     str(checkpoint), "--output", str(out), "--format", "npy", *flag]) == 0
+        maps[bool(flag)] = np.load(out / "b.npy")
+    assert maps[True].shape == maps[False].shape == (70, 100)
+    assert np.abs(maps[True] - maps[False]).mean() <= 0.02 * np.abs(maps[False]).mean() + 1e-3
+
+
 def test_infer_errors_name_the_inputs(checkpoint, tmp_path, capsys):
     left, _ = write_pair(tmp_path, "a", size=(64, 100))
     write_rgb(tmp_path / "other.png", np.zeros((64, 90, 3), np.uint8))

@@ -48,6 +48,15 @@ def test_channels_last_and_nchw_predictions_agree(cascade_checkpoint):
     torch.testing.assert_close(got, expected, rtol=1e-4, atol=1e-4)
 
 
+def test_bfloat16_autocast_stays_close_to_float32(cascade_checkpoint):
+    left, right = torch.rand(3, 70, 130), torch.rand(3, 70, 130)
+    expected = load_predictor(cascade_checkpoint)(left, right)
+    got = load_predictor(cascade_checkpoint, autocast_dtype=torch.bfloat16)(left, right)
+    assert got.dtype == torch.float32 and got.shape == expected.shape
+    assert not torch.equal(got, expected)  # the convolutions did run in bfloat16
+    assert (got - expected).abs().mean() <= 0.02 * expected.abs().mean() + 1e-3
+
+
 def test_single_stage_checkpoint(tmp_path):
     path = write_checkpoint(tmp_path / "s1.pt", stages=("dispfulnet",))
     prediction = load_predictor(path).predict(torch.rand(3, 64, 64), torch.rand(3, 64, 64))

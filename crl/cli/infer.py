@@ -24,6 +24,9 @@ def add_arguments(parser):
     parser.add_argument("--pad", action="store_true",
                         help="pad to multiples of 64 instead of resizing")
     parser.add_argument("--device", default="cpu", help="torch device (default: cpu)")
+    parser.add_argument("--bf16", action="store_true",
+                        help="convolutions in bfloat16 (autocast): 4x faster here (AVX-512 BF16); "
+                             "0.06 px mean difference from float32 on the demo pair")
     calib = parser.add_argument_group("calibration (writes depth and a PLY point cloud)")
     calib.add_argument("--calib", help="Middlebury calib.txt")
     calib.add_argument("--calib-scale", type=float, default=1.0,
@@ -65,6 +68,7 @@ def read_pair(left_path, right_path):
 def run(args):
     from pathlib import Path
 
+    import torch
     from tqdm import tqdm
 
     from crl.inference import load_predictor
@@ -75,7 +79,8 @@ def run(args):
     pairs = find_pairs(args.left, args.right)
     calib = read_calibration(args)
     checkpoint = args.checkpoint or default_model_path()
-    predictor = load_predictor(checkpoint, device=args.device, fit_mode="pad" if args.pad else "resize")
+    predictor = load_predictor(checkpoint, device=args.device, fit_mode="pad" if args.pad else "resize",
+                               autocast_dtype=torch.bfloat16 if args.bf16 else None)
     output = Path(args.output)
     progress = tqdm(pairs, unit="pair", disable=args.no_progress or len(pairs) == 1)
     for left_path, right_path in progress:

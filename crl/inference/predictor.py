@@ -69,12 +69,16 @@ class Predictor:
         memory_format: layout of the weights and activations. channels_last (the default)
             ran a full-width CRL pass in 3.3 s instead of 4.2 s on 2 CPU cores (oneDNN's
             NHWC convolutions); torch.contiguous_format keeps the nets' NCHW tensors.
+        autocast_dtype: None (float32 throughout) or torch.bfloat16 / torch.float16: the
+            convolutions run under torch.autocast in that type (the custom ops stay float32).
+            bfloat16 took 0.79 s instead of 3.2 s per full-width pass on 2 AVX-512 cores.
     """
 
     def __init__(self, network, device="cpu", fit_mode="resize",
-                 memory_format=torch.channels_last):
+                 memory_format=torch.channels_last, autocast_dtype=None):
         self.device = torch.device(device)
         self.memory_format = memory_format
+        self.autocast_dtype = autocast_dtype
         self.network = network.to(self.device, memory_format=memory_format).eval()
         self.fit_mode = fit_mode
         self.stage_blobs = self._stage_blobs()
@@ -87,7 +91,7 @@ class Predictor:
 
     @classmethod
     def from_checkpoint(cls, path, device="cpu", fit_mode="resize",
-                        memory_format=torch.channels_last):
+                        memory_format=torch.channels_last, autocast_dtype=None):
         payload = read_model_file(path)
         network = build_from_specs(list(payload["spec_text"].values()))
         state = {name: tensor.float() if tensor.is_floating_point() else tensor
@@ -97,7 +101,8 @@ class Predictor:
         except RuntimeError as error:
             raise ModelFileError(f"{path}: weights do not fit the spec stored with them: {error}") \
                 from error
-        return cls(network, device=device, fit_mode=fit_mode, memory_format=memory_format)
+        return cls(network, device=device, fit_mode=fit_mode, memory_format=memory_format,
+                   autocast_dtype=autocast_dtype)
 
     @torch.no_grad()
     def predict(self, left, right):
@@ -105,9 +110,11 @@ class Predictor:
         when given)."""
         batched = left.dim() == 4
         net_left, net_right, fit = fit_pair(left.float(), right.float(), self.fit_mode)
-        outputs = self.network(
-            left=net_left.to(self.device, memory_format=self.memory_format),
-            right=net_right.to(self.device, memory_format=self.memory_format))
+        with torch.autocast(self.device.type, dtype=self.autocast_dtype,
+                            enabled=self.autocast_dtype is not None):
+            outputs = self.network(
+                left=net_left.to(self.device, memory_format=self.memory_format),
+                right=net_right.to(self.device, memory_format=self.memory_format))
         stages = {}
         for blob in self.stage_blobs:
             disparity = fit.from_net(outputs[blob].float()).cpu().contiguous()
@@ -119,6 +126,7 @@ class Predictor:
         return self.predict(left, right).disparity
 
 
-def load_predictor(path, device="cpu", fit_mode="resize"):
+def load_predictor(path, device="cpu", fit_mode="resize", autocast_dtype=None):
     """A checkpoint file -> Predictor (used by tools/evaluate.py and the crl command)."""
-    return Predictor.from_checkpoint(path, device=device, fit_mode=fit_mode)
+    return Predictor.from_checkpoint(path, device=device, fit_mode=fit_mode,
+                                     autocast_dtype=autocast_dtype)

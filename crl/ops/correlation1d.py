@@ -13,6 +13,7 @@ import torch
 from torch import nn
 
 from crl.ops import _extension  # noqa: F401  (registers torch.ops.crl.correlation1d)
+from crl.ops._autocast import run_in_float32_under_autocast
 from crl.ops.reference.correlation1d import correlation1d_geometry
 
 _PARAMS = ("pad", "kernel_size", "max_displacement", "stride_1", "stride_2", "single_direction")
@@ -72,6 +73,7 @@ def _backward(ctx, grad_output):
 
 
 torch.library.register_autograd("crl::correlation1d", _backward, setup_context=_setup_context)
+run_in_float32_under_autocast("crl::correlation1d")
 
 
 class Correlation1D(nn.Module):

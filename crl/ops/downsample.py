@@ -18,6 +18,7 @@ import torch
 from torch import nn
 
 from crl.ops import _extension  # noqa: F401  (registers torch.ops.crl.downsample)
+from crl.ops._autocast import run_in_float32_under_autocast
 
 
 def _size_pair(size) -> tuple[int, int]:
@@ -63,6 +64,7 @@ def _backward(ctx, grad_output):
 
 
 torch.library.register_autograd("crl::downsample", _backward, setup_context=_setup_context)
+run_in_float32_under_autocast("crl::downsample")
 
 
 class Downsample(nn.Module):

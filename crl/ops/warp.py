@@ -13,6 +13,7 @@ import torch
 from torch import nn
 
 from crl.ops import _extension  # noqa: F401  (registers torch.ops.crl.warp)
+from crl.ops._autocast import run_in_float32_under_autocast
 
 
 def warp(image: torch.Tensor, disparity: torch.Tensor) -> torch.Tensor:
@@ -53,6 +54,7 @@ def _backward(ctx, grad_output):
 
 
 torch.library.register_autograd("crl::warp", _backward, setup_context=_setup_context)
+run_in_float32_under_autocast("crl::warp")
 
 
 class Warp(nn.Module):
