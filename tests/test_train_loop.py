@@ -87,7 +87,7 @@ def dataset():
 
 
 def make_trainer(out, model, dataset, solver, stop_after=0, resume=False, start=0,
-                 memory_format=torch.contiguous_format):
+                 memory_format=torch.contiguous_format, autocast_dtype=None):
     def batches(first):
         return training_batches(dataset, 2, transform=RandomCrop((32, 64)), seed=5, start_iteration=first)
 
@@ -95,7 +95,7 @@ def make_trainer(out, model, dataset, solver, stop_after=0, resume=False, start=
                      resume=resume)
     return Trainer(model, solver, batches, run_log=run_log, run_info={"segment": "1S"},
                    settings=LoopSettings(out_dir=out, stop_after=stop_after),
-                   memory_format=memory_format)
+                   memory_format=memory_format, autocast_dtype=autocast_dtype)
 
 
 def read_losses(path):
@@ -156,6 +156,26 @@ def test_channels_last_training_matches_nchw(tmp_path, dataset):
     assert sorted(got) == sorted(expected) == list(range(8))
     for iteration in got:
         assert got[iteration] == pytest.approx(expected[iteration], rel=1e-4)
+
+
+def test_bfloat16_autocast_training_follows_float32(tmp_path, dataset):
+    dtypes = []
+    model = standin_model(1)
+    model.network.stage.conv.register_forward_hook(
+        lambda module, args, output: dtypes.append(output.dtype))
+    fast = make_trainer(tmp_path / "bf16", model, dataset, SOLVER, autocast_dtype=torch.bfloat16)
+    fast.train()
+    fast.run_log.close()
+    plain = make_trainer(tmp_path / "fp32", standin_model(1), dataset, SOLVER)
+    plain.train()
+    plain.run_log.close()
+    assert dtypes and set(dtypes) == {torch.bfloat16}  # the convolution ran in bfloat16
+    got = read_losses(tmp_path / "bf16" / "train_log.csv")
+    expected = read_losses(tmp_path / "fp32" / "train_log.csv")
+    for iteration in expected:
+        assert got[iteration] == pytest.approx(expected[iteration], rel=0.05)
+    final = ckpt.load_checkpoint(tmp_path / "bf16" / ckpt.FINAL_NAME)["model"]
+    assert all(t.dtype == torch.float32 for t in final.values() if t.is_floating_point())
 
 
 def test_checkpoint_contents_and_atomic_write(tmp_path, dataset):

@@ -59,6 +59,7 @@ class SegmentOptions:
     device: str = ""                   # "" : cuda when available
     stop_after: int = 0                # leave after N updates (tests / benchmarks)
     channels_last: bool = True         # NHWC weights and batches: oneDNN's faster convolutions
+    bf16: bool = False                 # the forward's convolutions in bfloat16 (torch.autocast)
 
 
 def set_seeds(seed):
@@ -171,6 +172,7 @@ def _train(options, segment, context):
     validator = Validator(val_data, options.val_samples, context.device) if val_data else None
     trainer = Trainer(model, solver, make_batches, run_log=run_log, run_info=run_info,
                       context=context, validator=validator, memory_format=memory_format,
+                      autocast_dtype=torch.bfloat16 if options.bf16 else None,
                       settings=LoopSettings(out_dir=out, image_every=options.image_every,
                                             val_every=options.val_every,
                                             stop_after=options.stop_after))

@@ -66,9 +66,13 @@ class Trainer:
     """
 
     def __init__(self, model, solver, make_batches, *, settings, run_log, run_info,
-                 context=DistContext(), validator=None, memory_format=torch.contiguous_format):
+                 context=DistContext(), validator=None, memory_format=torch.contiguous_format,
+                 autocast_dtype=None):
         self.model, self.solver, self.settings = model, solver, settings
         self.memory_format = memory_format  # of the batches' images, as of the model's weights
+        # None, or the type the forward's convolutions run in under torch.autocast (weights,
+        # gradients and the optimizer stay float32; the custom ops run in float32).
+        self.autocast_dtype = autocast_dtype
         self.make_batches, self.run_log, self.run_info = make_batches, run_log, run_info
         self.context, self.validator = context, validator
         self.optimizer = make_optimizer(solver, model.param_groups())
@@ -150,8 +154,10 @@ class Trainer:
             times["data"] += self._now() - tick
 
             tick = self._now()
-            outputs = self.network(batch["left"], batch["right"], batch["disparity"])
-            loss = self.model.loss(outputs)
+            with torch.autocast(self.context.device.type, dtype=self.autocast_dtype,
+                                enabled=self.autocast_dtype is not None):
+                outputs = self.network(batch["left"], batch["right"], batch["disparity"])
+            loss = self.model.loss(outputs).float()
             times["forward"] += self._now() - tick
             self._check_finite(loss, outputs)
 
