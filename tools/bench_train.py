@@ -4,6 +4,7 @@ and the time per iteration split into data, forward, backward and optimizer.
 
     python tools/bench_train.py --crop 128x256 --iters 5
     python tools/bench_train.py --stages 1 --net1 prototxt/dispnetc.prototxt --batch 4
+    python tools/bench_train.py --crop 256x512 --bf16          (tools/train.py's --bf16)
 
 Data come from the on-the-fly synthetic generator (its generation time is the "data"
 column). The first `--warmup` iterations are run but not timed.
@@ -38,7 +39,8 @@ def parse_crop(text):
 def bench_stage(stage, args, out_dir):
     (segment,) = parse_schedule(f"{stage}S")
     set_seeds(1)
-    model = build_segment_model(segment, args.net1, args.net2)
+    memory_format = torch.contiguous_format if args.no_channels_last else torch.channels_last
+    model = build_segment_model(segment, args.net1, args.net2).to(memory_format=memory_format)
     height, width = args.crop
     batch = args.batch or segment.default_batch_size
     data = make_dataset("synthetic", None, "train", length=max(8, 2 * batch), height=height + 32,
@@ -52,7 +54,9 @@ def bench_stage(stage, args, out_dir):
                                 start_iteration=start)
 
     trainer = Trainer(model, solver, batches, run_log=NullRunLog(), run_info={"segment": segment.code},
-                      settings=LoopSettings(out_dir=out_dir, stop_after=args.warmup))
+                      settings=LoopSettings(out_dir=out_dir, stop_after=args.warmup),
+                      memory_format=memory_format,
+                      autocast_dtype=torch.bfloat16 if args.bf16 else None)
     trainer.train()  # warm-up: allocations, thread pools, the generator's first scene
     trainer.times = type(trainer.times)()
     trainer.settings.stop_after = 0
@@ -72,9 +76,13 @@ def main(argv=None):
     p.add_argument("--batch", type=int, default=0, help="default 4 (stage 1, 2) / 2 (cascade)")
     p.add_argument("--iters", type=int, default=5)
     p.add_argument("--warmup", type=int, default=1)
+    p.add_argument("--no-channels-last", action="store_true", help="NCHW, as tools/train.py's flag")
+    p.add_argument("--bf16", action="store_true", help="bfloat16 autocast, as tools/train.py's flag")
     args = p.parse_args(argv)
+    layout = "NCHW" if args.no_channels_last else "channels_last"
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, crop "
-          f"{args.crop[0]}x{args.crop[1]}, {args.iters} timed iterations")
+          f"{args.crop[0]}x{args.crop[1]}, {args.iters} timed iterations, {layout}"
+          f"{', bfloat16 autocast' if args.bf16 else ''}")
     header = f"{'segment':<28}{'batch':>6}{'it/s':>8}" + "".join(f"{p + ' s':>12}" for p in PHASES)
     print(header)
     with tempfile.TemporaryDirectory() as out_dir:
