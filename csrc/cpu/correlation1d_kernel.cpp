@@ -47,7 +47,8 @@ void grad_gemm_default(const RowPlan& p, int64_t i, const T* gt, const T* h, con
   grad_gemm_terms<T, OuterDefault>(p, i, gt, h, lb, rb, glb, grb, first);
 }
 template <typename T>
-void forward_gemm_default(const RowPlan& p, int64_t i, const T* lb, const T* rb, T* acc, bool first) {
+void forward_gemm_default(const RowPlan& p, int64_t i, const T* lb, const T* rb, T* acc,
+                          bool first) {
   forward_gemm_terms<T, OuterDefault>(p, i, lb, rb, acc, first);
 }
 template <typename T>
@@ -61,7 +62,8 @@ void grad_right_default(const RowPlan& p, int64_t i, const T* grad, const T* lb,
 
 #if CRL_HAS_X86_ISA_DISPATCH
 template <typename T>
-CRL_TARGET_AVX512 void forward_avx512(const RowPlan& p, int64_t i, const T* lb, const T* rb, T* acc) {
+CRL_TARGET_AVX512 void forward_avx512(const RowPlan& p, int64_t i, const T* lb, const T* rb,
+                                      T* acc) {
   forward_terms<T, TilingAvx512>(p, i, lb, rb, acc);
 }
 template <typename T>
@@ -70,7 +72,8 @@ CRL_TARGET_AVX512 void grad_gemm_avx512(const RowPlan& p, int64_t i, const T* gt
   grad_gemm_terms<T, GradOuterAvx512>(p, i, gt, h, lb, rb, glb, grb, first);
 }
 template <typename T>
-CRL_TARGET_AVX512 void forward_gemm_avx512(const RowPlan& p, int64_t i, const T* lb, const T* rb, T* acc, bool first) {
+CRL_TARGET_AVX512 void forward_gemm_avx512(const RowPlan& p, int64_t i, const T* lb,
+                                           const T* rb, T* acc, bool first) {
   forward_gemm_terms<T, OuterAvx512>(p, i, lb, rb, acc, first);
 }
 template <typename T>
@@ -93,7 +96,8 @@ CRL_TARGET_AVX2 void grad_gemm_avx2(const RowPlan& p, int64_t i, const T* gt, co
   grad_gemm_terms<T, OuterAvx2>(p, i, gt, h, lb, rb, glb, grb, first);
 }
 template <typename T>
-CRL_TARGET_AVX2 void forward_gemm_avx2(const RowPlan& p, int64_t i, const T* lb, const T* rb, T* acc, bool first) {
+CRL_TARGET_AVX2 void forward_gemm_avx2(const RowPlan& p, int64_t i, const T* lb, const T* rb,
+                                       T* acc, bool first) {
   forward_gemm_terms<T, OuterAvx2>(p, i, lb, rb, acc, first);
 }
 template <typename T>
