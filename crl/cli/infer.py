@@ -26,7 +26,7 @@ def add_arguments(parser):
     parser.add_argument("--device", default="cpu", help="torch device (default: cpu)")
     parser.add_argument("--bf16", action="store_true",
                         help="convolutions in bfloat16 (autocast): 4x faster here (AVX-512 BF16); "
-                             "0.06 px mean difference from float32 on the demo pair")
+                             "0.2 px mean difference from float32 on the demo pair")
     calib = parser.add_argument_group("calibration (writes depth and a PLY point cloud)")
     calib.add_argument("--calib", help="Middlebury calib.txt")
     calib.add_argument("--calib-scale", type=float, default=1.0,
