@@ -2,7 +2,7 @@
 """Times a whole CRL forward pass (TEST phase) and says where the time goes (issue 6).
 
     python tools/bench_net.py [--stage1] [--size HxW] [--threads N] [--repeats R]
-                              [--json FILE] [--divide D]
+                              [--json FILE] [--divide D] [--channels-last] [--bf16]
 
 The image size (default KITTI's 375 x 1242) is brought to the net's input size by the
 DispNet protocol (resized to the next multiples of 64: 384 x 1280), and the net runs on
@@ -123,6 +123,10 @@ def main(argv=None) -> int:
     parser.add_argument("--probe-repeats", type=int, default=40,
                         help="passes of each in the graph-overhead probe (default 40; 0 skips)")
     parser.add_argument("--json", metavar="FILE", help="also write the results to FILE as JSON")
+    parser.add_argument("--channels-last", action="store_true",
+                        help="weights and inputs channels_last, as crl infer runs them")
+    parser.add_argument("--bf16", action="store_true",
+                        help="bfloat16 autocast, as crl infer --bf16 (the custom ops stay float32)")
     args = parser.parse_args(argv)
     if args.repeats < 1:
         parser.error(f"--repeats: expected at least 1, found {args.repeats}")
@@ -134,6 +138,9 @@ def main(argv=None) -> int:
     shape = tuple(left.shape)
     graph = build_graph(args.stage1, args.divide, shape).eval()
     hand = load_caffenet_weights(HandCRL(args.stage1, args.divide), graph).eval()
+    if args.channels_last:
+        graph, hand = (net.to(memory_format=torch.channels_last) for net in (graph, hand))
+        left, right = (t.contiguous(memory_format=torch.channels_last) for t in (left, right))
     blobs = ["pr_s1"] if args.stage1 else ["pr_s1", graph.disparity_blob]
     runners = {"graph": graph_runner(graph, left, right, blobs), "hand": lambda: hand(left, right)}
     macs = macs_by_category(graph.setup_log)
@@ -142,14 +149,16 @@ def main(argv=None) -> int:
     width = "" if args.divide == 1 else f", 1/{args.divide} width"
     print(f"{name}{width}, TEST phase, input {' x '.join(map(str, shape))} (image "
           f"{fit.height} x {fit.width} resized by the DispNet protocol)")
-    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads")
+    layout = "channels_last" if args.channels_last else "NCHW"
+    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, {layout}"
+          f"{', bfloat16 autocast' if args.bf16 else ''}")
     roofline = measure_roofline()
     print(f"machine: fp32 sgemm {roofline.gflops:.1f} GFLOP/s ({roofline.gflops / 2:.1f} GMAC/s), "
           f"copy {roofline.gbps:.1f} GB/s")
     print(f"MACs per pass: {total_gmacs:.2f} G (" + ", ".join(
         f"{category} {value / 1e9:.2f} G" for category, value in macs.items()) + ")")
 
-    with torch.no_grad():
+    with torch.no_grad(), torch.autocast("cpu", dtype=torch.bfloat16, enabled=args.bf16):
         reference, candidate = runners["graph"](), runners["hand"]()
         diff = max_abs_diff(reference, candidate)
         print(f"max |graph - hand| over {', '.join(blobs)}: {diff:.3g}")
