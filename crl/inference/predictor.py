@@ -67,7 +67,7 @@ class Predictor:
         fit_mode: "resize" (DispNet protocol: resize to multiples of 64 and rescale the
             disparity by the width ratio) or "pad".
         memory_format: layout of the weights and activations. channels_last (the default)
-            ran a full-width CRL pass in 3.3 s instead of 4.2 s on 2 CPU cores (oneDNN's
+            ran a full-width CRL pass in 3.15-3.3 s instead of 4.2 s on 2 CPU cores (oneDNN's
             NHWC convolutions); torch.contiguous_format keeps the nets' NCHW tensors.
         autocast_dtype: None (float32 throughout) or torch.bfloat16 / torch.float16: the
             convolutions run under torch.autocast in that type (the custom ops stay float32).
