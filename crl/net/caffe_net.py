@@ -117,14 +117,15 @@ class CaffeNet(nn.Module):
         if unknown or missing:
             raise TypeError(f"{self.name or 'net'} ({self.phase}): expected inputs "
                             f"{self.input_names}, missing {missing}, unexpected {unknown}")
+        last_reads, blob_names = self._graph_plan()
         keep = set(self.output_names)
         for name in blobs or ():
-            if name not in self._blob_names():
+            if name not in blob_names:
                 raise KeyError(f"blobs: no blob named {name!r} in {self.name or 'net'} "
                                f"({self.phase}); blobs are {sorted(self.blob_shapes)}")
             keep.add(name)
         values = dict(inputs)
-        for (module, bottoms, tops, detach), done in zip(self._steps, self._last_reads()):
+        for (module, bottoms, tops, detach), done in zip(self._steps, last_reads):
             if detach is None:
                 result = module(*[values[b] for b in bottoms])
             else:
@@ -142,23 +143,21 @@ class CaffeNet(nn.Module):
                     values.pop(name, None)
         return {name: values[name] for name in [*self.output_names, *(blobs or ())]}
 
-    def _last_reads(self) -> list:
-        """Per step, the blobs it is the last step to read (cached until a step is added)."""
-        plan = getattr(self, "_last_read_plan", None)
-        if plan is None or len(plan) != len(self._steps):
+    def _graph_plan(self) -> tuple:
+        """(per step, the blobs it is the last step to read; every blob the forward binds),
+        cached until a step is added: forward runs every iteration, the graph does not change."""
+        plan = getattr(self, "_plan", None)
+        if plan is None or len(plan[0]) != len(self._steps):
             last = {}
             for index, step in enumerate(self._steps):
                 for name in step.bottoms:
                     last[name] = index
-            plan = [[] for _ in self._steps]
+            last_reads = [[] for _ in self._steps]
             for name, index in last.items():
-                plan[index].append(name)
-            self._last_read_plan = plan
+                last_reads[index].append(name)
+            names = {*self.input_names, *(top for step in self._steps for top in step.tops)}
+            plan = self._plan = (last_reads, names)
         return plan
-
-    def _blob_names(self) -> set:
-        """Every blob the forward binds: the inputs and each step's tops."""
-        return {*self.input_names, *(top for step in self._steps for top in step.tops)}
 
     def total_loss(self, outputs: dict) -> torch.Tensor:
         """sum of loss_weight x loss top over this net's loss tops."""

@@ -2,9 +2,9 @@
 // this is ours), registered for the CPU dispatch key. Formula and shapes: csrc/correlation1d.h;
 // row buffers: cpu/correlation1d_rows.h; the per-row sums: cpu/correlation1d_terms.h.
 //
-// Tasks are image rows (at::parallel_for), so batch 1 uses every core. The backward gathers
-// per input row (grad_left by output column, grad_right by right column): no atomics, and
-// the result does not depend on the thread count.
+// Tasks are image rows, handed out one at a time (cpu/parallel_dynamic.h), so batch 1 uses
+// every core. The backward gathers per input row (grad_left by output column, grad_right by
+// right column): no atomics, and the result does not depend on the thread count.
 #include <ATen/ATen.h>
 #include <ATen/Dispatch.h>
 #include <ATen/OpMathType.h>
