@@ -8,7 +8,8 @@ from crl.data.augment import apply_spatial
 
 from grid_warp import warp_right_to_left
 
-NO_COLOUR = dict(gamma=(1, 1), contrast=(1, 1), brightness=(0, 0), colour=(1, 1), noise_std=0.0)
+NO_COLOUR = dict(gamma=(1, 1), contrast=(1, 1), brightness=(0, 0), colour=(1, 1), noise_std=0.0,
+                 right_perturbation=0.0)
 
 
 def visible_error(sample, disparity=None):
@@ -54,18 +55,49 @@ def test_same_generator_seed_gives_the_same_augmentation(samples):
     assert not torch.equal(first["left"], third["left"])
 
 
-def test_chromatic_changes_are_per_view_and_stay_in_range(samples):
-    augment = DispNetAugment(
-        zoom=(1, 1), squeeze=(1, 1), gamma=(0.7, 1.4), brightness=(-0.1, 0.1), noise_std=0.03
-    )
+def channel_change(out, sample, view):
+    """Per-channel mean change of one view (the geometry being the identity)."""
+    return (out[view] - sample[view]).mean(dim=(1, 2))
+
+
+@pytest.mark.parametrize("perturbation", [0.0, 0.05])
+def test_one_chromatic_change_for_the_pair_with_a_small_right_view_perturbation(samples, perturbation):
+    augment = DispNetAugment(zoom=(1, 1), squeeze=(1, 1), gamma=(0.7, 1.4), brightness=(-0.1, 0.1),
+                             colour=(0.7, 1.4), noise_std=0.0, right_perturbation=perturbation)
     sample = samples[1]
-    out = augment(sample, torch.Generator().manual_seed(1))
-    assert torch.equal(out["disparity"], sample["disparity"])  # identity geometry
-    assert 0 <= float(out["left"].min()) and float(out["right"].max()) <= 1
-    left_change = (out["left"] - sample["left"]).mean(dim=(1, 2))
-    right_change = (out["right"] - sample["right"]).mean(dim=(1, 2))
-    assert (left_change - right_change).abs().max() > 1e-3
+    for seed in range(4):
+        out = augment(sample, torch.Generator().manual_seed(seed))
+        assert torch.equal(out["disparity"], sample["disparity"])  # identity geometry
+        assert 0 <= float(out["left"].min()) and float(out["right"].max()) <= 1
+        left, right = channel_change(out, sample, "left"), channel_change(out, sample, "right")
+        assert left.abs().max() > 0.01  # a real change...
+        gap = float((left - right).abs().max())
+        if perturbation == 0:  # ...the same for both views (the views' content differs a little)
+            assert gap < 0.01
+        else:  # ...and the right view's differs from it by about the perturbation, not more
+            assert 1e-3 < gap < 0.1
     assert torch.equal(sample["left"], samples[1]["left"])  # the input dict is not modified
+
+
+def test_the_ramp_grows_the_change_from_none_to_full(samples):
+    augment = DispNetAugment(zoom=(1.4, 1.6), gamma=(0.5, 0.6), noise_std=0.0, ramp_iterations=100)
+    sample = samples[0]
+    assert augment.strength(0) == 0 and augment.strength(50) == 0.5 and augment.strength(10 ** 6) == 1
+    start = augment(sample, torch.Generator().manual_seed(0), iteration=0)
+    assert torch.allclose(start["left"], sample["left"], atol=1e-5)  # no change at all yet
+    assert torch.allclose(start["disparity"], sample["disparity"], atol=1e-4, equal_nan=True)
+    full = augment(sample, torch.Generator().manual_seed(0), iteration=100)
+    assert full["disparity"].nanmean() > 1.3 * sample["disparity"].nanmean()  # zoomed by >= 1.4
+
+
+def test_noise_is_drawn_per_view(samples):
+    augment = DispNetAugment(zoom=(1, 1), squeeze=(1, 1), noise_std=0.05, right_perturbation=0.0,
+                             **{k: v for k, v in NO_COLOUR.items() if k not in ("noise_std",
+                                                                                "right_perturbation")})
+    out = augment(samples[2], torch.Generator().manual_seed(3))
+    noise_left = out["left"] - samples[2]["left"]
+    noise_right = out["right"] - samples[2]["right"]
+    assert float(noise_left.std()) > 0.005 and not torch.allclose(noise_left, noise_right)
 
 
 def test_random_crop_takes_the_same_window_of_every_field(samples):

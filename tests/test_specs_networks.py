@@ -89,7 +89,7 @@ def test_stage1_specs_share_dispnetc_and_dispfulnet_adds_a_level():
     dispnetc = build_net(PROTOTXT / "dispnetc.prototxt", "TEST", shapes("dispnetc"))
     dispfulnet = build_net(PROTOTXT / "dispfulnet.prototxt", "TEST", shapes("dispfulnet"))
     extra = [e.name for e in dispfulnet.setup_log if e.name not in {x.name for x in dispnetc.setup_log}]
-    assert extra == ["deconv0", "relu_deconv0", "pr_s1_2_up", "concat0", "iconv0", "pr_s1"]
+    assert extra == ["deconv0", "relu_deconv0", "pr_s1_2_up", "concat0", "iconv0", "pr_s1", "clamp_pr_s1"]
     concat0 = next(e for e in dispfulnet.setup_log if e.name == "concat0")
     assert concat0.top_shapes == [(1, 20, HEIGHT, WIDTH)]          # 16 + 1 + 3
     corr = next(e for e in dispnetc.setup_log if e.name == "corr")
@@ -100,7 +100,8 @@ def test_stage1_specs_share_dispnetc_and_dispfulnet_adds_a_level():
 
 def test_leaky_relu_follows_encoder_convs_and_deconvs_only():
     net = build_net(PROTOTXT / "dispfulnet.prototxt", "TEST", shapes("dispfulnet"))
-    relu_of = {e.bottoms[0] for e in net.setup_log if e.type == "ReLU"}
+    relu_of = {e.bottoms[0] for e in net.setup_log
+               if e.type == "ReLU" and not e.name.startswith("clamp_")}
     for entry in net.setup_log:
         if entry.type not in ("Convolution", "Deconvolution"):
             continue
@@ -129,3 +130,24 @@ def test_train_checkpoint_loads_into_the_deploy_net(name):
     torch.testing.assert_close(deploy.conv1.weight, train.conv1.weight)
     clone = copy.deepcopy(deploy)          # EMA- and DDP-style copies work
     assert clone.conv1.weight is not deploy.conv1.weight
+
+
+CLAMPED = {  # spec: (predictions clamped before their loss, predictions clamped in place)
+    "dispnetc": ({f"pr_s1_{s}" for s in (64, 32, 16, 8, 4)}, {"pr_s1_2"}),
+    "dispfulnet": ({f"pr_s1_{s}" for s in (64, 32, 16, 8, 4, 2)}, {"pr_s1"}),
+    "dispnets": ({f"pr_s2_{s}" for s in (64, 32, 16, 8, 4)}, {"pr_s2_2"}),
+    "dispresnet": (set(), {"pr_s2", "pr_s2_16", "pr_s2_8", "pr_s2_4", "pr_s2_2"}),
+}
+
+
+@pytest.mark.parametrize("name", sorted(CLAMPED))
+def test_every_prediction_is_clamped_to_the_positive_side_as_in_the_releases(name):
+    before_loss, in_place = CLAMPED[name]
+    net = build_net(PROTOTXT / f"{name}.prototxt", "TRAIN", shapes(name))
+    clamps = [e for e in net.setup_log if e.name.startswith("clamp_")]
+    assert all(e.type == "ReLU" for e in clamps)
+    assert {e.bottoms[0] for e in clamps if e.tops[0] == e.bottoms[0]} == in_place
+    assert {e.bottoms[0] for e in clamps if e.tops[0] != e.bottoms[0]} == before_loss
+    losses = [e for e in net.setup_log if e.type == "L1Loss"]
+    assert {e.bottoms[0] for e in losses} == {f"{p}_clamped" for p in before_loss} | in_place
+    assert {m.negative_slope for n, m in net.named_children() if n.startswith("clamp_")} == {0.0}

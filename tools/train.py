@@ -61,8 +61,11 @@ def build_parser():
     p.add_argument("--iters", type=int, default=0, help="override the solver's max_iter")
     p.add_argument("--batch", type=int, default=0, help="batch per process (default 4, cascade 2)")
     p.add_argument("--crop", type=parse_crop, default=(320, 768), help="training crop HxW")
-    p.add_argument("--augment", choices=("crop", "dispnet"), default="crop",
-                   help="crop: random crop only; dispnet: DispNet's spatial + chromatic augmentation")
+    p.add_argument("--augment", choices=("crop", "dispnet"), default="dispnet",
+                   help="dispnet (default): DispNet's spatial + chromatic augmentation; crop: random "
+                        "crop only")
+    p.add_argument("--augment-ramp", type=int, default=0, metavar="N",
+                   help="DispNet augmentation grows from none to full strength over N iterations")
     start = p.add_mutually_exclusive_group()
     start.add_argument("--weights", default="", help="initialise from this checkpoint only")
     start.add_argument("--resume", default="", help="continue the run in this folder exactly")
@@ -71,6 +74,9 @@ def build_parser():
     p.add_argument("--val-every", type=int, default=0, help="validate every N iterations (0: at end)")
     p.add_argument("--val-samples", type=int, default=0, help="cap on validation samples (0: all)")
     p.add_argument("--val-split", default="", help="held-out split (default per dataset)")
+    p.add_argument("--val-real", action="append", default=[], metavar="DATASET",
+                   help="also validate on this dataset whenever validating (repeatable; e.g. "
+                        "motorcycle, the real pair scikit-image bundles)")
     p.add_argument("--no-validation", action="store_true")
     p.add_argument("--no-tensorboard", action="store_true")
     p.add_argument("--no-progress", action="store_true")
@@ -93,9 +99,9 @@ def options_from_args(args):
         segment=args.segment, schedule=args.schedule, net1=args.net1, net2=args.net2,
         solver=args.solver, out=args.out or args.resume, data_root=args.data_root,
         dataset_options=parse_key_values(args.data_option), iters=args.iters, batch=args.batch,
-        crop=args.crop, augment=args.augment, weights=args.weights, resume=args.resume, seed=args.seed,
+        crop=args.crop, augment=args.augment, augment_ramp=args.augment_ramp, weights=args.weights, resume=args.resume, seed=args.seed,
         workers=args.workers, val_every=args.val_every, val_samples=args.val_samples,
-        val_split=args.val_split, no_validation=args.no_validation,
+        val_split=args.val_split, val_real=tuple(args.val_real), no_validation=args.no_validation,
         tensorboard=not args.no_tensorboard, progress=not args.no_progress,
         image_every=args.image_every, snapshot=args.snapshot, display=args.display,
         device=args.device, channels_last=not args.no_channels_last, bf16=args.bf16)

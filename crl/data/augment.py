@@ -5,11 +5,16 @@ translation that doubles as the random crop -- is applied to both views and to
 every per-pixel field, and the disparity is multiplied by the horizontal scale, so
 left x still matches right x - d. No rotation, vertical shift between the views or
 horizontal flip: each would break the epipolar geometry or the sign of d (DispNet
-Sec. 5). Then each view gets its own small chromatic change (gamma, contrast,
-brightness, colour, noise).
+Sec. 5). Then one chromatic change (gamma, contrast, brightness, colour) is drawn
+for the pair and applied to both views, the right view's with each parameter perturbed
+slightly: independent changes per view would make the two views disagree where the
+scene does not, which stage 2 would read as matching error. Sensor noise is drawn per
+view. The strength of every change can ramp up linearly over the first iterations of a
+run (`ramp_iterations`), as DispNet's augmentation did.
 
 Every random draw comes from the torch.Generator passed in (or the augmenter's own,
-seeded at construction), so a run is reproducible.
+seeded at construction), so a run is reproducible. Transforms take
+`(sample, generator=None, iteration=None)`; only a ramp looks at the iteration.
 """
 
 from __future__ import annotations
@@ -93,6 +98,30 @@ class ChromaticParams:
     colour: torch.Tensor  # 3
     noise_std: float
 
+    def perturbed(self, generator: torch.Generator, amount: float) -> "ChromaticParams":
+        """The right view's parameters: each multiplicative one times exp(U[-a, a]), the
+        brightness plus U[-a, a]; the noise level is kept (its draw is per view anyway)."""
+
+        def factor(size=()):
+            return torch.exp(_uniform(generator, -amount, amount, size))
+
+        return ChromaticParams(
+            gamma=self.gamma * float(factor()),
+            contrast=self.contrast * float(factor()),
+            brightness=self.brightness + float(_uniform(generator, -amount, amount)),
+            colour=self.colour * factor((3,)),
+            noise_std=self.noise_std,
+        )
+
+
+def _scaled_range(low: float, high: float, strength: float, neutral: float, log: bool):
+    """The range (low, high) shrunk towards `neutral` by `strength` in [0, 1] (in log space
+    for multiplicative parameters)."""
+    if log:
+        return (math.exp(math.log(neutral) + strength * (math.log(low) - math.log(neutral))),
+                math.exp(math.log(neutral) + strength * (math.log(high) - math.log(neutral))))
+    return (neutral + strength * (low - neutral), neutral + strength * (high - neutral))
+
 
 def apply_chromatic(image: torch.Tensor, params: ChromaticParams, generator: torch.Generator) -> torch.Tensor:
     """3 x H x W in [0, 1] -> the same, photometrically changed and clamped."""
@@ -112,41 +141,57 @@ class DispNetAugment:
         crop_size: (height, width) of the output, or None to keep the input size.
         zoom: range of the common scale factor (log-uniform).
         squeeze: range of the aspect factor sx / sy (log-uniform).
-        gamma, contrast, colour: multiplicative ranges per view; brightness: additive range;
+        gamma, contrast, colour: multiplicative ranges (log-uniform) of the pair's change;
+        brightness: its additive range; right_perturbation: the right view's parameters
+        differ from the left's by up to this much (log for the multiplicative ones).
         noise_std: upper bound of the per-view Gaussian noise sigma.
+        ramp_iterations: the ranges grow linearly from none to full over this many
+            iterations (0: full from the start); needs the iteration passed in.
         seed: seeds the augmenter's own generator, used when none is passed in.
 
-    The zoom is raised where needed so the transformed image always covers the output
-    (no padding enters the sample).
+    The defaults are DispNet's ranges as far as they are published (zoom, squeeze,
+    chromatic ranges and noise of FlowNet / DispNet's augmentation). The zoom is raised
+    where needed so the transformed image always covers the output (no padding enters the
+    sample).
     """
 
     def __init__(
         self,
         crop_size=None,
-        zoom=(0.8, 1.25),
-        squeeze=(0.9, 1.1),
-        gamma=(0.8, 1.25),
-        contrast=(0.8, 1.25),
-        brightness=(-0.05, 0.05),
-        colour=(0.9, 1.1),
-        noise_std=0.02,
+        zoom=(0.82, 1.8),
+        squeeze=(0.74, 1.35),
+        gamma=(0.7, 1.5),
+        contrast=(0.6, 1.4),
+        brightness=(-0.2, 0.2),
+        colour=(0.7, 1.4),
+        right_perturbation=0.02,
+        noise_std=0.04,
+        ramp_iterations=0,
         seed=0,
     ):
         self.crop_size = None if crop_size is None else (int(crop_size[0]), int(crop_size[1]))
         self.zoom, self.squeeze = zoom, squeeze
         self.gamma, self.contrast, self.brightness, self.colour = gamma, contrast, brightness, colour
-        self.noise_std = noise_std
+        self.right_perturbation, self.noise_std = right_perturbation, noise_std
+        self.ramp_iterations = int(ramp_iterations)
         self.generator = torch.Generator().manual_seed(seed)
 
-    def draw_spatial(self, height: int, width: int, generator: torch.Generator) -> SpatialParams:
+    def strength(self, iteration: int | None) -> float:
+        """How much of the ranges is in force at `iteration` (1 without a ramp)."""
+        if self.ramp_iterations <= 0 or iteration is None:
+            return 1.0
+        return min(1.0, max(0.0, iteration / self.ramp_iterations))
+
+    def draw_spatial(self, height: int, width: int, generator: torch.Generator,
+                     strength: float = 1.0) -> SpatialParams:
         out_height, out_width = self.crop_size or (height, width)
         if out_height > height * 4 or out_width > width * 4:
             raise ValueError(
                 f"DispNetAugment: crop {out_height} x {out_width} is far larger than the input "
                 f"{height} x {width}"
             )
-        zoom = _log_uniform(generator, *self.zoom)
-        squeeze = _log_uniform(generator, *self.squeeze)
+        zoom = _log_uniform(generator, *_scaled_range(*self.zoom, strength, 1.0, log=True))
+        squeeze = _log_uniform(generator, *_scaled_range(*self.squeeze, strength, 1.0, log=True))
         sx, sy = zoom * math.sqrt(squeeze), zoom / math.sqrt(squeeze)
         cover = max(out_width / (width * sx), out_height / (height * sy), 1.0)
         sx, sy = sx * cover, sy * cover
@@ -154,21 +199,28 @@ class DispNetAugment:
         ty = float(_uniform(generator, out_height - height * sy, 0.0))
         return SpatialParams(sx, sy, tx, ty, out_height, out_width)
 
-    def draw_chromatic(self, generator: torch.Generator) -> ChromaticParams:
+    def draw_chromatic(self, generator: torch.Generator, strength: float = 1.0) -> ChromaticParams:
+        """The pair's chromatic change (the left view's; the right's is `.perturbed`)."""
+        low, high = _scaled_range(*self.colour, strength, 1.0, log=True)
         return ChromaticParams(
-            gamma=_log_uniform(generator, *self.gamma),
-            contrast=_log_uniform(generator, *self.contrast),
-            brightness=float(_uniform(generator, *self.brightness)),
-            colour=_uniform(generator, *self.colour, size=(3,)),
-            noise_std=float(_uniform(generator, 0.0, self.noise_std)),
+            gamma=_log_uniform(generator, *_scaled_range(*self.gamma, strength, 1.0, log=True)),
+            contrast=_log_uniform(generator, *_scaled_range(*self.contrast, strength, 1.0, log=True)),
+            brightness=float(_uniform(generator, *_scaled_range(*self.brightness, strength, 0.0,
+                                                                log=False))),
+            colour=torch.exp(_uniform(generator, math.log(low), math.log(high), size=(3,))),
+            noise_std=float(_uniform(generator, 0.0, strength * self.noise_std)),
         )
 
-    def __call__(self, sample: dict, generator: torch.Generator | None = None) -> dict:
+    def __call__(self, sample: dict, generator: torch.Generator | None = None,
+                 iteration: int | None = None) -> dict:
         generator = self.generator if generator is None else generator
+        strength = self.strength(iteration)
         height, width = sample["left"].shape[-2:]
-        result = apply_spatial(sample, self.draw_spatial(height, width, generator))
-        for view in _VIEWS:
-            result[view] = apply_chromatic(result[view], self.draw_chromatic(generator), generator)
+        result = apply_spatial(sample, self.draw_spatial(height, width, generator, strength))
+        left = self.draw_chromatic(generator, strength)
+        right = left.perturbed(generator, strength * self.right_perturbation)
+        result["left"] = apply_chromatic(result["left"], left, generator)
+        result["right"] = apply_chromatic(result["right"], right, generator)
         return result
 
 
@@ -179,7 +231,8 @@ class RandomCrop:
         self.size = (int(size[0]), int(size[1]))
         self.generator = torch.Generator().manual_seed(seed)
 
-    def __call__(self, sample: dict, generator: torch.Generator | None = None) -> dict:
+    def __call__(self, sample: dict, generator: torch.Generator | None = None,
+                 iteration: int | None = None) -> dict:
         generator = self.generator if generator is None else generator
         height, width = sample["left"].shape[-2:]
         crop_height, crop_width = self.size
@@ -202,7 +255,8 @@ class Compose:
     def __init__(self, transforms):
         self.transforms = list(transforms)
 
-    def __call__(self, sample: dict, generator: torch.Generator | None = None) -> dict:
+    def __call__(self, sample: dict, generator: torch.Generator | None = None,
+                 iteration: int | None = None) -> dict:
         for transform in self.transforms:
-            sample = transform(sample, generator)
+            sample = transform(sample, generator, iteration)
         return sample

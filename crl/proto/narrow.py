@@ -24,8 +24,15 @@ def num_output_fields(message):
             yield from num_output_fields(entry.value)
 
 
-def narrow(text, divide, filename="<string>"):
-    """Spec text -> the same text with num_output > 1 divided by `divide` (exactly)."""
+def narrowed_width(width, divide, min_channels=1):
+    """`width` / `divide`, but not below `min_channels` (nor above `width`): a floor keeps the
+    thin full-resolution layers (16 and 32 channels at full width) from becoming 2 or 4."""
+    return max(width // divide, min(width, min_channels))
+
+
+def narrow(text, divide, filename="<string>", min_channels=1):
+    """Spec text -> the same text with num_output > 1 divided by `divide` (exactly), each at
+    least `min_channels`."""
     lines = text.splitlines(keepends=True)
     for entry in sorted(num_output_fields(parse_text(text, filename)),
                         key=lambda f: (f.line, -f.col)):
@@ -36,6 +43,6 @@ def narrow(text, divide, filename="<string>"):
                              f"divisible by {divide}")
         line, start = lines[entry.line - 1], entry.col - 1
         match = NUM_OUTPUT.match(line, start)
-        new = f"num_output: {entry.value // divide}"
+        new = f"num_output: {narrowed_width(entry.value, divide, min_channels)}"
         lines[entry.line - 1] = line[:start] + new + line[match.end():]
     return "".join(lines)

@@ -22,7 +22,7 @@ def item_seed(seed, iteration, rank, slot):
 
 class ResumableBatchSampler:
     """Yields, forever from `start_iteration` on, one batch per iteration as a list of
-    (dataset index, augmentation seed) pairs.
+    (dataset index, augmentation seed, iteration) triples.
 
     Each epoch is a DistributedSampler permutation (seed + epoch) cut into whole batches;
     the incomplete tail of an epoch is dropped, as Caffe's data layers wrap around rather
@@ -50,14 +50,15 @@ class ResumableBatchSampler:
             order = list(self.sampler)
             for batch in range(position, self.batches_per_epoch):
                 indices = order[batch * self.batch_size:(batch + 1) * self.batch_size]
-                yield [(index, item_seed(self.seed, iteration, self.rank, slot))
+                yield [(index, item_seed(self.seed, iteration, self.rank, slot), iteration)
                        for slot, index in enumerate(indices)]
                 iteration += 1
 
 
 class SeededSamples(Dataset):
-    """dataset[(index, seed)] -> dataset[index] passed through `transform(sample, generator)`
-    (a crl.data.augment callable, or None) with a torch.Generator seeded by `seed`."""
+    """dataset[(index, seed, iteration)] -> dataset[index] passed through
+    `transform(sample, generator, iteration)` (a crl.data.augment callable, or None) with a
+    torch.Generator seeded by `seed`; the iteration drives an augmentation ramp."""
 
     def __init__(self, dataset, transform=None):
         self.dataset, self.transform = dataset, transform
@@ -66,11 +67,11 @@ class SeededSamples(Dataset):
         return len(self.dataset)
 
     def __getitem__(self, key):
-        index, seed = key
+        index, seed, iteration = key
         sample = self.dataset[index]
         if self.transform is None:
             return sample
-        return self.transform(sample, torch.Generator().manual_seed(seed))
+        return self.transform(sample, torch.Generator().manual_seed(seed), iteration)
 
 
 def collate_stereo(samples):

@@ -56,6 +56,7 @@ class SegmentModel(nn.Module):
                 self._stages[index].requires_grad_(False)
         self.stage_prefixes = self._find_prefixes()
         self.prediction_blob = self._prediction_request()
+        self.weight_overrides = {}  # {loss top: weight} from a loss-weight schedule
 
     @property
     def stages(self):
@@ -92,11 +93,25 @@ class SegmentModel(nn.Module):
     def learning_stages(self):
         return [s for i, s in enumerate(self._stages) if i not in self.frozen]
 
-    def loss_weights(self):
-        """{loss top: weight} of the stages that learn."""
+    def spec_loss_weights(self, stages=None):
+        """{loss top: the spec's loss_weight} of `stages` (default: the stages that learn)."""
         weights = {}
-        for stage in self.learning_stages():
+        for stage in self.learning_stages() if stages is None else stages:
             weights.update(stage.loss_weights)
+        return weights
+
+    def all_loss_tops(self):
+        """The loss tops of every stage, learning or frozen."""
+        return set(self.spec_loss_weights(self._stages))
+
+    def set_loss_weights(self, weights):
+        """Replace the spec's weights of some loss tops (a loss-weight schedule's step)."""
+        self.weight_overrides = dict(weights)
+
+    def loss_weights(self):
+        """{loss top: weight} of the stages that learn: the spec's, or the schedule's."""
+        weights = self.spec_loss_weights()
+        weights.update({k: v for k, v in self.weight_overrides.items() if k in weights})
         return weights
 
     def loss(self, outputs):

@@ -11,9 +11,9 @@ from tqdm import tqdm
 
 from crl.metrics.visualize import colourise_disparity
 
-TRAIN_COLUMNS = ("iteration", "loss", "smoothed_loss", "lr", "it_per_s", "data_s", "forward_s",
+TRAIN_COLUMNS = ("iteration", "loss", "smoothed_loss", "lr", "elapsed_s", "it_per_s", "data_s", "forward_s",
                  "backward_s", "optimizer_s")
-VAL_COLUMNS = ("iteration", "epe", "three_pe", "pixels", "samples")
+VAL_COLUMNS = ("iteration", "elapsed_s", "epe", "three_pe", "pixels", "samples")
 
 
 class CsvLog:

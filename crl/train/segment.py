@@ -20,7 +20,7 @@ from crl.train.run_log import NullRunLog, RunLog
 from crl.train.schedule import parse_schedule
 from crl.train.solver_config import load_solver
 from crl.train.trainer import LoopSettings, Trainer
-from crl.train.validation import Validator
+from crl.train.validation import Validator, ValidatorSet
 
 # The held-out split each dataset validates on (FlyingThings3D has no val split; the
 # paper reports on its test split. KITTI 2015: the 15% of SPEC §4).
@@ -42,7 +42,8 @@ class SegmentOptions:
     iters: int = 0                     # 0: max_iter of the solver
     batch: int = 0                     # 0: 4 for one stage, 2 for the cascade (SPEC §4)
     crop: tuple = (320, 768)           # training crop H, W (multiples of 64)
-    augment: str = "crop"              # "crop": random crop; "dispnet": DispNet augmentation
+    augment: str = "dispnet"           # "dispnet": DispNet augmentation; "crop": random crop only
+    augment_ramp: int = 0              # DispNet augmentation reaches full strength after N its
     weights: str = ""                  # initialise from this checkpoint (no resume)
     resume: str = ""                   # continue the run in this folder exactly
     seed: int = 1
@@ -50,6 +51,7 @@ class SegmentOptions:
     val_every: int = 0                 # 0: validate only after the last iteration
     val_samples: int = 0               # 0: the whole held-out split
     val_split: str = ""                # "": VALIDATION_SPLITS of the dataset
+    val_real: tuple = ()               # more datasets validated on too (e.g. "motorcycle")
     no_validation: bool = False
     tensorboard: bool = True
     progress: bool = True
@@ -106,8 +108,25 @@ def make_transform(options):
     if options.augment == "crop":
         return RandomCrop(options.crop)
     if options.augment == "dispnet":
-        return DispNetAugment(crop_size=options.crop)
+        return DispNetAugment(crop_size=options.crop, ramp_iterations=options.augment_ramp)
     raise ValueError(f"--augment must be 'crop' or 'dispnet', got {options.augment!r}")
+
+
+def make_validator(options, val_data, device):
+    """The segment's validator: the held-out split, plus each --val-real dataset (whole, with
+    its name as the prefix of its columns in val_log.csv); None without validation."""
+    from crl.data import make_dataset
+
+    if options.no_validation:
+        return None
+    validators = {}
+    if val_data is not None:
+        validators[""] = Validator(val_data, options.val_samples, device)
+    for name in options.val_real:
+        validators[f"{name}_"] = Validator(make_dataset(name, None, "test"), 0, device)
+    if not validators:
+        return None
+    return validators[""] if list(validators) == [""] else ValidatorSet(validators)
 
 
 def load_initial_weights(model, path):
@@ -169,7 +188,7 @@ def _train(options, segment, context):
         (out / "options.json").write_text(json.dumps(asdict(options), indent=2, default=str))
         run_log = RunLog(out, total=solver.max_iter, start=start, tensorboard=options.tensorboard,
                          progress=options.progress, resume=resume_path is not None)
-    validator = Validator(val_data, options.val_samples, context.device) if val_data else None
+    validator = make_validator(options, val_data, context.device)
     trainer = Trainer(model, solver, make_batches, run_log=run_log, run_info=run_info,
                       context=context, validator=validator, memory_format=memory_format,
                       autocast_dtype=torch.bfloat16 if options.bf16 else None,

@@ -8,6 +8,8 @@ with the list of known ones (Caffe's text-format parser rejects them too).
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 
+from crl.train.loss_schedule import schedule_from_messages
+
 SOLVER_TYPES = ("SGD", "ADAM")
 LR_POLICIES = ("fixed", "step", "exp", "inv", "multistep", "poly", "sigmoid")
 REGULARIZATION_TYPES = ("L2", "L1")
@@ -56,6 +58,8 @@ class SolverConfig:
     snapshot_after_train: bool = True
     random_seed: int = -1
     net: str = ""
+    # crl's extension: ((iteration, ((loss top, weight), ...)), ...), crl.train.loss_schedule
+    loss_weight_schedule: tuple = ()
     source: str = field(default="<solver>", compare=False)
 
     def with_overrides(self, **changes):
@@ -144,7 +148,9 @@ def solver_from_message(message, filename=None):
             known = sorted(set(_FIELD_TYPES) | IGNORED_FIELDS | {"solver_type"})
             raise SolverConfigError(
                 f"{where}: unknown solver field {name!r}; known: {', '.join(known)}")
-        if name == "stepvalue":
+        if name == "loss_weight_schedule":
+            values[name] = schedule_from_messages(message.get_all(name), where)
+        elif name == "stepvalue":
             values[name] = tuple(_coerce("stepsize", v, where) for v in message.get_all(name))
         elif name == "type":
             values[name] = str(message.get(name)).upper()

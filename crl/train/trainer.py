@@ -15,6 +15,7 @@ import torch
 
 from crl.train import checkpoint as ckpt
 from crl.train.distributed import DistContext, all_ranks_sum, barrier
+from crl.train.loss_schedule import check_tops, describe, weights_at
 from crl.train.lr_policy import apply_learning_rate, learning_rate
 from crl.train.optim import make_optimizer
 
@@ -80,7 +81,10 @@ class Trainer:
         if context.enabled:
             device_ids = [context.device.index] if context.device.type == "cuda" else None
             self.network = torch.nn.parallel.DistributedDataParallel(model, device_ids=device_ids)
+        check_tops(solver.loss_weight_schedule, model.all_loss_tops(), solver.source)
         self.iteration = 0
+        self.elapsed = 0.0  # seconds of training steps (validation and snapshots left out), resumed
+        self.loss_weights_shown = None
         self.loss_window = deque(maxlen=max(solver.average_loss, 1))
         self.last_checkpoint = None
         self.times = StepTimes()
@@ -94,7 +98,7 @@ class Trainer:
             schedule={**self.run_info, "solver": self.solver.__dict__.copy()},
             iteration=self.iteration,
             spec_text=self.model.spec_text,
-            extra={"loss_window": list(self.loss_window)},
+            extra={"loss_window": list(self.loss_window), "elapsed": self.elapsed},
         )
 
     def save(self, path):
@@ -116,6 +120,7 @@ class Trainer:
         self.optimizer.load_state_dict(payload["optimizer"])
         self.iteration = payload["iteration"]
         self.loss_window.extend(payload["extra"].get("loss_window", []))
+        self.elapsed = payload["extra"].get("elapsed", 0.0)
         ckpt.restore_rng_state(payload["rng"])
         self.last_checkpoint = Path(path)
 
@@ -145,6 +150,7 @@ class Trainer:
     def run_step(self, batches):
         """One update: forward/backward over iter_size batches, then the solver step."""
         iteration, solver = self.iteration, self.solver
+        self._apply_loss_schedule(iteration)
         started = time.perf_counter()
         times = dict.fromkeys(PHASES, 0.0)
         loss_sum, terms_sum = 0.0, {}
@@ -174,11 +180,24 @@ class Trainer:
         times["optimizer"] += self._now() - tick
 
         self.iteration += 1
+        self.elapsed += time.perf_counter() - started
         self.times.add(iterations=1, **times)
         loss_value = all_ranks_sum(loss_sum / solver.iter_size, self.context) / self.context.world_size
         self.loss_window.append(loss_value)
         self._report(iteration, loss_value, rate, terms_sum, times, time.perf_counter() - started,
                      batch, outputs)
+
+    def _apply_loss_schedule(self, iteration):
+        """Set the loss weights the solver's schedule gives for `iteration`; say so when they
+        change (and at a run's first step)."""
+        schedule = self.solver.loss_weight_schedule
+        if not schedule:
+            return
+        weights = weights_at(schedule, iteration, self.model.spec_loss_weights())
+        self.model.set_loss_weights(weights)
+        if weights != self.loss_weights_shown:
+            self.run_log.display(f"Iteration {iteration}, loss weights: {describe(weights)}")
+            self.loss_weights_shown = weights
 
     def _apply_update(self, rate):
         """Caffe's ApplyUpdate: ClipGradients, Normalize (1 / iter_size), then the solver's
@@ -209,6 +228,7 @@ class Trainer:
     def _report(self, iteration, loss_value, rate, terms, times, seconds, batch, outputs):
         smoothed = sum(self.loss_window) / len(self.loss_window)
         row = {"iteration": iteration, "loss": loss_value, "smoothed_loss": smoothed, "lr": rate,
+               "elapsed_s": self.elapsed,
                "it_per_s": 1.0 / max(seconds, 1e-9), **{f"{k}_s": v for k, v in times.items()}}
         count = self.solver.iter_size
         self.run_log.train_row(row, {k: v / count for k, v in terms.items()})
@@ -226,7 +246,7 @@ class Trainer:
         if self.context.is_main:
             self.model.eval()
             with torch.no_grad():
-                result = self.validator(self.model, self.iteration)
+                result = {**self.validator(self.model, self.iteration), "elapsed_s": self.elapsed}
             self.model.train()
             self.run_log.validation(self.iteration, result)
         barrier(self.context)

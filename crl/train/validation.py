@@ -48,3 +48,18 @@ class Validator:
                              f"ground-truth pixel")
         return {"epe": abs_sum / pixels, "three_pe": 100.0 * bad / pixels, "pixels": pixels,
                 "samples": len(self.indices)}
+
+
+class ValidatorSet:
+    """Several validators as one: `{prefix: Validator}` -> one result dict whose keys carry
+    each validator's prefix ("" for the main split, e.g. "motorcycle_" for a real pair)."""
+
+    def __init__(self, validators):
+        self.validators = dict(validators)
+
+    def __call__(self, model, iteration):
+        result = {}
+        for prefix, validator in self.validators.items():
+            result.update({f"{prefix}{key}": value
+                           for key, value in validator(model, iteration).items()})
+        return result
