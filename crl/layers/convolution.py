@@ -11,7 +11,8 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
-from crl.layers.checks import UNBOUNDED, expect_bottoms, expect_same_shapes
+from crl.layers.checks import (UNBOUNDED, expect_at_least, expect_bottoms, expect_parameters_fit,
+                               expect_same_shapes)
 from crl.layers.fillers import fill
 from crl.layers.registry import LAYERS, Built
 
@@ -28,8 +29,7 @@ class Convolution(nn.Module):
         self.in_channels, self.out_channels = in_channels, out_channels
         self.kernel, self.stride, self.pad, self.dilation = kernel, stride, pad, dilation
         self.group, self.transposed = group, transposed
-        shape = ((in_channels, out_channels // group) if transposed
-                 else (out_channels, in_channels // group)) + tuple(kernel)
+        shape = self.weight_shape(in_channels, out_channels, kernel, group, transposed)
         self.weight = nn.Parameter(torch.empty(shape))
         self.bias = nn.Parameter(torch.zeros(out_channels)) if bias else None
 
@@ -41,6 +41,12 @@ class Convolution(nn.Module):
             tops = tuple(F.conv2d(x, self.weight, self.bias, self.stride, self.pad,
                                   self.dilation, self.group) for x in bottoms)
         return tops[0] if len(tops) == 1 else tops
+
+    @staticmethod
+    def weight_shape(in_channels, out_channels, kernel, group, transposed) -> tuple:
+        """Caffe's weight blob: (C_out, C_in/g, kh, kw); (C_in, C_out/g, kh, kw) transposed."""
+        return ((in_channels, out_channels // group) if transposed
+                else (out_channels, in_channels // group)) + tuple(kernel)
 
     def extra_repr(self) -> str:
         kind = "deconv" if self.transposed else "conv"
@@ -74,6 +80,9 @@ def _per_axis(block, layer, name: str, stem: str, default: int) -> tuple:
 def _geometry(layer, block):
     if block.num_output is None:
         raise block.error(f"layer '{layer.name}' ({layer.type}): expected num_output, found none")
+    # Caffe CHECKs these at setup; a zero would divide by zero in the shapes or the filler.
+    expect_at_least(layer, block, ("num_output", "group", "stride", "stride_h", "stride_w",
+                                   "dilation"))
     if block.axis != 1:
         raise block.error(f"layer '{layer.name}': expected axis 1 (channels), found {block.axis}",
                           "axis")
@@ -104,6 +113,11 @@ def _build(layer, bottom_shapes, transposed: bool) -> Built:
         raise block.error(f"layer '{layer.name}': expected group to divide the input channels "
                           f"({channels}) and num_output ({block.num_output}), found {group}",
                           "group")
+    weight = Convolution.weight_shape(channels, block.num_output, kernel, group, transposed)
+    culprit = "num_output"
+    if kernel[0] * kernel[1] > block.num_output:
+        culprit = "kernel_size" if block.has("kernel_size") else "kernel_h"
+    expect_parameters_fit(layer, block, culprit, weight)
     sides = []
     for size, k, s, p, d in zip((height, width), kernel, stride, pad, dilation):
         extent = d * (k - 1) + 1

@@ -58,6 +58,11 @@ def build_input(layer, bottom_shapes) -> Built:
     if bottom_shapes:
         raise layer.error(f"expected no bottoms, found {len(bottom_shapes)}", "bottom")
     shapes = [tuple(shape.get_all("dim")) for shape in layer.block("input_param").shape]
+    for shape in layer.block("input_param").shape:
+        for entry in shape:
+            if entry.value < 1:
+                raise shape.error(f"layer '{layer.name}' (Input): expected dimensions of at "
+                                  f"least 1, found {entry.value}", entry)
     if len(shapes) not in (0, 1, len(layer.tops)):
         raise layer.error(f"expected 1 or {len(layer.tops)} input_param shapes (one per top), "
                           f"found {len(shapes)}", "input_param")

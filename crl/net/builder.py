@@ -8,7 +8,7 @@
 - net outputs are the tops no later layer consumes (Caffe's available-blob bookkeeping).
 """
 
-from crl.layers import LAYERS, build_layer
+from crl.layers import LAYERS, build_layer, checks
 from crl.net.caffe_net import CaffeNet, ParamEntry, SetupEntry, Step
 from crl.proto import NetSpec, ParamSpec, parse_net
 
@@ -28,7 +28,10 @@ def _input_shape(where, name: str, default, input_shapes: dict) -> tuple:
     if shape is None:
         raise where.error(f"expected a shape for input '{name}' (in the prototxt or "
                           f"input_shapes), found none")
-    return tuple(int(d) for d in shape)
+    shape = tuple(int(d) for d in shape)
+    if any(d < 1 for d in shape):
+        raise where.error(f"expected input '{name}' dimensions of at least 1, found {shape}")
+    return shape
 
 
 class _Builder:
@@ -39,6 +42,7 @@ class _Builder:
         self.shapes = {}        # blob -> current shape
         self.available = {}     # blob -> None, ordered: produced and not yet consumed
         self.shared = {}        # param name -> ParamEntry of its owner
+        self.parameter_count = 0
 
     def add_input(self, name: str, shape, where) -> None:
         if name in self.shapes:
@@ -81,6 +85,7 @@ class _Builder:
         name = _module_name(self.net, layer, index)
         self.net.add_module(name, built.module)
         params = self.attach_params(layer, name, built)
+        self.expect_parameters_fit(layer, params)
         self.set_loss_weights(layer)
         for bottom in layer.bottoms:
             self.available.pop(bottom, None)
@@ -125,6 +130,17 @@ class _Builder:
             if spec.name:
                 self.shared[spec.name] = entry
         return owned
+
+    def expect_parameters_fit(self, layer, count: int) -> None:
+        """Stop building once the net's parameters exceed memory (each layer's own blobs are
+        checked by its adapter before they are allocated)."""
+        self.parameter_count += count
+        total = self.parameter_count * checks.BYTES_PER_PARAMETER
+        budget = checks.memory_bytes()
+        if total > budget:
+            raise layer.error(f"expected the net's parameters to fit in memory ({checks.human_bytes(budget)} "
+                              f"here), found {self.parameter_count:,} ({checks.human_bytes(total)}) up to "
+                              f"this layer")
 
     def set_loss_weights(self, layer) -> None:
         weights = layer.loss_weights

@@ -161,6 +161,9 @@ def _net_inputs(msg: Message) -> dict:
     if dims and len(dims) != 4 * len(names):
         raise msg.error(f"expected 4 input_dim per input ({4 * len(names)}), found {len(dims)}",
                         msg.field("input_dim"))
+    for entry in [*msg.fields, *(field for shape in shapes for field in shape)]:
+        if entry.name in ("input_dim", "dim") and entry.value < 1:
+            raise msg.error(f"expected input dimensions of at least 1, found {entry.value}", entry)
     if shapes:
         return {name: tuple(shape.get_all("dim")) for name, shape in zip(names, shapes)}
     return {name: tuple(dims[4 * i:4 * i + 4]) if dims else None for i, name in enumerate(names)}
@@ -181,6 +184,20 @@ def _load(source) -> Message:
     return parse_file(source)
 
 
+# Fields of Caffe's SolverParameter that no NetParameter has: a file holding them is a solver.
+SOLVER_FIELDS = ("base_lr", "lr_policy", "max_iter", "net", "train_net", "solver_type",
+                 "momentum", "stepvalue", "snapshot", "snapshot_prefix")
+
+
+def _refuse_solver(msg: Message) -> None:
+    """A solver prototxt given where a net is expected gets its own message."""
+    found = [name for name in msg.names() if name in SOLVER_FIELDS]
+    if found and not (msg.has("layer") or msg.has("layers")):
+        raise msg.error(f"expected a net prototxt (layer {{ ... }} entries), found a solver "
+                        f"prototxt (it sets {', '.join(found)}); pass the net spec instead",
+                        msg.field(found[0]))
+
+
 def parse_net(source: Union[str, Path, Message]) -> NetSpec:
     """A NetSpec from a prototxt path, prototxt text, or an already parsed Message.
 
@@ -188,7 +205,9 @@ def parse_net(source: Union[str, Path, Message]) -> NetSpec:
     Raises ProtoTextError (file:line:col) for malformed text and for unknown or mistyped fields
     in known blocks.
     """
-    msg = validate(_load(source), caffe_schema.NET)
+    msg = _load(source)
+    _refuse_solver(msg)
+    msg = validate(msg, caffe_schema.NET)
     if msg.has("layer") and msg.has("layers"):
         raise msg.error("expected either 'layer' or legacy 'layers' entries, found both",
                         msg.field("layers"))
