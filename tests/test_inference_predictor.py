@@ -4,8 +4,9 @@ import pytest
 import torch
 
 from crl.inference import ModelFileError, Predictor, load_predictor
+from crl.inference.device import resolve_device
 from crl.inference.model_file import slim_model_file
-from crl.net import build_cascade
+from crl.net import build_cascade, build_net
 
 from inference_fixtures import narrow_spec, write_checkpoint
 
@@ -95,3 +96,53 @@ def test_weights_that_do_not_fit_the_stored_spec(cascade_checkpoint, tmp_path):
     torch.save(payload, tmp_path / "mismatch.pt")
     with pytest.raises(ModelFileError, match="mismatch.pt: weights do not fit the spec"):
         load_predictor(tmp_path / "mismatch.pt")
+
+
+NEGATIVE_NET = """
+layer { name: "in" type: "Input" top: "left" top: "right"
+        input_param { shape { dim: 1 dim: 3 dim: 64 dim: 64 } } }
+layer { name: "silence" type: "Silence" bottom: "right" }
+layer { name: "disp" type: "Convolution" bottom: "left" top: "disp"
+        convolution_param { num_output: 1 kernel_size: 1
+                            weight_filler { type: "constant" value: -1 }
+                            bias_filler { type: "constant" value: 0.5 } } }
+"""
+
+
+def test_disparities_are_clamped_to_non_negative():
+    network = build_net(NEGATIVE_NET, phase="TEST")
+    left = torch.linspace(0, 1, 96).expand(3, 64, 96).contiguous()  # disp = 0.5 - 3 x
+    with torch.no_grad():
+        raw = network(left=left[None], right=left[None])["disp"]
+    assert raw.min() < -1 and raw.max() > 0  # the net itself goes negative
+    disparity = Predictor(network).predict(left, left).disparity
+    assert disparity.shape == (1, 64, 96)
+    assert disparity.min() == 0 and disparity.max() > 0
+    nan_left = left.clone()
+    nan_left[:, :8] = float("nan")
+    assert Predictor(network).predict(nan_left, nan_left).disparity.isnan().any()  # NaN kept
+
+
+def test_pairs_under_64_pixels_a_side_are_refused(cascade_checkpoint):
+    predictor = load_predictor(cascade_checkpoint)
+    with pytest.raises(ValueError, match=r"image pair is 10 x 10 \(width x height\): the net needs "
+                                         r"at least 64 x 64 pixels"):
+        predictor.predict(torch.rand(3, 10, 10), torch.rand(3, 10, 10))
+    with pytest.raises(ValueError, match="is 200 x 63"):
+        predictor.predict(torch.rand(1, 3, 63, 200), torch.rand(1, 3, 63, 200))
+
+
+@pytest.mark.parametrize("device, message", [
+    ("gpu7", "device gpu7: not a torch device name"),
+    ("meta", "device meta: no meta device is available here"),
+])
+def test_unusable_devices_are_refused_before_loading(device, message):
+    with pytest.raises(ValueError, match=message):
+        Predictor(build_net(NEGATIVE_NET, phase="TEST"), device=device)
+
+
+@pytest.mark.skipif(torch.cuda.is_available(), reason="this machine has a CUDA device")
+def test_cuda_without_a_gpu_is_refused():
+    with pytest.raises(ValueError, match=r"--device cuda: (this torch .* is a CPU-only build|"
+                                         r"no CUDA GPU is visible)"):
+        resolve_device("cuda", "--device")

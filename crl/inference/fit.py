@@ -14,6 +14,9 @@ import torch
 import torch.nn.functional as F
 
 NET_MULTIPLE = 64
+# Below one net multiple a side, the coarsest level sees less than one pixel of the image:
+# the map would be meaningless, so such pairs are refused.
+MIN_SIDE = NET_MULTIPLE
 
 
 def next_multiple(value, multiple=NET_MULTIPLE):
@@ -60,6 +63,13 @@ class InputFit:
                             align_corners=False)
         # Net-input pixels -> original pixels: scale by the width ratio (DispNet protocol).
         return out * (self.width / self.net_width)
+
+
+def check_min_size(height, width, what="image"):
+    """Refuse an image under MIN_SIDE pixels a side; `what` names it in the message."""
+    if height < MIN_SIDE or width < MIN_SIDE:
+        raise ValueError(f"{what} is {width} x {height} (width x height): the net needs at least "
+                         f"{MIN_SIDE} x {MIN_SIDE} pixels (it downsamples by {NET_MULTIPLE})")
 
 
 def as_batch(image):

@@ -10,7 +10,8 @@ from pathlib import Path
 
 import torch
 
-from crl.inference.fit import fit_pair
+from crl.inference.device import resolve_device
+from crl.inference.fit import check_min_size, fit_pair
 
 STAGE1_DISPARITY = "pr_s1"
 
@@ -67,16 +68,20 @@ class Predictor:
         fit_mode: "resize" (DispNet protocol: resize to multiples of 64 and rescale the
             disparity by the width ratio) or "pad".
         memory_format: layout of the weights and activations. channels_last (the default)
-            ran a full-width CRL pass in 3.15-3.3 s instead of 4.2 s on 2 CPU cores (oneDNN's
-            NHWC convolutions); torch.contiguous_format keeps the nets' NCHW tensors.
+            is faster on CPUs (oneDNN's NHWC convolutions); torch.contiguous_format keeps the
+            nets' NCHW tensors.
         autocast_dtype: None (float32 throughout) or torch.bfloat16 / torch.float16: the
             convolutions run under torch.autocast in that type (the custom ops stay float32).
-            bfloat16 took 0.79 s instead of 3.2 s per full-width pass on 2 AVX-512 cores.
+            It pays off where the CPU has bfloat16 instructions and the net is wide
+            (docs/benchmarks.md has the measurements).
+
+    Both views must be at least 64 pixels a side (crl.inference.fit.MIN_SIDE). Disparities
+    come out clamped to >= 0, as the Caffe releases clamp their final outputs.
     """
 
     def __init__(self, network, device="cpu", fit_mode="resize",
                  memory_format=torch.channels_last, autocast_dtype=None):
-        self.device = torch.device(device)
+        self.device = resolve_device(device)
         self.memory_format = memory_format
         self.autocast_dtype = autocast_dtype
         self.network = network.to(self.device, memory_format=memory_format).eval()
@@ -109,6 +114,7 @@ class Predictor:
         """left, right: 3 x H x W RGB in [0, 1] (or N x 3 x H x W) -> Prediction (N dims kept
         when given)."""
         batched = left.dim() == 4
+        check_min_size(left.shape[-2], left.shape[-1], "image pair")
         net_left, net_right, fit = fit_pair(left.float(), right.float(), self.fit_mode)
         with torch.autocast(self.device.type, dtype=self.autocast_dtype,
                             enabled=self.autocast_dtype is not None):
@@ -117,7 +123,8 @@ class Predictor:
                 right=net_right.to(self.device, memory_format=self.memory_format))
         stages = {}
         for blob in self.stage_blobs:
-            disparity = fit.from_net(outputs[blob].float()).cpu().contiguous()
+            # A net without a final clamp can predict slightly negative values; d >= 0 always.
+            disparity = fit.from_net(outputs[blob].float()).clamp_min(0).cpu().contiguous()
             stages[blob] = disparity if batched else disparity[0]
         return Prediction(disparity=stages[self.stage_blobs[-1]], stages=stages)
 

@@ -1,0 +1,56 @@
+"""Checking a device name before any work, so that a typo or a missing GPU is one clear line
+instead of a traceback from deep inside torch."""
+
+import torch
+
+CUSTOM_OP = "crl::correlation1d"  # any of the three: setup.py builds their CUDA kernels together
+
+
+def _has_cuda_kernels() -> bool:
+    """Whether crl's C++ extension was built with its CUDA kernels."""
+    import crl.ops  # noqa: F401  (registers the ops)
+
+    # torch has no public query for "is this op implemented for a dispatch key"; this is the
+    # one torch.library's own tests use.
+    has_kernel = getattr(torch._C, "_dispatch_has_kernel_for_dispatch_key", None)
+    return has_kernel is None or has_kernel(CUSTOM_OP, "CUDA")
+
+
+def _cuda_problem(device: torch.device):
+    if not torch.backends.cuda.is_built():
+        return f"this torch ({torch.__version__}) is a CPU-only build; use cpu, or install a CUDA build"
+    count = torch.cuda.device_count()
+    if count == 0:
+        return "no CUDA GPU is visible"
+    if device.index is not None and device.index >= count:
+        return f"there are {count} CUDA device(s): cuda:0 .. cuda:{count - 1}"
+    if not _has_cuda_kernels():
+        return "crl's C++ extension was built without its CUDA kernels (rebuild on a machine with nvcc)"
+    return None
+
+
+def _problem(device: torch.device):
+    if device.type == "cpu":
+        return None
+    if device.type == "cuda":
+        return _cuda_problem(device)
+    if device.type == "mps":
+        available = torch.backends.mps.is_available()
+    else:  # xpu, ...: the backends that have a torch.<type>.is_available(); meta has none
+        is_available = getattr(getattr(torch, device.type, None), "is_available", None)
+        available = is_available is not None and is_available()
+    return None if available else f"no {device.type} device is available here"
+
+
+def resolve_device(name, argument: str = "device") -> torch.device:
+    """'cpu', 'cuda', 'cuda:1', 'mps', ... (or a torch.device) -> torch.device that can run the
+    model here; ValueError naming `argument` otherwise."""
+    try:
+        device = name if isinstance(name, torch.device) else torch.device(name)
+    except (RuntimeError, TypeError):
+        raise ValueError(f"{argument} {name}: not a torch device name (e.g. cpu, cuda, cuda:1, "
+                         f"mps)") from None
+    problem = _problem(device)
+    if problem:
+        raise ValueError(f"{argument} {name}: {problem}")
+    return device
