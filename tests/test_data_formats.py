@@ -14,6 +14,7 @@ from crl.data import (
     write_kitti_disparity,
     write_pfm,
 )
+from crl.data.images import read_rgb
 
 
 @pytest.mark.parametrize("little_endian", [True, False])
@@ -120,3 +121,21 @@ def test_middlebury_calib_errors_name_file_line_and_column(tmp_path):
     )
     with pytest.raises(StereoDataError, match=r"calib\.txt:2:6: expected a 3 x 3 matrix"):
         read_middlebury_calib(path)
+
+
+@pytest.mark.parametrize("progressive", [0, 1])
+def test_truncated_jpeg_is_refused_and_whole_ones_read(tmp_path, progressive):
+    rng = np.random.default_rng(0)
+    image = rng.integers(0, 256, (80, 120, 3), dtype=np.uint8)
+    whole = tmp_path / "whole.jpg"
+    cv2.imwrite(str(whole), image, [cv2.IMWRITE_JPEG_PROGRESSIVE, progressive])
+    data = whole.read_bytes()
+    assert read_rgb(whole).shape == (80, 120, 3)
+    padded = tmp_path / "padded.jpg"
+    padded.write_bytes(data + b"\x00" * 16 + b"trailing bytes")  # some cameras append data
+    np.testing.assert_array_equal(read_rgb(padded), read_rgb(whole))
+    for cut in (len(data) - 2, len(data) // 2, len(data) // 5):
+        truncated = tmp_path / f"cut{cut}.jpg"
+        truncated.write_bytes(data[:cut])
+        with pytest.raises(StereoDataError, match=rf"cut{cut}\.jpg: truncated JPEG file"):
+            read_rgb(truncated)

@@ -11,11 +11,31 @@ import torch
 from crl.data.errors import StereoDataError
 
 
+_JPEG_START, _JPEG_SCAN, _JPEG_END = b"\xff\xd8", b"\xff\xda", b"\xff\xd9"
+
+
+def _is_truncated_jpeg(path: str) -> bool:
+    """Whether a JPEG file stops before the end-of-image marker of its last scan.
+
+    libjpeg decodes such a file anyway (grey or repeated rows where data is missing) and only
+    warns on stderr, so cv2.imread cannot tell. Entropy-coded data escapes 0xFF bytes, so an
+    0xFFD9 after the last start-of-scan marker is the real end (trailing bytes are allowed).
+    """
+    with open(path, "rb") as handle:
+        if handle.read(2) != _JPEG_START:
+            return False
+        data = handle.read()
+    last_scan = data.rfind(_JPEG_SCAN)
+    return last_scan < 0 or data.find(_JPEG_END, last_scan) < 0
+
+
 def imread_checked(path: str | os.PathLike, flags: int) -> np.ndarray:
     """cv2.imread that names the file when it is missing, unreadable or truncated."""
     path = os.fspath(path)
     if not os.path.isfile(path):
         raise StereoDataError(f"{path}: image file not found")
+    if _is_truncated_jpeg(path):
+        raise StereoDataError(f"{path}: truncated JPEG file (it ends before the image data does)")
     image = cv2.imread(path, flags)
     if image is None:
         raise StereoDataError(f"{path}: unreadable or truncated image file")
