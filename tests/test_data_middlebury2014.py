@@ -113,3 +113,21 @@ def test_bad_scenes_are_reported(tmp_path, motorcycle):
     (tmp_path / "Bad" / "im1.png").unlink()
     with pytest.raises(StereoDataError, match=r"Bad/im1\.png: right view of sample 'Bad' not found"):
         Middlebury2014(tmp_path)
+
+
+def test_stored_scale_of_middeval3_folders_and_a_missing_root(tmp_path, motorcycle):
+    from crl.data.middlebury2014 import stored_scale
+
+    assert [stored_scale(f"/d/MiddEval3/{folder}/Aloe") for folder in
+            ("trainingF", "trainingH", "testQ", "Aloe-perfect")] == [1, 2, 4, 1]
+    assert stored_scale("/d/MiddEval3/trainingQ") == 4  # ROOT may be the Q folder itself
+    left, right, disparity = motorcycle
+    write_scene(tmp_path / "trainingH" / "Motorcycle", left, right, disparity)
+    as_stored = Middlebury2014(tmp_path)
+    assert as_stored[0]["left"].shape == (3, 500, 741)
+    assert as_stored.describe_scale() == "as stored (1/2 of full resolution)"
+    quarter = Middlebury2014(tmp_path, downscale=4)
+    assert quarter[0]["left"].shape == (3, 250, 370)  # shrunk 2x more, not 4x
+    assert quarter.calib(0).focal_length == pytest.approx(994.978 / 2)
+    with pytest.raises(StereoDataError, match=f"{tmp_path / 'absent'}: no such folder"):
+        Middlebury2014(tmp_path / "absent")

@@ -127,3 +127,48 @@ def test_checkpoint_method_goes_through_crl_inference(tmp_path, evaluate_tool, m
     report = evaluate_tool.main(["--dataset", "motorcycle", "--method", str(checkpoint), "--no-progress"])
     assert calls == [(str(checkpoint), "cpu")]
     assert report["summary"]["all"]["epe"] > 5.0
+
+
+def test_a_missing_root_folder_is_named(tmp_path, evaluate_tool, capsys):
+    for root, message in ((tmp_path / "absent", "no such folder"),
+                          (TOOL, "is a file, not a folder")):
+        with pytest.raises(SystemExit):
+            evaluate_tool.main(["--dataset", "middlebury2014", "--root", str(root), "--method", "sgbm"])
+        assert f"--root {root}: {message}" in capsys.readouterr().err
+
+
+def write_middeval3_scene(folder, disparity):
+    folder.mkdir(parents=True)
+    rng = np.random.default_rng(0)
+    for view in ("im0", "im1"):
+        cv2.imwrite(str(folder / f"{view}.png"), rng.integers(0, 256, (*disparity.shape, 3), np.uint8))
+    write_pfm(folder / "disp0GT.pfm", disparity)
+
+
+def test_middeval3_quarter_folders_are_not_shrunk_again(tmp_path, evaluate_tool, capsys):
+    disparity = np.linspace(1, 20, 64 * 96, dtype=np.float32).reshape(64, 96)
+    write_middeval3_scene(tmp_path / "MiddEval3" / "trainingQ" / "Scene", disparity)
+    (tmp_path / "preds").mkdir()
+    write_pfm(tmp_path / "preds" / "Scene.pfm", disparity + 1.0)  # as crl infer names it
+    base = ["--dataset", "middlebury2014", "--root", str(tmp_path / "MiddEval3"), "--method",
+            str(tmp_path / "preds"), "--no-progress"]
+    report = evaluate_tool.main(base)  # default --downscale 4: trainingQ is used as stored
+    assert report["summary"]["all"]["epe"] == pytest.approx(1.0)
+    assert report["scale"] == "1/4 of full resolution (the files as they are)"
+    assert "(all, 1 images, 1/4 of full resolution (the files as they are))" in capsys.readouterr().out
+    with pytest.raises(ValueError, match=r"Scene: stored at 1/4 of full resolution \(MiddEval3\), so "
+                                         r"it cannot be evaluated at 1/2"):
+        evaluate_tool.main(base + ["--downscale", "2"])
+    with pytest.raises(ValueError, match=r"prediction is 64 x 96 \(H x W\) but sample 'trainingQ/Scene' "
+                                         r"is 16 x 24; it is 4x larger"):
+        evaluate_tool.main(base + ["--downscale", "16"])
+
+
+def test_full_resolution_scenes_are_shrunk_to_the_scale_asked(tmp_path, evaluate_tool):
+    write_middeval3_scene(tmp_path / "trainingF" / "Scene", np.full((64, 96), 8.0, np.float32))
+    (tmp_path / "preds" / "trainingF" / "Scene").mkdir(parents=True)
+    write_pfm(tmp_path / "preds" / "trainingF" / "Scene" / "disp0.pfm", np.full((16, 24), 2.0, np.float32))
+    report = evaluate_tool.main(["--dataset", "middlebury2014", "--root", str(tmp_path), "--method",
+                                 str(tmp_path / "preds"), "--no-progress"])
+    assert report["summary"]["all"]["epe"] == pytest.approx(0.0)  # 8 px at full scale = 2 px at 1/4
+    assert report["scale"] == "1/4 of full resolution (shrunk 4x from the files)"

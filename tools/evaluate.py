@@ -1,15 +1,13 @@
 #!/usr/bin/env python
 """Score a stereo method on a dataset and print the paper-style table (EPE, 3PE, D1).
 
-    python tools/evaluate.py --dataset motorcycle --method sgbm
-    python tools/evaluate.py --dataset kitti2015 --root /data/kitti2015 --split val \\
-        --method runs/0K/final.pt --json kitti_val.json --save-maps maps/
-    python tools/evaluate.py --dataset middlebury2014 --root /data/mb2014 --method preds/
-
 --method is `sgbm` (OpenCV StereoSGBM), a checkpoint file (scored through
-crl.inference.load_predictor), or a directory of precomputed disparity files (KITTI
-16-bit PNG or PFM, named like the dataset's left images). Figures are pooled over all
-pixels of all images as the KITTI devkit does; --per-image averages per image instead.
+crl.inference.load_predictor), or a folder of disparity files written beforehand, by
+`crl infer` or any other method (KITTI 16-bit PNG or PFM). A prediction is found under the
+sample's name or any trailing part of it: FOLDER/NAME.png, .pfm, FOLDER/disp_0/NAME.png
+(KITTI submission layout) or FOLDER/NAME/disp0.pfm (Middlebury SDK layout). Figures are
+pooled over all pixels of all images as the KITTI devkit does; --per-image averages per
+image instead. Middlebury 2014 is scored at quarter scale unless --downscale says otherwise.
 """
 
 import argparse
@@ -36,8 +34,17 @@ DEFAULT_SPLITS = {
 NEEDS_ROOT = ("flyingthings3d", "kitti2015", "middlebury2014")
 
 
+EPILOG = """examples:
+  tools/evaluate.py --dataset motorcycle --method sgbm
+  tools/evaluate.py --dataset kitti2015 --root /data/kitti2015 --method runs/crl/5_0K/model_final.pt
+  crl infer --left 'MiddEval3/trainingQ/*/im0.png' --right 'MiddEval3/trainingQ/*/im1.png' --output preds/
+  tools/evaluate.py --dataset middlebury2014 --root MiddEval3/trainingQ --method preds/
+"""
+
+
 def parse_args(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(description=__doc__, epilog=EPILOG,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--dataset", required=True, choices=DATASETS)
     parser.add_argument("--root", help="dataset directory (not needed for motorcycle and synthetic)")
     parser.add_argument(
@@ -57,7 +64,8 @@ def parse_args(argv=None):
         "--downscale",
         type=int,
         default=4,
-        help="middlebury2014 scale divisor (4 = the paper's quarter scale)",
+        help="middlebury2014: score at 1/N of full resolution (default 4, the paper's quarter "
+        "scale); MiddEval3 trainingH / trainingQ folders count as already at 1/2, 1/4",
     )
     parser.add_argument(
         "--render-pass", default="cleanpass", choices=("cleanpass", "finalpass"), help="flyingthings3d pass"
@@ -70,6 +78,9 @@ def parse_args(argv=None):
     args = parser.parse_args(argv)
     if args.dataset in NEEDS_ROOT and not args.root:
         parser.error(f"--dataset {args.dataset} needs --root")
+    if args.root and not Path(args.root).is_dir():
+        what = "is a file, not a folder" if Path(args.root).exists() else "no such folder"
+        parser.error(f"--root {args.root}: {what}")
     return args
 
 
@@ -81,9 +92,11 @@ def build_dataset(args):
         "synthetic": {"length": args.length, "seed": args.seed},
     }.get(args.dataset, {})
     dataset = make_dataset(args.dataset, args.root, split, **options)
+    # Middlebury says which scale it is scored at (and whether the files were already so).
+    scale = dataset.describe_scale() if hasattr(dataset, "describe_scale") else None
     if args.limit is not None:
         dataset = _Prefix(dataset, args.limit)
-    return dataset, split
+    return dataset, split, scale
 
 
 class _Prefix:
@@ -113,7 +126,7 @@ def _json_safe(value):
 
 def main(argv=None) -> dict:
     args = parse_args(argv)
-    dataset, split = build_dataset(args)
+    dataset, split, scale = build_dataset(args)
     num_disparities = None if args.max_disp is None else int(math.ceil(args.max_disp))
     method = resolve_method(args.method, num_disparities=num_disparities, device=args.device)
     accumulator = evaluate(
@@ -126,7 +139,8 @@ def main(argv=None) -> dict:
     )
     summary = accumulator.summary(per_image=args.per_image)
     reduction = "mean over images" if args.per_image else "pooled over pixels"
-    title = f"{args.dataset} ({split}, {len(dataset)} images) | method {args.method} | {reduction}"
+    at = f", {scale}" if scale else ""
+    title = f"{args.dataset} ({split}, {len(dataset)} images{at}) | method {args.method} | {reduction}"
     print(format_table(summary, title))
     report = {
         "dataset": args.dataset,
@@ -134,6 +148,7 @@ def main(argv=None) -> dict:
         "method": args.method,
         "images": len(dataset),
         "max_disparity": args.max_disp,
+        "scale": scale,
         "reduction": "per_image" if args.per_image else "pooled",
         "summary": summary,
         "per_image": accumulator.per_image(),

@@ -1,11 +1,11 @@
 """Scoring disparity files computed beforehand by any method (the KITTI devkit's way).
 
-A predictions directory holds one file per sample, named like the dataset's left
-image (the sample's `name`): KITTI `000000_10.png` (16-bit, value / 256), or PFM.
-Looked up, in order, for a sample named N:
+A predictions folder holds one file per sample (KITTI 16-bit PNG, value / 256, or PFM),
+named after the sample's `name` or any trailing part of it, so that the files `crl infer`
+writes over a dataset folder are found. For a sample named A/B/N, longest name first:
 
-    DIR/N.png, DIR/N.pfm, DIR/disp_0/N.png (KITTI submission layout), DIR/N/disp0.pfm
-    (Middlebury SDK layout), and DIR/<basename of N>.png / .pfm.
+    DIR/A/B/N.png, DIR/A/B/N.pfm, DIR/disp_0/A/B/N.png (KITTI submission layout),
+    DIR/A/B/N/disp0.pfm (Middlebury SDK layout), then the same for B/N and for N.
 """
 
 from __future__ import annotations
@@ -22,16 +22,18 @@ from crl.data.kitti_png import read_kitti_disparity
 
 def candidate_paths(root: str, name: str) -> list[str]:
     """Where the prediction for sample `name` may live, in lookup order."""
-    base = os.path.join(root, *name.split("/"))
-    short = os.path.join(root, name.split("/")[-1])
-    return [
-        base + ".png",
-        base + ".pfm",
-        os.path.join(root, "disp_0", name + ".png"),
-        os.path.join(base, "disp0.pfm"),
-        short + ".png",
-        short + ".pfm",
-    ]
+    parts = name.split("/")
+    candidates = []
+    for start in range(len(parts)):
+        tail = parts[start:]
+        base = os.path.join(root, *tail)
+        candidates += [
+            base + ".png",
+            base + ".pfm",
+            os.path.join(root, "disp_0", *tail) + ".png",
+            os.path.join(base, "disp0.pfm"),
+        ]
+    return candidates
 
 
 def read_disparity_file(path: str) -> torch.Tensor:
@@ -64,8 +66,12 @@ class PredictionsDirectory:
         prediction = read_disparity_file(path)
         expected = tuple(sample["disparity"].shape[-2:])
         if tuple(prediction.shape[-2:]) != expected:
+            ratio = prediction.shape[-1] / expected[1]
+            hint = (f"; it is {ratio:.0f}x larger: predict on views at the scale scored (e.g. "
+                    f"MiddEval3 trainingQ for quarter scale), or score at its scale (--downscale)"
+                    if ratio >= 1.5 else "")
             raise StereoDataError(
                 f"{path}: prediction is {prediction.shape[-2]} x {prediction.shape[-1]} (H x W) but sample "
-                f"{sample['name']!r} is {expected[0]} x {expected[1]}"
+                f"{sample['name']!r} is {expected[0]} x {expected[1]}{hint}"
             )
         return prediction

@@ -3,11 +3,17 @@
 The pair is Middlebury 2014 Motorcycle at quarter scale (741 x 500), which scikit-image
 bundles, so the demo needs no download. It prints EPE, 3PE and D1 for CRL's stage 1
 (pr_s1), the full cascade (pr_s2) and OpenCV's StereoSGBM over every pixel with ground
-truth, and writes colourised disparity and error maps.
+truth, and writes panel.png (every map at a glance, with colour keys) beside the single
+colourised disparity and error maps.
 """
 
 HELP = "run the model on the bundled Middlebury Motorcycle pair, beside SGBM"
+EPILOG = """examples:
+  crl demo
+  crl demo --checkpoint runs/crl/3_0F/model_final.pt --output demo_maps
+"""
 
+NAMES = {"pr_s1": "CRL stage 1 (pr_s1)", "pr_s2": "CRL cascade (pr_s2)", "sgbm": "SGBM (OpenCV)"}
 COLUMNS = (("epe", "EPE", "{:>8.3f}"), ("bad3", "3PE", "{:>8.2f}%"), ("d1", "D1-all", "{:>8.2f}%"))
 
 
@@ -43,42 +49,60 @@ def timed(function, *args):
     return result, time.perf_counter() - start
 
 
-def run(args):
-    from pathlib import Path
-
-    from crl.baselines import SGBM
+def write_maps(output, left, ground_truth, maps, figures):
+    """The single maps and panel.png: left view and ground truth, then a row of disparities
+    and a row of error maps (one column per method), disparities on one shared scale."""
     from crl.data.images import tensor_to_rgb, write_rgb
+    from crl.metrics.panel import compose_panel
+    from crl.metrics.visualize import colourise_disparity, colourise_error
+
+    top = float(ground_truth[ground_truth.isfinite()].max())
+    left_rgb, truth_rgb = tensor_to_rgb(left), colourise_disparity(ground_truth, top)
+    write_rgb(output / "left.png", left_rgb)
+    write_rgb(output / "ground_truth.png", truth_rgb)
+    disparities, errors = [], []
+    for blob, disparity in maps.items():
+        disparity_rgb = colourise_disparity(disparity, top)
+        error_rgb = colourise_error(disparity, ground_truth)
+        write_rgb(output / f"{blob}_disparity.png", disparity_rgb)
+        write_rgb(output / f"{blob}_error.png", error_rgb)
+        disparities.append((NAMES.get(blob, blob), disparity_rgb))
+        errors.append((f"error: EPE {figures[blob]['epe']:.2f} px, 3PE {figures[blob]['bad3']:.1f}%",
+                       error_rgb))
+    height, width = left_rgb.shape[:2]
+    scale = min(1.0, 400 / width)
+    rows = [[("left view", left_rgb), ("ground truth", truth_rgb)], disparities, errors]
+    panel = compose_panel(rows, round(width * scale), round(height * scale), top)
+    write_rgb(output / "panel.png", panel)
+    return output / "panel.png"
+
+
+def run(args):
+    from crl.baselines import SGBM
+    from crl.cli.outputs import prepare_output_folder
     from crl.data.motorcycle import load_motorcycle
     from crl.inference import load_predictor
-    from crl.metrics.visualize import colourise_disparity, colourise_error
+    from crl.inference.device import resolve_device
     from crl.models import default_model_path
 
+    device = resolve_device(args.device, "--device")
+    output = prepare_output_folder(args.output)
     checkpoint = args.checkpoint or default_model_path()
     sample = load_motorcycle()
     left, right, ground_truth = sample["left"], sample["right"], sample["disparity"]
-    predictor = load_predictor(checkpoint, device=args.device)
+    predictor = load_predictor(checkpoint, device=device)
     predictor.predict(left, right)  # warm-up, so the timing below is the steady state
     prediction, model_seconds = timed(predictor.predict, left, right)
     sgbm, sgbm_seconds = timed(SGBM(), left, right)
 
-    maps = {"sgbm": sgbm, **prediction.stages}
-    names = {"pr_s1": "CRL stage 1 (pr_s1)", "pr_s2": "CRL cascade (pr_s2)", "sgbm": "SGBM (OpenCV)"}
-    rows = [(names.get(blob, blob), score(disparity, ground_truth),
-             sgbm_seconds if blob == "sgbm" else model_seconds)
-            for blob, disparity in [*prediction.stages.items(), ("sgbm", sgbm)]]
+    maps = {**prediction.stages, "sgbm": sgbm}
+    figures = {blob: score(disparity, ground_truth) for blob, disparity in maps.items()}
+    rows = [(NAMES.get(blob, blob), figures[blob], sgbm_seconds if blob == "sgbm" else model_seconds)
+            for blob in maps]
     print(f"Middlebury 2014 Motorcycle, quarter scale ({left.shape[2]} x {left.shape[1]}), "
           f"all pixels with ground truth; model {checkpoint}")
     print(format_rows(rows))
     print("(CRL times are one forward pass of the whole cascade)")
-
-    output = Path(args.output)
-    output.mkdir(parents=True, exist_ok=True)
-    finite = ground_truth[ground_truth.isfinite()]
-    top = float(finite.max())
-    write_rgb(output / "left.png", tensor_to_rgb(left))
-    write_rgb(output / "ground_truth.png", colourise_disparity(ground_truth, top))
-    for blob, disparity in maps.items():
-        write_rgb(output / f"{blob}_disparity.png", colourise_disparity(disparity, top))
-        write_rgb(output / f"{blob}_error.png", colourise_error(disparity, ground_truth))
-    print(f"maps written to {output}/")
+    panel = write_maps(output, left, ground_truth, maps, figures)
+    print(f"maps written to {output}/, all of them in {panel}")
     return 0

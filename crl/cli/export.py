@@ -1,9 +1,5 @@
 """Export a model file for deployment: TorchScript, torch.export (.pt2) or ONNX.
 
-    crl export crl.pt2 --size 384x1280                 # the shipped model
-    crl export crl.pt --checkpoint model_final.pt --size 384x1280
-    crl export crl.onnx --size 384x1280
-
 The exported net takes left, right N x 3 x H x W (RGB in [0, 1], at the net's input size:
 multiples of 64) and returns the final disparity N x 1 x H x W in pixels of that input.
 TorchScript and ONNX are fixed to --size; the .pt2 program takes any batch and any sides
@@ -12,6 +8,11 @@ that are multiples of 64 from 128 to 4096 unless --static. Loading .pt / .pt2 fi
 """
 
 HELP = "export a model to TorchScript, torch.export or ONNX"
+EPILOG = """examples:
+  crl export crl.pt2 --size 384x1280                       # the shipped model
+  crl export crl.pt --checkpoint model_final.pt --size 384x1280
+  crl export crl.onnx --size 384x1280
+"""
 # The keys of crl.export.FORMATS, spelled out so that building the parser does not load torch.
 FORMAT_NAMES = ("export", "onnx", "torchscript")
 
@@ -45,6 +46,7 @@ def parse_size(text):
 def run(args):
     import os
 
+    from crl.cli.outputs import check_output_file
     from crl.export import export_model_file, format_for
     from crl.models import default_model_path
 
@@ -52,6 +54,7 @@ def run(args):
     if args.batch < 1:
         raise ValueError(f"--batch: expected at least 1, found {args.batch}")
     file_format = format_for(args.output, args.format)
+    check_output_file(args.output)
     checkpoint = args.checkpoint or default_model_path()
     try:
         path = export_model_file(checkpoint, args.output, size, file_format, batch=args.batch,

@@ -1,17 +1,21 @@
 """Disparity maps for stereo pairs: one pair, or folders / globs of pairs.
 
-    crl infer --left im0.png --right im1.png --output out/
-    crl infer --left 'kitti/image_2/*_10.png' --right 'kitti/image_3/*_10.png' --format png16
-    crl infer --left im0.png --right im1.png --calib calib.txt    # + depth and a PLY cloud
-
 Images are resized to the next multiple of 64 and the disparity rescaled by the width ratio
-(the DispNet protocol), or padded with --pad. Without --checkpoint the shipped default model
-is used.
+(the DispNet protocol), or padded with --pad. Without --checkpoint the shipped model is used.
+Outputs are named so that tools/evaluate.py --method OUTPUT_FOLDER finds them: after the left
+image, or after its folder when every left image has the same name (Middlebury's
+Scene/im0.png -> Scene.pfm).
 """
 
 from crl.cli.pairs import find_pairs
 
 HELP = "predict disparity for stereo pairs"
+EPILOG = """examples:
+  crl infer --left im0.png --right im1.png --output out/
+  crl infer --left 'kitti/training/image_2/*_10.png' --right 'kitti/training/image_3/*_10.png' --format png16
+  crl infer --left 'MiddEval3/trainingQ/*/im0.png' --right 'MiddEval3/trainingQ/*/im1.png'
+  crl infer --left im0.png --right im1.png --calib calib.txt --calib-scale 0.25   # + depth, PLY
+"""
 
 
 def add_arguments(parser):
@@ -25,8 +29,9 @@ def add_arguments(parser):
                         help="pad to multiples of 64 instead of resizing")
     parser.add_argument("--device", default="cpu", help="torch device (default: cpu)")
     parser.add_argument("--bf16", action="store_true",
-                        help="convolutions in bfloat16 (autocast): 4x faster here (AVX-512 BF16); "
-                             "0.2 px mean difference from float32 on the demo pair")
+                        help="convolutions in bfloat16 (autocast): faster on CPUs with bfloat16 "
+                             "instructions for wide nets, a small difference from float32 "
+                             "(docs/benchmarks.md)")
     calib = parser.add_argument_group("calibration (writes depth and a PLY point cloud)")
     calib.add_argument("--calib", help="Middlebury calib.txt")
     calib.add_argument("--calib-scale", type=float, default=1.0,
@@ -54,38 +59,69 @@ def read_calibration(args):
     return StereoCalibration(args.focal, args.baseline, args.doffs).scaled(args.calib_scale)
 
 
-def read_pair(left_path, right_path):
-    """-> (left, right) 3 x H x W tensors in [0, 1], and the left view as H x W x 3 uint8."""
+def _is_grey(rgb):
+    return bool((rgb[..., 0] == rgb[..., 1]).all() and (rgb[..., 1] == rgb[..., 2]).all())
+
+
+def _as_grey(rgb):
+    import cv2
+
+    return cv2.cvtColor(cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY), cv2.COLOR_GRAY2RGB)
+
+
+def _warn(text):
+    import sys
+
+    print(text, file=sys.stderr)
+
+
+def read_pair(left_path, right_path, warn=_warn):
+    """-> (left, right) 3 x H x W tensors in [0, 1], and the left view as H x W x 3 uint8.
+
+    The views must have one size of at least 64 x 64. A grey view beside a colour one is
+    matched by making both grey (a warning says so)."""
     from crl.data.images import read_rgb, rgb_to_tensor
+    from crl.inference.fit import check_min_size
 
     left, right = read_rgb(left_path), read_rgb(right_path)
     if left.shape != right.shape:
         raise ValueError(f"stereo pair sizes differ: {left_path} is {left.shape[1]} x {left.shape[0]}, "
                          f"{right_path} is {right.shape[1]} x {right.shape[0]} (width x height)")
+    check_min_size(left.shape[0], left.shape[1], f"the pair {left_path}, {right_path}")
+    grey = {left_path: _is_grey(left), right_path: _is_grey(right)}
+    if grey[left_path] != grey[right_path]:
+        colour_path = right_path if grey[left_path] else left_path
+        grey_path = left_path if grey[left_path] else right_path
+        warn(f"warning: {grey_path} is greyscale but {colour_path} is colour; using both as grey")
+        left, right = _as_grey(left), _as_grey(right)
     return rgb_to_tensor(left), rgb_to_tensor(right), left
 
 
 def run(args):
-    from pathlib import Path
+    import sys
 
     import torch
     from tqdm import tqdm
 
+    from crl.cli.outputs import prepare_output_folder
     from crl.inference import load_predictor
+    from crl.inference.device import resolve_device
     from crl.inference.writers import parse_formats, write_disparity
     from crl.models import default_model_path
 
     formats = parse_formats(args.format)
     pairs = find_pairs(args.left, args.right)
     calib = read_calibration(args)
+    device = resolve_device(args.device, "--device")
+    output = prepare_output_folder(args.output)
     checkpoint = args.checkpoint or default_model_path()
-    predictor = load_predictor(checkpoint, device=args.device, fit_mode="pad" if args.pad else "resize",
+    predictor = load_predictor(checkpoint, device=device, fit_mode="pad" if args.pad else "resize",
                                autocast_dtype=torch.bfloat16 if args.bf16 else None)
-    output = Path(args.output)
     progress = tqdm(pairs, unit="pair", disable=args.no_progress or len(pairs) == 1)
-    for left_path, right_path in progress:
-        left, right, left_rgb = read_pair(left_path, right_path)
+    for name, left_path, right_path in progress:
+        left, right, left_rgb = read_pair(left_path, right_path,
+                                          warn=lambda text: progress.write(text, file=sys.stderr))
         disparity = predictor(left, right)
-        written = write_disparity(output / left_path.stem, disparity, formats, left_rgb, calib)
+        written = write_disparity(output / name, disparity, formats, left_rgb, calib)
         progress.write(f"{left_path} -> " + ", ".join(str(p) for p in written))
     return 0

@@ -1,9 +1,10 @@
-"""Make a model file from a training checkpoint: weights, specs and input mean only.
-
-    crl slim runs/crl/3_0S/model_final.pt crl_model.pt --half
-"""
+"""Make a model file from a training checkpoint: weights, specs and input mean only."""
 
 HELP = "strip a training checkpoint down to a model file"
+EPILOG = """examples:
+  crl slim runs/crl/3_0S/model_final.pt crl_model.pt --half
+  crl infer --left im0.png --right im1.png --checkpoint crl_model.pt
+"""
 
 
 def add_arguments(parser):
@@ -16,8 +17,10 @@ def add_arguments(parser):
 def run(args):
     import os
 
+    from crl.cli.outputs import check_output_file
     from crl.inference.model_file import slim_model_file
 
+    check_output_file(args.output)
     path = slim_model_file(args.checkpoint, args.output, half=args.half, note=args.note)
     print(f"wrote {path} ({os.path.getsize(path) / 1e6:.1f} MB)")
     return 0

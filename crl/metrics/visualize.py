@@ -8,8 +8,8 @@ import torch
 
 # KITTI devkit error colours: bins of min(|e| / 3, 20 |e| / |gt|) (1 = the D1 outlier
 # boundary), from dark blue (tiny error) to dark red (devkit io_disp.h errorImage).
-_ERROR_BINS = np.array([0.0, 0.0625, 0.125, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0, np.inf])
-_ERROR_COLOURS = np.array(
+ERROR_BINS = np.array([0.0, 0.0625, 0.125, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0, np.inf])
+ERROR_COLOURS = np.array(
     [
         [49, 54, 149],
         [69, 117, 180],
@@ -47,7 +47,7 @@ def colourise_error(pred: torch.Tensor, gt: torch.Tensor) -> np.ndarray:
     valid = np.isfinite(gt_values) & np.isfinite(pred_values)
     error = np.abs(np.where(valid, pred_values - gt_values, 0.0))
     relative = np.minimum(error / 3.0, 20.0 * error / np.maximum(np.abs(gt_values), 1e-6))
-    bins = np.clip(np.searchsorted(_ERROR_BINS, relative, side="right") - 1, 0, len(_ERROR_COLOURS) - 1)
-    rgb = _ERROR_COLOURS[bins]
+    bins = np.clip(np.searchsorted(ERROR_BINS, relative, side="right") - 1, 0, len(ERROR_COLOURS) - 1)
+    rgb = ERROR_COLOURS[bins]
     rgb[~valid] = 0
     return rgb
