@@ -35,3 +35,11 @@ def test_reports_errors_without_a_traceback(tmp_path, capsys):
     assert f"{bad}:1:32: layer 'x' (ReLU): expected bottom 'nothing'" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         tool.main([str(bad), "--input", "left"])   # not NAME=NxCxHxW
+
+
+def test_a_solver_file_is_named_as_one(capsys):
+    solver = ROOT / "prototxt" / "solver_dispnet.prototxt"
+    assert tool.main([str(solver)]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith(f"build_net.py: error: {solver}:")
+    assert "found a solver prototxt" in err and "pass the net spec instead" in err

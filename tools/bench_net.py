@@ -1,8 +1,5 @@
 #!/usr/bin/env python
-"""Times a whole CRL forward pass (TEST phase) and says where the time goes (issue 6).
-
-    python tools/bench_net.py [--stage1] [--size HxW] [--threads N] [--repeats R]
-                              [--json FILE] [--divide D] [--channels-last] [--bf16]
+"""Times a whole CRL forward pass (TEST phase) and says where the time goes.
 
 The image size (default KITTI's 375 x 1242) is brought to the net's input size by the
 DispNet protocol (resized to the next multiples of 64: 384 x 1280), and the net runs on
@@ -39,6 +36,11 @@ from crl.net import build_cascade, build_net  # noqa: E402
 from crl.proto.narrow import narrow  # noqa: E402
 
 SPECS = (ROOT / "prototxt" / "dispfulnet.prototxt", ROOT / "prototxt" / "dispresnet.prototxt")
+EPILOG = """examples:
+  tools/bench_net.py --repeats 3
+  tools/bench_net.py --channels-last --bf16
+  tools/bench_net.py --divide 8 --size 500x741        # the shipped model's width, demo pair size
+"""
 
 
 def parse_size(text: str) -> tuple:
@@ -110,7 +112,8 @@ def max_abs_diff(first, second) -> float:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=__doc__, epilog=EPILOG,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--stage1", action="store_true", help="DispFulNet alone (CRL's stage 1)")
     parser.add_argument("--size", type=parse_size, default=(375, 1242),
                         help="image size HxW before fitting to the net (default 375x1242, KITTI)")

@@ -1,6 +1,4 @@
-"""Benchmarks crl's custom ops against pure-PyTorch baselines (issue 2).
-
-    python tools/bench_ops.py [--threads N] [--json FILE] [--only NAME]
+"""Benchmarks crl's custom ops against pure-PyTorch baselines.
 
 Prints the machine's fp32 roofline (a large sgemm and a copy), then for every bench/<op>.py
 (correlation1d, warp, downsample, ...) a table per case: median ms, our speedup over each
@@ -24,6 +22,12 @@ import bench  # noqa: E402  (needs the repository root on sys.path)
 from bench.common import Report, measure_roofline  # noqa: E402
 
 
+EPILOG = """examples:
+  tools/bench_ops.py
+  tools/bench_ops.py --threads 1 --only correlation1d --json ops.json
+"""
+
+
 def bench_modules() -> list[str]:
     """Names of the op benchmarks in bench/, i.e. every module except the shared helpers."""
     return sorted(m.name for m in pkgutil.iter_modules(bench.__path__) if m.name != "common")
@@ -31,7 +35,8 @@ def bench_modules() -> list[str]:
 
 def main(argv=None) -> int:
     names = bench_modules()
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=__doc__, epilog=EPILOG,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--threads", type=int, default=None,
                         help="torch / OpenMP threads (default: torch's default)")
     parser.add_argument("--json", metavar="FILE", help="also write all rows to FILE as JSON")

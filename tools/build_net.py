@@ -1,9 +1,6 @@
 #!/usr/bin/env python
 """Build a net (or a two-stage cascade) from prototxt specs and print its layer table.
 
-    python tools/build_net.py PROTOTXT [PROTOTXT2] [--phase TRAIN|TEST]
-                              [--input NAME=NxCxHxW ...] [--forward] [--repeat N] [--brief]
-
 The table has the columns of Table 1 of the CRL paper (kernel, stride, channels in/out, input
 and output downsampling factor, what feeds the layer) plus parameters and multiply-accumulates
 per layer and in total. Two prototxts build the cascade stage 1 -> stage 2 (e.g. DispFulNet ->
@@ -23,6 +20,11 @@ import torch  # noqa: E402
 from crl.net import build_cascade, build_net, format_table, layer_table  # noqa: E402
 from crl.proto import ProtoTextError  # noqa: E402
 
+EPILOG = """examples:
+  tools/build_net.py prototxt/dispresnet.prototxt --brief
+  tools/build_net.py prototxt/dispfulnet.prototxt prototxt/dispresnet.prototxt --forward
+  tools/build_net.py prototxt/dispnetc.prototxt --input img0=1x3x384x1280 --input img1=1x3x384x1280
+"""
 # Layers Table 1 does not list (no parameters, no MACs, so the totals stay whole).
 _BRIEF_HIDDEN = ("ReLU", "NegReLU", "DataAugmentation")
 
@@ -69,7 +71,8 @@ def run_forward(net, repeat: int) -> None:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(description=__doc__, epilog=EPILOG,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("prototxt", nargs="+", help="one net spec, or two for a cascade")
     parser.add_argument("--phase", default="TEST", choices=("TRAIN", "TEST"))
     parser.add_argument("--input", action="append", type=parse_shape, default=[],
@@ -88,7 +91,7 @@ def main(argv=None) -> int:
         else:
             net = build_net(args.prototxt[0], args.phase, shapes)
     except (ProtoTextError, ValueError, FileNotFoundError) as error:
-        print(f"error: {error}", file=sys.stderr)
+        print(f"build_net.py: error: {error}", file=sys.stderr)
         return 1
     rows = layer_table(net)
     shown = [row for row in rows if not (args.brief and row.type in _BRIEF_HIDDEN)]
