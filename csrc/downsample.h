@@ -80,6 +80,26 @@ CRL_HOST_DEVICE CRL_INLINE void downsample_taps(const DownsampleAxis& axis, int6
   last = nearest + axis.radius < axis.size_in - 1 ? nearest + axis.radius : axis.size_in - 1;
 }
 
+// The taps of output index t that carry weight: downsample_taps without the taps of weight 0
+// at its ends (|i - c| >= s there), so that a tap the tent leaves out is not read at all and
+// an inf there cannot turn the sum into NaN (0 * inf). The CPU tables and the CUDA kernels
+// both sum over exactly these.
+CRL_HOST_DEVICE CRL_INLINE void downsample_weighted_taps(const DownsampleAxis& axis, int64_t t,
+                                                         int64_t& first, int64_t& last) {
+  downsample_taps(axis, t, first, last);
+  const double centre = downsample_centre(axis, t);
+  while (first < last && downsample_tent(first, centre, axis.scale) == 0.0) ++first;
+  while (last > first && downsample_tent(last, centre, axis.scale) == 0.0) --last;
+}
+
+// The weight with which output index t reads input index i (0 when i is not one of its taps).
+CRL_HOST_DEVICE CRL_INLINE double downsample_weight(const DownsampleAxis& axis, int64_t t,
+                                                    int64_t i) {
+  int64_t first = 0, last = 0;
+  downsample_taps(axis, t, first, last);
+  return i < first || i > last ? 0.0 : downsample_tent(i, downsample_centre(axis, t), axis.scale);
+}
+
 // The output indices whose taps may include input index i, as [first, last]: a superset (one
 // spare index each side against rounding); the tent weight is 0 for the extra ones. Used by
 // the backward, which gathers instead of scattering.
@@ -96,6 +116,16 @@ CRL_HOST_DEVICE CRL_INLINE void downsample_sources(const DownsampleAxis& axis, i
   const int64_t hi = static_cast<int64_t>(::ceil((i + axis.scale) / step)) + 1;
   first = lo > 0 ? lo : 0;
   last = hi < axis.size_out - 1 ? hi : axis.size_out - 1;
+}
+
+// The output indices that read input index i with a non-zero weight, as [first, last] (the
+// transpose of downsample_weighted_taps, for the backward's gathers).
+CRL_HOST_DEVICE CRL_INLINE void downsample_weighted_sources(const DownsampleAxis& axis,
+                                                            int64_t i, int64_t& first,
+                                                            int64_t& last) {
+  downsample_sources(axis, i, first, last);
+  while (first < last && downsample_weight(axis, first, i) == 0.0) ++first;
+  while (last > first && downsample_weight(axis, last, i) == 0.0) --last;
 }
 
 // Caffe's NaN test, nan_weight / valid_weight > 0.5, written as a product and with ties held

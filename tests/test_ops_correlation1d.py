@@ -1,6 +1,8 @@
 """crl.ops.correlation1d (SPEC §2 Correlation1D): reference equality, gradients, errors."""
 
 import itertools
+import subprocess
+import sys
 
 import pytest
 import torch
@@ -8,7 +10,7 @@ import torch
 from crl.ops import Correlation1D, correlation1d
 from crl.ops import reference
 
-from isa_paths import run_under_every_isa
+from isa_paths import ISA_PATHS, run_under_isa
 
 # pad, kernel_size, max_displacement, stride_1, stride_2, single_direction (issue 2's grid).
 GRID = list(itertools.product([0, 3], [1, 3], [0, 1, 4], [1, 2], [1, 2], [-1, 0, 1]))
@@ -79,6 +81,43 @@ def test_float32_unit_stride_paths_match_reference(params, width, layout):
     grad_left, grad_right = torch.ops.crl.correlation1d_backward(grad, left, right, *combo)
     torch.testing.assert_close(grad_left, l_ref.grad.float(), rtol=1e-5, atol=1e-5)
     torch.testing.assert_close(grad_right, r_ref.grad.float(), rtol=1e-5, atol=1e-5)
+
+
+def test_wide_rows_match_reference():
+    # W = 4096 at CRL's 81 offsets: the backward's skewed layouts (RowPlan) over many blocks.
+    params = dict(pad=40, max_displacement=40)
+    left, right = _pair((1, 3, 2, 4096), seed=5)
+    expected = reference.correlation1d(left, right, **params)
+    torch.testing.assert_close(correlation1d(left, right, **params), expected, rtol=0, atol=1e-13)
+    grad = torch.randn(expected.shape, dtype=torch.float64, generator=torch.Generator().manual_seed(6))
+    l_ref, r_ref = left.clone().requires_grad_(), right.clone().requires_grad_()
+    reference.correlation1d(l_ref, r_ref, **params).backward(grad)
+    grad_left, grad_right = torch.ops.crl.correlation1d_backward(grad, left, right,
+                                                                 40, 1, 40, 1, 1, 0)
+    torch.testing.assert_close(grad_left, l_ref.grad, rtol=0, atol=1e-13)
+    torch.testing.assert_close(grad_right, r_ref.grad, rtol=0, atol=1e-13)
+
+
+def test_backward_scratch_grows_linearly_with_width():
+    # The backward's per-thread scratch is O(W (D + block)): about 18 MiB at W = 8192, D = 81
+    # (a dense W x W layout of grad_output would take 270 MiB). Peak RSS of a fresh process.
+    script = (
+        "import resource, torch; from crl.ops import correlation1d\n"
+        "torch.set_num_threads(1)\n"
+        "def peak_mib(): return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024\n"
+        "def backward(width):\n"
+        "    left, right = torch.randn(2, 1, 4, 1, width).unbind(0)\n"
+        "    grad = torch.randn(1, 81, 1, width)\n"
+        "    torch.ops.crl.correlation1d_backward(grad, left, right, 40, 1, 40, 1, 1, 0)\n"
+        "backward(64)\n"
+        "before = peak_mib()\n"
+        "backward(8192)\n"
+        "print(peak_mib() - before)\n")
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 0, done.stderr
+    growth_mib = float(done.stdout)
+    assert growth_mib < 48, f"one W = 8192 backward grew the peak RSS by {growth_mib:.0f} MiB"
 
 
 def test_output_shape_and_zero_offset_channel_at_crl_settings():
@@ -164,20 +203,30 @@ def test_results_are_bitwise_deterministic_across_thread_counts():
         assert torch.equal(a, b)
 
 
-def test_every_cpu_instruction_set_path_matches_reference():
-    # CRL_CPU_ISA picks the kernel's vector path at load time (csrc/cpu/isa.h); run each in a
-    # fresh process. A path the CPU lacks falls back, so this passes on any x86 / ARM host.
+@pytest.mark.parametrize("isa", ISA_PATHS)
+def test_every_cpu_instruction_set_path_matches_reference(isa):
+    # Each vector path (csrc/cpu/isa.h) in a fresh process: the unit-stride products (forward
+    # and backward, NCHW and NHWC) and the offset-blocked kernels, in float64 and float32.
     script = (
-        "import torch; from crl.ops import correlation1d, reference\n"
+        "from crl.ops import correlation1d, reference\n"
         "g = torch.Generator().manual_seed(1)\n"
-        "l, r = (torch.randn(2, 5, 4, 37, generator=g, dtype=torch.float64) for _ in range(2))\n"
+        "l, r = (torch.randn(2, 13, 4, 37, generator=g, dtype=torch.float64) for _ in range(2))\n"
         "for p in [dict(pad=3, max_displacement=3), dict(pad=1, kernel_size=3,"
         " max_displacement=2, stride_1=2, single_direction=-1)]:\n"
-        "    torch.testing.assert_close(correlation1d(l, r, **p),"
-        " reference.correlation1d(l, r, **p), rtol=0, atol=1e-13)\n"
-        "    torch.testing.assert_close(correlation1d(l.float(), r.float(), **p),"
-        " reference.correlation1d(l, r, **p).float(), rtol=1e-5, atol=1e-6)\n")
-    run_under_every_isa(script, isas=("default", "avx2"))
+        "    want = reference.correlation1d(l, r, **p)\n"
+        "    grad = torch.randn(want.shape, generator=g, dtype=torch.float64)\n"
+        "    a, b = l.clone().requires_grad_(), r.clone().requires_grad_()\n"
+        "    reference.correlation1d(a, b, **p).backward(grad)\n"
+        "    for dt, tol in ((torch.float64, 1e-13), (torch.float32, 1e-5)):\n"
+        "        for fmt in (torch.contiguous_format, torch.channels_last):\n"
+        "            x, y = (t.to(dt).contiguous(memory_format=fmt).detach().requires_grad_()"
+        " for t in (l, r))\n"
+        "            out = correlation1d(x, y, **p)\n"
+        "            torch.testing.assert_close(out, want.to(dt), rtol=tol, atol=tol)\n"
+        "            out.backward(grad.to(dt))\n"
+        "            torch.testing.assert_close(x.grad, a.grad.to(dt), rtol=tol, atol=tol)\n"
+        "            torch.testing.assert_close(y.grad, b.grad.to(dt), rtol=tol, atol=tol)\n")
+    run_under_isa(script, isa)
 
 
 def test_module_uses_caffe_parameter_names():
@@ -249,5 +298,22 @@ def test_cuda_matches_cpu(dtype):
         grad = torch.randn_like(out)
         cuda_grads = torch.ops.crl.correlation1d_backward(grad, left.cuda(), right.cuda(), *combo)
         cpu_grads = torch.ops.crl.correlation1d_backward(grad.cpu(), left, right, *combo)
+        for got, want in zip(cuda_grads, cpu_grads):
+            torch.testing.assert_close(got.cpu(), want)
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA build of torch and a GPU")
+def test_cuda_runs_sizes_beyond_the_grid_limits():
+    # CUDA grids hold at most 65535 blocks along y and z: H_out = 70000 rows, and N = 70000
+    # images (N x offset blocks), both past that, through the kernels' grid-stride loops.
+    params = dict(pad=2, max_displacement=2)
+    for shape in [(1, 2, 70000, 6), (70000, 2, 1, 6)]:
+        left, right = _pair(shape, torch.float32)
+        out = correlation1d(left.cuda(), right.cuda(), **params)
+        torch.testing.assert_close(out.cpu(), correlation1d(left, right, **params))
+        grad = torch.randn_like(out)
+        cuda_grads = torch.ops.crl.correlation1d_backward(grad, left.cuda(), right.cuda(),
+                                                          2, 1, 2, 1, 1, 0)
+        cpu_grads = torch.ops.crl.correlation1d_backward(grad.cpu(), left, right, 2, 1, 2, 1, 1, 0)
         for got, want in zip(cuda_grads, cpu_grads):
             torch.testing.assert_close(got.cpu(), want)

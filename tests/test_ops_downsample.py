@@ -11,7 +11,7 @@ import torch.nn.functional as F
 from crl import ops
 from crl.ops import reference
 
-from isa_paths import run_under_every_isa
+from isa_paths import ISA_PATHS, run_under_isa
 
 TOLERANCE = {torch.float32: dict(rtol=1e-5, atol=1e-6), torch.float64: dict(rtol=1e-12, atol=1e-13)}
 
@@ -98,6 +98,19 @@ def test_nan_rule():
     assert math.isnan(first([nan, 7.0, 1.0, 1.0, 1.0]))  # NaN weight 1 > half of 0.5
     assert first([7.0, 9.0, nan, 1.0, 1.0]) == pytest.approx((7 + 4.5) / 1.5)  # weight-0 NaN
     assert math.isnan(first([nan, nan, 1.0, 1.0, 1.0]))
+
+
+def test_taps_of_zero_weight_are_not_read():
+    # 5 -> 3: output 0 spans taps 0..2, and tap 2 has weight 0 (|2 - c| = s = 2), so an inf
+    # there stays out of it (0 * inf would make it NaN); output 1 reads tap 2 with weight 1.
+    x = torch.tensor([7.0, 9.0, math.inf, 1.0, 1.0], dtype=torch.float64).view(1, 1, 1, 5)
+    out = ops.downsample(x, (1, 3)).flatten()
+    assert out[0].item() == pytest.approx((7 + 0.5 * 9) / 1.5) and out[1].item() == math.inf
+    # The transpose: input 2 is read by output 1 only, so an inf gradient at output 0 does
+    # not reach it.
+    grad = torch.tensor([math.inf, 1.0, 1.0], dtype=torch.float64).view(1, 1, 1, 3)
+    grad_input = torch.ops.crl.downsample_backward(grad, x).flatten()
+    assert grad_input[2].item() == pytest.approx(1 / 2)
 
 
 @pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
@@ -218,11 +231,11 @@ def test_errors(call, error, message):
         call()
 
 
-def test_every_cpu_instruction_set_path_matches_reference():
-    # CRL_CPU_ISA picks the kernels' vector path at load time (csrc/cpu/isa.h); each runs in a
-    # fresh process (a path the CPU lacks falls back).
+@pytest.mark.parametrize("isa", ISA_PATHS)
+def test_every_cpu_instruction_set_path_matches_reference(isa):
+    # Each vector path of the kernels (csrc/cpu/isa.h), in a fresh process.
     script = (
-        "import math, torch; from crl.ops import downsample, reference\n"
+        "import math; from crl.ops import downsample, reference\n"
         "g = torch.Generator().manual_seed(1)\n"
         "for dt in (torch.float32, torch.float64):\n"
         "    x = torch.randn(2, 2, 37, 53, generator=g, dtype=dt)\n"
@@ -234,7 +247,7 @@ def test_every_cpu_instruction_set_path_matches_reference():
         "        torch.testing.assert_close(out, ref, rtol=1e-5, atol=1e-6, equal_nan=True)\n"
         "        out.backward(grad); ref.backward(grad)\n"
         "        torch.testing.assert_close(a.grad, b.grad, rtol=1e-5, atol=1e-6)\n")
-    run_under_every_isa(script)
+    run_under_isa(script, isa)
 
 
 def test_traces_with_fake_tensors():
@@ -244,3 +257,19 @@ def test_traces_with_fake_tensors():
     torch.testing.assert_close(exported.module()(x, reference_size), layer(x, reference_size))
     compiled = torch.compile(layer, backend="eager", fullgraph=True)
     torch.testing.assert_close(compiled(x, reference_size), layer(x, reference_size))
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA build of torch and a GPU")
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_cuda_matches_cpu(dtype):
+    gen = torch.Generator().manual_seed(16)
+    cases = [((384, 768), (96, 192)), ((97, 131), (12, 16)), ((50, 70), (17, 23)),
+             ((9, 12), (20, 31)), ((33, 45), (1, 1)), ((1, 7), (4, 3))]
+    for in_size, out_size in cases:
+        x = with_nans(torch.randn(2, 3, *in_size, dtype=dtype, generator=gen), 0.3, gen)
+        x[..., -1] = math.inf  # the last column: weight 0 for some outputs, 1 for others
+        out = ops.downsample(x.cuda(), out_size)
+        torch.testing.assert_close(out.cpu(), ops.downsample(x, out_size), equal_nan=True)
+        grad = torch.randn(2, 3, *out_size, dtype=dtype, generator=gen)
+        torch.testing.assert_close(torch.ops.crl.downsample_backward(grad.cuda(), x.cuda()).cpu(),
+                                   torch.ops.crl.downsample_backward(grad, x))

@@ -9,7 +9,7 @@ import torch.nn.functional as F
 from crl import ops
 from crl.ops import reference
 
-from isa_paths import run_under_every_isa
+from isa_paths import ISA_PATHS, run_under_isa
 
 # (N, C, H, W): odd sizes, N > 1, C > 1, widths around the kernel's 16-column blocks.
 SHAPES = [(1, 1, 1, 1), (2, 3, 5, 7), (1, 4, 3, 16), (3, 2, 4, 33), (1, 3, 9, 50)]
@@ -234,7 +234,7 @@ def test_backward_grad_shape_error():
 # The start of the ISA subprocess scripts: check(img, d, grad) compares our forward and both
 # gradients with the reference.
 _CHECK_AGAINST_REFERENCE = (
-    "import torch; from crl.ops import warp, reference\n"
+    "from crl.ops import warp, reference\n"
     "def check(img, d, grad):\n"
     "    a = [t.clone().requires_grad_() for t in (img, d)]\n"
     "    b = [t.clone().requires_grad_() for t in (img, d)]\n"
@@ -245,10 +245,10 @@ _CHECK_AGAINST_REFERENCE = (
     " atol=1e-5)\n")
 
 
-def test_every_cpu_instruction_set_path_matches_reference():
-    # CRL_CPU_ISA picks the kernel's vector path at load time (csrc/cpu/isa.h); each runs in a
-    # fresh process (a path the CPU lacks falls back). W = 37: gathered, consecutive and tail
-    # columns; a smooth and a random disparity.
+@pytest.mark.parametrize("isa", ISA_PATHS)
+def test_every_cpu_instruction_set_path_matches_reference(isa):
+    # Each vector path of the kernel (csrc/cpu/isa.h), in a fresh process. W = 37: gathered,
+    # consecutive and tail columns; a smooth and a random disparity.
     script = _CHECK_AGAINST_REFERENCE + (
         "g = torch.Generator().manual_seed(1)\n"
         "for dt in (torch.float32, torch.float64):\n"
@@ -257,10 +257,11 @@ def test_every_cpu_instruction_set_path_matches_reference():
         "    for d in (torch.rand(2, 1, 4, 37, generator=g, dtype=dt) * 50 - 5,"
         " (2.3 + 0.01 * x).expand(2, 1, 4, 37).contiguous()):\n"
         "        check(img, d, torch.randn(2, 3, 4, 37, generator=g, dtype=dt))\n")
-    run_under_every_isa(script)
+    run_under_isa(script, isa)
 
 
-def test_every_block_kind_matches_reference_under_every_instruction_set():
+@pytest.mark.parametrize("isa", ISA_PATHS)
+def test_every_block_kind_matches_reference_under_every_instruction_set(isa):
     # One row per kind of 16-column block of the CPU kernel (csrc/cpu/warp_kernel.cpp), plus
     # a 7-column tail: consecutive (constant d), window (d changing by 0.3 px per pixel: taps
     # repeat or skip, within 32 of the block's first), gather (an occlusion-like jump back,
@@ -278,7 +279,7 @@ def test_every_block_kind_matches_reference_under_every_instruction_set():
         "    img = torch.randn(2, 3, len(rows), w, generator=g, dtype=torch.float64).to(dt)\n"
         "    check(img, d, torch.randn(2, 3, len(rows), w, generator=g,"
         " dtype=torch.float64).to(dt))\n")
-    run_under_every_isa(script)
+    run_under_isa(script, isa)
 
 
 def test_traces_with_fake_tensors():
@@ -287,3 +288,21 @@ def test_traces_with_fake_tensors():
     torch.testing.assert_close(exported.module()(image, disparity), ops.warp(image, disparity))
     compiled = torch.compile(ops.Warp(), backend="eager", fullgraph=True)
     torch.testing.assert_close(compiled(image, disparity), ops.warp(image, disparity))
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA build of torch and a GPU")
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_cuda_matches_cpu(dtype):
+    gen = torch.Generator().manual_seed(7)
+    for shape in SHAPES + [(2, 3, 5, 700)]:
+        n, c, h, w = shape
+        image = torch.randn(shape, dtype=dtype, generator=gen)
+        grad = torch.randn(shape, dtype=dtype, generator=gen)
+        for disparity in (random_disparity(n, h, w, dtype, -w, w + 1, gen),
+                          smooth_disparity(n, h, w, dtype)):
+            out = ops.warp(image.cuda(), disparity.cuda())
+            torch.testing.assert_close(out.cpu(), ops.warp(image, disparity), **TOLERANCE[dtype])
+            cuda_grads = torch.ops.crl.warp_backward(grad.cuda(), image.cuda(), disparity.cuda())
+            cpu_grads = torch.ops.crl.warp_backward(grad, image, disparity)
+            for got, want in zip(cuda_grads, cpu_grads):
+                torch.testing.assert_close(got.cpu(), want, **TOLERANCE[dtype])

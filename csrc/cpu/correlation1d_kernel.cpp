@@ -23,119 +23,45 @@ namespace crl {
 namespace correlation1d_kernels {
 namespace {
 
-// The per-row steps as one function per instruction set (isa.h); each inlines the kernels.
-template <typename T>
-struct RowKernels {
-  using Forward = void (*)(const RowPlan&, int64_t, const T*, const T*, T*);
-  using ForwardGemm = void (*)(const RowPlan&, int64_t, const T*, const T*, T*, bool);
-  using Grad = void (*)(const RowPlan&, int64_t, const T*, const T*, T*);
-  using GradGemm = void (*)(const RowPlan&, int64_t, const T*, const T*, const T*, const T*,
-                           T*, T*, bool);
-  Forward forward;
-  ForwardGemm forward_gemm;
-  Grad grad_left, grad_right;
-  GradGemm grad_gemm;
-};
-
-template <typename T>
-void forward_default(const RowPlan& p, int64_t i, const T* lb, const T* rb, T* acc) {
-  forward_terms<T, TilingDefault>(p, i, lb, rb, acc);
-}
-template <typename T>
-void grad_gemm_default(const RowPlan& p, int64_t i, const T* gt, const T* h, const T* lb,
-                       const T* rb, T* glb, T* grb, bool first) {
-  grad_gemm_terms<T, OuterDefault>(p, i, gt, h, lb, rb, glb, grb, first);
-}
-template <typename T>
-void forward_gemm_default(const RowPlan& p, int64_t i, const T* lb, const T* rb, T* acc,
-                          bool first) {
-  forward_gemm_terms<T, OuterDefault>(p, i, lb, rb, acc, first);
-}
-template <typename T>
-void grad_left_default(const RowPlan& p, int64_t i, const T* grad, const T* rb, T* glb) {
-  grad_left_terms<T, TilingDefault>(p, i, grad, rb, glb);
-}
-template <typename T>
-void grad_right_default(const RowPlan& p, int64_t i, const T* grad, const T* lb, T* grb) {
-  grad_right_terms<T, TilingDefault>(p, i, grad, lb, grb);
-}
-
-#if CRL_HAS_X86_ISA_DISPATCH
-template <typename T>
-CRL_TARGET_AVX512 void forward_avx512(const RowPlan& p, int64_t i, const T* lb, const T* rb,
-                                      T* acc) {
-  forward_terms<T, TilingAvx512>(p, i, lb, rb, acc);
-}
-template <typename T>
-CRL_TARGET_AVX512 void grad_gemm_avx512(const RowPlan& p, int64_t i, const T* gt, const T* h,
-                                        const T* lb, const T* rb, T* glb, T* grb, bool first) {
-  grad_gemm_terms<T, GradOuterAvx512>(p, i, gt, h, lb, rb, glb, grb, first);
-}
-template <typename T>
-CRL_TARGET_AVX512 void forward_gemm_avx512(const RowPlan& p, int64_t i, const T* lb,
-                                           const T* rb, T* acc, bool first) {
-  forward_gemm_terms<T, OuterAvx512>(p, i, lb, rb, acc, first);
-}
-template <typename T>
-CRL_TARGET_AVX512 void grad_left_avx512(const RowPlan& p, int64_t i, const T* grad, const T* rb,
-                                        T* glb) {
-  grad_left_terms<T, TilingAvx512>(p, i, grad, rb, glb);
-}
-template <typename T>
-CRL_TARGET_AVX512 void grad_right_avx512(const RowPlan& p, int64_t i, const T* grad,
-                                         const T* lb, T* grb) {
-  grad_right_terms<T, TilingAvx512>(p, i, grad, lb, grb);
-}
-template <typename T>
-CRL_TARGET_AVX2 void forward_avx2(const RowPlan& p, int64_t i, const T* lb, const T* rb, T* acc) {
-  forward_terms<T, TilingAvx2>(p, i, lb, rb, acc);
-}
-template <typename T>
-CRL_TARGET_AVX2 void grad_gemm_avx2(const RowPlan& p, int64_t i, const T* gt, const T* h,
-                                    const T* lb, const T* rb, T* glb, T* grb, bool first) {
-  grad_gemm_terms<T, OuterAvx2>(p, i, gt, h, lb, rb, glb, grb, first);
-}
-template <typename T>
-CRL_TARGET_AVX2 void forward_gemm_avx2(const RowPlan& p, int64_t i, const T* lb, const T* rb,
-                                       T* acc, bool first) {
-  forward_gemm_terms<T, OuterAvx2>(p, i, lb, rb, acc, first);
-}
-template <typename T>
-CRL_TARGET_AVX2 void grad_left_avx2(const RowPlan& p, int64_t i, const T* grad, const T* rb,
-                                    T* glb) {
-  grad_left_terms<T, TilingAvx2>(p, i, grad, rb, glb);
-}
-template <typename T>
-CRL_TARGET_AVX2 void grad_right_avx2(const RowPlan& p, int64_t i, const T* grad, const T* lb,
-                                     T* grb) {
-  grad_right_terms<T, TilingAvx2>(p, i, grad, lb, grb);
-}
-#endif
-
-template <typename T>
-RowKernels<T> row_kernels() {
-#if CRL_HAS_X86_ISA_DISPATCH
-  switch (cpu_isa()) {
-    case CpuIsa::kAvx512:
-      return {&forward_avx512<T>, &forward_gemm_avx512<T>, &grad_left_avx512<T>,
-              &grad_right_avx512<T>, &grad_gemm_avx512<T>};
-    case CpuIsa::kAvx2:
-      return {&forward_avx2<T>, &forward_gemm_avx2<T>, &grad_left_avx2<T>,
-              &grad_right_avx2<T>, &grad_gemm_avx2<T>};
-    default:
-      break;
+// The per-row steps, each run through run_for_cpu_isa (isa.h) with its ISA's tilings.
+struct ForwardStep {
+  template <CpuIsa Isa, typename T>
+  static CRL_INLINE void run(const RowPlan& p, int64_t i, const T* lb, const T* rb, T* acc) {
+    forward_terms<T, typename Tilings<Isa>::Band>(p, i, lb, rb, acc);
   }
-#endif
-  return {&forward_default<T>, &forward_gemm_default<T>, &grad_left_default<T>,
-          &grad_right_default<T>, &grad_gemm_default<T>};
-}
+};
+struct ForwardGemmStep {
+  template <CpuIsa Isa, typename T>
+  static CRL_INLINE void run(const RowPlan& p, int64_t i, const T* lb, const T* rb, T* acc,
+                             bool first) {
+    forward_gemm_terms<T, typename Tilings<Isa>::Outer>(p, i, lb, rb, acc, first);
+  }
+};
+struct GradLeftStep {
+  template <CpuIsa Isa, typename T>
+  static CRL_INLINE void run(const RowPlan& p, int64_t i, const T* grad, const T* rb, T* glb) {
+    grad_left_terms<T, typename Tilings<Isa>::Band>(p, i, grad, rb, glb);
+  }
+};
+struct GradRightStep {
+  template <CpuIsa Isa, typename T>
+  static CRL_INLINE void run(const RowPlan& p, int64_t i, const T* grad, const T* lb, T* grb) {
+    grad_right_terms<T, typename Tilings<Isa>::Band>(p, i, grad, lb, grb);
+  }
+};
+struct GradGemmStep {
+  template <CpuIsa Isa, typename T>
+  static CRL_INLINE void run(const RowPlan& p, int64_t i, const T* gt, const T* h, const T* lb,
+                             const T* rb, T* glb, T* grb, bool first) {
+    grad_gemm_terms<T, typename Tilings<Isa>::GradOuter>(p, i, gt, h, lb, rb, glb, grb, first);
+  }
+};
 
 // Forward over all N * H_out output rows. T is the accumulation type (float for half/bf16).
 template <typename scalar_t, typename T>
 void forward_cpu(const RowPlan& p, const at::Tensor& left, const at::Tensor& right,
                  at::Tensor& out) {
   const auto& g = p.g;
-  const auto kernels = row_kernels<T>();
   // Unit strides make the band a plain diagonal band of a matrix product (forward_gemm_terms).
   const bool gemm = g.stride_1 == 1 && g.stride_2 == 1;
   const scalar_t* lp = left.const_data_ptr<scalar_t>();
@@ -154,11 +80,12 @@ void forward_cpu(const RowPlan& p, const at::Tensor& left, const at::Tensor& rig
         copy_row_to_buffer(p, lp + n * ls[0] + row * ls[2], ls[1], ls[3], lbuf.data());
         copy_row_to_buffer(p, rp + n * rs[0] + row * rs[2], rs[1], rs[3], rbuf.data());
         for (int64_t i = 0; i < g.kernel_size; ++i) {
+          const T* lb = lbuf.data() + p.origin;
+          const T* rb = rbuf.data() + p.origin;
           if (gemm) {
-            kernels.forward_gemm(p, i, lbuf.data() + p.origin, rbuf.data() + p.origin,
-                                 acc.data(), i == 0 && j == 0);
+            run_for_cpu_isa<ForwardGemmStep>(p, i, lb, rb, acc.data(), i == 0 && j == 0);
           } else {
-            kernels.forward(p, i, lbuf.data() + p.origin, rbuf.data() + p.origin, acc.data());
+            run_for_cpu_isa<ForwardStep>(p, i, lb, rb, acc.data());
           }
         }
       }
@@ -183,7 +110,6 @@ template <typename scalar_t, typename T>
 void backward_cpu(const RowPlan& p, const at::Tensor& grad_out, const at::Tensor& left,
                   const at::Tensor& right, at::Tensor& grad_left, at::Tensor& grad_right) {
   const auto& g = p.g;
-  const auto kernels = row_kernels<T>();
   const scalar_t* gp = grad_out.const_data_ptr<scalar_t>();
   const scalar_t* lp = left.const_data_ptr<scalar_t>();
   const scalar_t* rp = right.const_data_ptr<scalar_t>();
@@ -211,6 +137,8 @@ void backward_cpu(const RowPlan& p, const at::Tensor& grad_out, const at::Tensor
       const int64_t n = task / g.height, row = task % g.height;
       int64_t first = 0, last = -1;
       correlation1d_rows_using(g, row, &first, &last);
+      const T* lb = lbuf.data() + p.origin;
+      const T* rb = rbuf.data() + p.origin;
       if (!(first <= last && gemm_covers_rows)) {
         zero_accumulated(p, glbuf.data());
         zero_accumulated(p, grbuf.data());
@@ -224,17 +152,17 @@ void backward_cpu(const RowPlan& p, const at::Tensor& grad_out, const at::Tensor
           copy_grad_skewed(p, gp + n * gs[0] + y * gs[2], gs[1], gs[3], gbuf.data(), gt.data(),
                            h.data());
           for (int64_t i = 0; i < g.kernel_size; ++i) {
-            kernels.grad_gemm(p, i, gt.data(), h.data(), lbuf.data() + p.origin,
-                              rbuf.data() + p.origin, glbuf.data() + p.origin,
-                              grbuf.data() + p.origin, y == first && i == 0);
+            run_for_cpu_isa<GradGemmStep>(p, i, gt.data(), h.data(), lb, rb,
+                                          glbuf.data() + p.origin, grbuf.data() + p.origin,
+                                          y == first && i == 0);
           }
           continue;
         }
         copy_grad_to_buffer(p, gp + n * gs[0] + y * gs[2], gs[1], gs[3], gbuf.data());
         const T* grad = gbuf.data() + p.grad_origin;
         for (int64_t i = 0; i < g.kernel_size; ++i) {
-          kernels.grad_left(p, i, grad, rbuf.data() + p.origin, glbuf.data() + p.origin);
-          kernels.grad_right(p, i, grad, lbuf.data() + p.origin, grbuf.data() + p.origin);
+          run_for_cpu_isa<GradLeftStep>(p, i, grad, rb, glbuf.data() + p.origin);
+          run_for_cpu_isa<GradRightStep>(p, i, grad, lb, grbuf.data() + p.origin);
         }
       }
       store_row_buffer(p, glbuf.data(), scale, glp + n * os[0] + row * os[2], os[1]);

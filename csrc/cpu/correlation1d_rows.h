@@ -42,9 +42,14 @@ struct RowPlan {
   // The unit-stride forward's x-major accumulator: row x at x * fwd_stride, offset d at
   // column fwd_guard + d; the guards take the rectangle's entries outside the band.
   int64_t fwd_stride, fwd_guard;
-  // grad_output of one row in the two layouts of the unit-stride backward (grad_gemm_terms):
-  // gt[x][kMaxBlock + d] = G[d][x] and h[d + x][x] = G[d][x], zero elsewhere.
-  int64_t gt_stride, gt_size, h_stride, h_size;
+  // grad_output of one row in the two layouts of the unit-stride backward (grad_gemm_terms),
+  // zero outside the band:
+  //   gt[x][kMaxBlock + d] = G[d][x]          (gt_stride per x)
+  //   h[t][x] = G[t - x][x] for t = x + d      at t * h_stride + h_skew + x - t
+  // h is stored skewed, a strip of the columns x near t only (a rectangle of grad_gemm_terms
+  // reads t - x in [-(kMaxBlock - 1), kMaxBlock + D - 2]), so it takes O(W_out (D + block))
+  // memory, not the dense (W_out + D) x W_out matrix of which only that band is used.
+  int64_t gt_stride, gt_size, h_stride, h_skew, h_rows, h_size;
   std::vector<int64_t> left_off;   // [i]: offset of left window column i (phase * C * len + q)
   std::vector<int64_t> right_off;  // [i * D + d]: the same for the right read of offset d
   std::vector<int64_t> right_q;    // [i * D + d]: q of that read
@@ -93,8 +98,10 @@ inline RowPlan make_row_plan(const Correlation1DGeometry& g) {
   p.fwd_stride = kMaxRows + D + kMaxRows + kMaxBlock;
   p.gt_stride = D + 2 * kMaxBlock;
   p.gt_size = p.out_len * p.gt_stride;
-  p.h_stride = p.out_len + kMaxBlock;
-  p.h_size = (p.out_len + D + kMaxBlock) * p.h_stride;
+  p.h_skew = kMaxBlock + D - 2;
+  p.h_stride = p.h_skew + kMaxBlock;
+  p.h_rows = p.out_len + D + kMaxBlock;
+  p.h_size = p.h_rows * p.h_stride;
   p.left_off.resize(k);
   for (int64_t i = 0; i < k; ++i) p.left_off[i] = left_phase[i] * p.phase_stride() + left_q[i];
   p.right_off.resize(k * D);
@@ -187,7 +194,7 @@ void copy_grad_skewed(const RowPlan& p, const scalar_t* src, int64_t stride_d, i
   }
   store_transposed(rows, W_out, D, W_out, T(1), gt + kMaxBlock, p.gt_stride);
   for (int64_t t = 0; t < W_out + D - 1; ++t) {  // h[t][x] = G[t - x][x]
-    T* dst = h + t * p.h_stride;
+    T* dst = h + t * p.h_stride + p.h_skew - t;
     const int64_t x_lo = std::max<int64_t>(0, t - D + 1), x_hi = std::min<int64_t>(W_out, t + 1);
     for (int64_t x = x_lo; x < x_hi; ++x) dst[x] = rows[(t - x) * W_out + x];
   }

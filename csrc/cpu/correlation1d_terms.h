@@ -6,8 +6,11 @@
 #include <algorithm>
 #include <cstdint>
 
+#include <c10/util/Exception.h>
+
 #include "cpu/band_block.h"
 #include "cpu/correlation1d_rows.h"
+#include "cpu/isa.h"
 
 namespace crl {
 namespace correlation1d_kernels {
@@ -17,21 +20,60 @@ template <int Bytes_, int Rows_, int Vectors_>
 struct Tiling {
   static constexpr int kBytes = Bytes_, kRows = Rows_, kVectors = Vectors_;
 };
-// band_block (offset-blocked) tilings; 6 x 2 measured best on AVX-512 of 8x1 ... 12x1, 8x2.
-using TilingAvx512 = Tiling<64, 6, 2>;   // 12 zmm accumulators
-using TilingAvx2 = Tiling<32, 6, 2>;     // 12 of the 16 ymm registers
-using TilingDefault = Tiling<16, 4, 2>;  // 8 of the 16 xmm registers (SSE2 / NEON)
-// outer_block tilings: rows are output columns (forward) or channels (backward).
-using OuterAvx512 = Tiling<64, 8, 3>;      // 24 zmm accumulators
-using OuterAvx2 = Tiling<32, 4, 3>;        // 12 ymm
-using OuterDefault = Tiling<16, 4, 2>;     // 8 xmm
-using GradOuterAvx512 = Tiling<64, 12, 2>; // 24 zmm; 72% of its rectangle is band
-static_assert(OuterAvx512::kRows <= kMaxRows && GradOuterAvx512::kRows <= kMaxRows,
-              "row buffers keep kMaxRows spare rows for the last block of channels");
 
+// The tilings of each instruction set (cpu/isa.h):
+//   Band       band_block, offset-blocked (forward_terms, grad_left_terms, grad_right_terms)
+//   Outer      outer_block, rows are output columns (forward_gemm_terms)
+//   GradOuter  outer_block, rows are channels (grad_gemm_terms)
+template <CpuIsa Isa>
+struct Tilings;
+template <>
+struct Tilings<CpuIsa::kAvx512> {
+  using Band = Tiling<64, 6, 2>;        // 12 zmm; 6 x 2 measured best of 8x1 ... 12x1, 8x2
+  using Outer = Tiling<64, 8, 3>;       // 24 zmm
+  using GradOuter = Tiling<64, 12, 2>;  // 24 zmm; 72% of its rectangle is band
+};
+template <>
+struct Tilings<CpuIsa::kAvx2> {
+  using Band = Tiling<32, 6, 2>;   // 12 of the 16 ymm registers
+  using Outer = Tiling<32, 4, 3>;  // 12 ymm
+  using GradOuter = Outer;
+};
+template <>
+struct Tilings<CpuIsa::kDefault> {
+  using Band = Tiling<16, 4, 2>;  // 8 of the 16 xmm registers (SSE2 / NEON)
+  using Outer = Tiling<16, 4, 2>;
+  using GradOuter = Outer;
+};
+
+// Columns of one accumulator row of a tiling (its vectors times their lanes).
 template <typename T, typename Tile>
 constexpr int64_t block_width() {
   return Tile::kVectors * Tile::kBytes / static_cast<int64_t>(sizeof(T));
+}
+
+// What RowPlan's sizes assume of the tilings, one predicate per use:
+// - band_block over W_out (forward_terms, grad_left_terms, grad_right_terms): a block of
+//   columns ends within out_len (W_out rounded up to kMaxBlock), so its width divides
+//   kMaxBlock;
+// - outer_block with rows over W_out (forward_gemm_terms): the row count divides kMaxBlock
+//   (the x-major accumulator has out_len rows), the width is at most kMaxBlock and the left
+//   overhang (kRows - 1 columns) fits the fwd_guard = kMaxRows guard columns;
+// - outer_block with rows over channels (grad_gemm_terms): a block past the last channel
+//   reads the kMaxRows spare zero rows of a row buffer, and the width (columns past W_out)
+//   is at most kMaxBlock, the buffers' guard.
+template <typename T, typename Tile>
+constexpr bool band_fits_row_plan() {
+  return kMaxBlock % block_width<T, Tile>() == 0;
+}
+template <typename T, typename Tile>
+constexpr bool column_rows_fit_row_plan() {
+  return kMaxBlock % Tile::kRows == 0 && Tile::kRows <= kMaxRows &&
+         block_width<T, Tile>() <= kMaxBlock;
+}
+template <typename T, typename Tile>
+constexpr bool channel_rows_fit_row_plan() {
+  return Tile::kRows <= kMaxRows && block_width<T, Tile>() <= kMaxBlock;
 }
 
 // acc[d][x] += sum_c left_buf[c][x + qL_i] * right_buf[c][x + qR_{i,d}] for window column i;
@@ -39,8 +81,10 @@ constexpr int64_t block_width() {
 template <typename T, typename Tile>
 CRL_INLINE void forward_terms(const RowPlan& p, int64_t i, const T* lb, const T* rb, T* acc) {
   constexpr int64_t kWidth = block_width<T, Tile>();
+  static_assert(band_fits_row_plan<T, Tile>(), "the tiling overruns RowPlan's buffers");
   const auto& g = p.g;
   const int64_t D = g.out_channels;
+  TORCH_INTERNAL_ASSERT_DEBUG_ONLY(p.out_len % kWidth == 0 && g.out_width <= p.out_len);
   // Channels in chunks, so that one chunk's rows of both buffers stay in L1 while x0 and
   // the offset blocks sweep over them.
   for (int64_t c0 = 0; c0 < g.channels; c0 += kChannelChunk) {
@@ -71,13 +115,18 @@ template <typename T, typename Tile>
 CRL_INLINE void forward_gemm_terms(const RowPlan& p, int64_t i, const T* lb, const T* rb,
                                    T* acc, bool first) {
   constexpr int64_t kRows = Tile::kRows;
-  constexpr int64_t kCols = Tile::kVectors * Tile::kBytes / static_cast<int64_t>(sizeof(T));
-  static_assert(kRows <= kMaxRows && kCols <= kMaxBlock, "RowPlan's guards are too small");
+  constexpr int64_t kCols = block_width<T, Tile>();
+  static_assert(column_rows_fit_row_plan<T, Tile>(), "the tiling overruns RowPlan's buffers");
   const auto& g = p.g;
   const int64_t D = g.out_channels;
   const int64_t q_left = p.left_off[i];           // one phase: offsets are plain columns
   const int64_t q_first = p.right_off[i * D];     // right column of offset 0 at x = 0
   const int64_t chunks = (kRows - 1 + D + kCols - 1) / kCols;
+  // Rectangle (x0, chunk) writes row x0 + a at columns fwd_guard - a + chunk kCols + v: the
+  // rows stay below out_len, the columns inside [0, fwd_stride).
+  TORCH_INTERNAL_ASSERT_DEBUG_ONLY(p.out_len % kRows == 0 && g.out_width <= p.out_len);
+  TORCH_INTERNAL_ASSERT_DEBUG_ONLY(p.fwd_guard >= kRows - 1 &&
+                                   p.fwd_guard + chunks * kCols <= p.fwd_stride);
   for (int64_t c0 = 0; c0 < g.channels; c0 += kChannelChunk) {
     const int64_t nc = std::min<int64_t>(kChannelChunk, g.channels - c0);
     const T* lc = lb + c0 * p.phase_len + q_left;
@@ -106,6 +155,7 @@ template <typename T, typename Tile>
 CRL_INLINE void grad_left_terms(const RowPlan& p, int64_t i, const T* grad, const T* rb,
                                 T* glb) {
   constexpr int64_t kWidth = block_width<T, Tile>();
+  static_assert(band_fits_row_plan<T, Tile>(), "the tiling overruns RowPlan's buffers");
   const auto& g = p.g;
   for (int64_t x0 = 0; x0 < g.out_width; x0 += kWidth) {
     for (int64_t c0 = 0; c0 < g.channels; c0 += Tile::kRows) {
@@ -125,6 +175,7 @@ template <typename T, typename Tile>
 CRL_INLINE void grad_right_terms(const RowPlan& p, int64_t i, const T* grad, const T* lb,
                                  T* grb) {
   constexpr int64_t kWidth = block_width<T, Tile>();
+  static_assert(band_fits_row_plan<T, Tile>(), "the tiling overruns RowPlan's buffers");
   constexpr int64_t kChunk = 16;
   const auto& g = p.g;
   const int64_t D = g.out_channels;
@@ -145,6 +196,7 @@ CRL_INLINE void grad_right_terms(const RowPlan& p, int64_t i, const T* grad, con
       }
       if (nb == 0) continue;
       m_hi += g.out_width;
+      TORCH_INTERNAL_ASSERT_DEBUG_ONLY(m_hi + kWidth - 1 <= p.acc_extent);
       T* dst = grb + phase * p.phase_stride();
       for (int64_t m0 = m_lo; m0 < m_hi; m0 += kWidth) {
         for (int64_t c0 = 0; c0 < g.channels; c0 += Tile::kRows) {
@@ -178,22 +230,29 @@ CRL_INLINE void grad_product(const RowPlan& p, bool store, T* dst, const T* a0, 
 //   grad_right[c][j]      += sum_x left[c][x + qL] gt[x][j - x - q0]  (d = j - x - q0)
 // Each is an outer_block over MR channels x CW columns, added straight into the gradient
 // row buffers (which keep kMaxRows spare rows for the last block of channels); the zeros of
-// h and gt outside the band make the rectangle exact. The rectangles of one call are
-// disjoint, so with `first` (the row's first contribution) they are stored, not added, and
-// the buffers need no zeroing where they cover them (backward_cpu).
+// h and gt outside the band make the rectangle exact. Both layouts are skewed (RowPlan), so
+// a rectangle's rows are read one element short of the row stride. The rectangles of one
+// call are disjoint, so with `first` (the row's first contribution) they are stored, not
+// added, and the buffers need no zeroing where they cover them (backward_cpu).
 template <typename T, typename Tile>
 CRL_INLINE void grad_gemm_terms(const RowPlan& p, int64_t i, const T* gt, const T* h,
                                 const T* lb, const T* rb, T* glb, T* grb, bool first) {
   constexpr int64_t kRows = Tile::kRows;
-  constexpr int64_t kCols = Tile::kVectors * Tile::kBytes / static_cast<int64_t>(sizeof(T));
+  constexpr int64_t kCols = block_width<T, Tile>();
+  static_assert(channel_rows_fit_row_plan<T, Tile>(), "the tiling overruns RowPlan's buffers");
   const auto& g = p.g;
   const int64_t D = g.out_channels, C = g.channels, W_out = g.out_width;
   const int64_t q_left = p.left_off[i], q0 = p.right_off[i * D];
+  // The grad_left rectangle of columns x0.. reads h[x0 + s][x0 + v], s < kCols + D - 1,
+  // v < kCols: rows below h_rows, t - x = s - v within the stored strip.
+  TORCH_INTERNAL_ASSERT_DEBUG_ONLY(W_out + kCols + D - 2 <= p.h_rows);
+  TORCH_INTERNAL_ASSERT_DEBUG_ONLY(p.h_skew >= kCols + D - 2 &&
+                                   p.h_skew + kCols <= p.h_stride);
   for (int64_t x0 = 0; x0 < W_out; x0 += kCols) {
     for (int64_t c0 = 0; c0 < C; c0 += kRows) {
       grad_product<T, Tile>(p, first, glb + c0 * p.phase_len + q_left + x0,
-                            rb + c0 * p.phase_len + q0 + x0, h + x0 * p.h_stride + x0,
-                            p.h_stride, kCols + D - 1);
+                            rb + c0 * p.phase_len + q0 + x0, h + x0 * p.h_stride + p.h_skew,
+                            p.h_stride - 1, kCols + D - 1);
     }
   }
   for (int64_t j0 = q0; j0 < q0 + W_out + D - 1; j0 += kCols) {

@@ -22,57 +22,44 @@
 namespace crl {
 namespace {
 
-// One axis's taps as a table, in the dtype the loops accumulate in: output index t reads
-// input indices first[t] .. first[t] + count[t] - 1 with weights weight[offset[t] + k]. Taps
-// with weight 0 at the ends of the window are dropped.
+// One axis's taps as a table, in the dtype the loops accumulate in: index t reads indices
+// first[t] .. first[t] + count[t] - 1 with weights weight[offset[t] + k].
 template <typename acc_t>
 struct AxisTable {
   std::vector<int64_t> first, count, offset;
   std::vector<acc_t> weight;
+
+  // Appends index t's run [lo, hi] with weights weight_of(k) for k in [lo, hi].
+  template <typename WeightOf>
+  void add(int64_t lo, int64_t hi, const WeightOf& weight_of) {
+    first.push_back(lo);
+    count.push_back(hi - lo + 1);
+    offset.push_back(static_cast<int64_t>(weight.size()));
+    for (int64_t k = lo; k <= hi; ++k) weight.push_back(static_cast<acc_t>(weight_of(k)));
+  }
 };
 
+// Output index t reads the input taps downsample_weighted_taps gives (downsample.h).
 template <typename acc_t>
 AxisTable<acc_t> forward_table(const DownsampleAxis& axis) {
   AxisTable<acc_t> table;
   for (int64_t t = 0; t < axis.size_out; ++t) {
     int64_t lo = 0, hi = 0;
-    downsample_taps(axis, t, lo, hi);
-    const double centre = downsample_centre(axis, t);
-    while (lo < hi && downsample_tent(lo, centre, axis.scale) == 0.0) ++lo;
-    while (hi > lo && downsample_tent(hi, centre, axis.scale) == 0.0) --hi;
-    table.first.push_back(lo);
-    table.count.push_back(hi - lo + 1);
-    table.offset.push_back(static_cast<int64_t>(table.weight.size()));
-    for (int64_t i = lo; i <= hi; ++i) {
-      table.weight.push_back(static_cast<acc_t>(downsample_tent(i, centre, axis.scale)));
-    }
+    downsample_weighted_taps(axis, t, lo, hi);
+    table.add(lo, hi, [&](int64_t i) { return downsample_weight(axis, t, i); });
   }
   return table;
 }
 
-// The transpose: input index i is read by output indices first[i] .. first[i] + count[i] - 1
-// with weights weight[offset[i] + k] (the same values as forward_table's, from the same
-// helpers; outputs whose weight is 0 at the ends are dropped).
+// The transpose: input index i is read by the output indices downsample_weighted_sources
+// gives, with the same weights.
 template <typename acc_t>
 AxisTable<acc_t> backward_table(const DownsampleAxis& axis) {
   AxisTable<acc_t> table;
   for (int64_t i = 0; i < axis.size_in; ++i) {
     int64_t lo = 0, hi = 0;
-    downsample_sources(axis, i, lo, hi);
-    auto weight_of = [&](int64_t t) {
-      int64_t first = 0, last = 0;
-      downsample_taps(axis, t, first, last);
-      return i < first || i > last ? 0.0
-                                   : downsample_tent(i, downsample_centre(axis, t), axis.scale);
-    };
-    while (lo < hi && weight_of(lo) == 0.0) ++lo;
-    while (hi > lo && weight_of(hi) == 0.0) --hi;
-    table.first.push_back(lo);
-    table.count.push_back(hi - lo + 1);
-    table.offset.push_back(static_cast<int64_t>(table.weight.size()));
-    for (int64_t t = lo; t <= hi; ++t) {
-      table.weight.push_back(static_cast<acc_t>(weight_of(t)));
-    }
+    downsample_weighted_sources(axis, i, lo, hi);
+    table.add(lo, hi, [&](int64_t t) { return downsample_weight(axis, t, i); });
   }
   return table;
 }
@@ -218,40 +205,20 @@ CRL_INLINE void gather_rows(const DownsampleArgs<scalar_t>& args,
   }
 }
 
-// Variants per instruction set (csrc/cpu/isa.h): NAME_dispatch(args...) runs the
-// always-inline NAME compiled for AVX-512, AVX2+FMA or baseline, as cpu_isa() chooses.
-#if CRL_HAS_X86_ISA_DISPATCH
-#define CRL_ISA_VARIANTS(NAME)                                                  \
-  template <typename... Args>                                                   \
-  CRL_TARGET_AVX512 void NAME##_avx512(const Args&... args) {                   \
-    NAME(args...);                                                              \
-  }                                                                             \
-  template <typename... Args>                                                   \
-  CRL_TARGET_AVX2 void NAME##_avx2(const Args&... args) {                       \
-    NAME(args...);                                                              \
-  }                                                                             \
-  template <typename... Args>                                                   \
-  void NAME##_dispatch(const Args&... args) {                                   \
-    switch (cpu_isa()) {                                                        \
-      case CpuIsa::kAvx512:                                                     \
-        return NAME##_avx512(args...);                                          \
-      case CpuIsa::kAvx2:                                                       \
-        return NAME##_avx2(args...);                                            \
-      default:                                                                  \
-        return NAME(args...);                                                   \
-    }                                                                           \
-  }
-#else
-#define CRL_ISA_VARIANTS(NAME)                \
-  template <typename... Args>                 \
-  void NAME##_dispatch(const Args&... args) { \
-    NAME(args...);                            \
-  }
-#endif
-CRL_ISA_VARIANTS(forward_rows)
-CRL_ISA_VARIANTS(spread_rows)
-CRL_ISA_VARIANTS(gather_rows)
-#undef CRL_ISA_VARIANTS
+// The row loops as kernels of run_for_cpu_isa (csrc/cpu/isa.h): compiled for AVX-512,
+// AVX2+FMA or baseline, chosen at run time. The loops are the same source for every ISA.
+struct ForwardRows {
+  template <CpuIsa, typename... Args>
+  static CRL_INLINE void run(const Args&... args) { forward_rows(args...); }
+};
+struct SpreadRows {
+  template <CpuIsa, typename... Args>
+  static CRL_INLINE void run(const Args&... args) { spread_rows(args...); }
+};
+struct GatherRows {
+  template <CpuIsa, typename... Args>
+  static CRL_INLINE void run(const Args&... args) { gather_rows(args...); }
+};
 
 // Rows per parallel task: about 32k input elements read, to amortise the task's setup.
 int64_t grain_rows(int64_t taps, int64_t width) {
@@ -285,7 +252,7 @@ at::Tensor downsample_cpu(const at::Tensor& input_arg, int64_t height, int64_t w
         const int64_t rows = input.size(0) * input.size(1) * height;
         at::parallel_for(0, rows, grain_rows(max_count(ty.count), args.in_width),
                          [&](int64_t begin, int64_t end) {
-                           forward_rows_dispatch(args, ty, tx, begin, end);
+                           run_for_cpu_isa<ForwardRows>(args, ty, tx, begin, end);
                          });
       });
   return top;
@@ -322,14 +289,14 @@ at::Tensor downsample_backward_cpu(const at::Tensor& grad_output_arg, const at::
         at::parallel_for(0, planes * args.out_height,
                          grain_rows(max_count(ty.count), args.in_width),
                          [&](int64_t begin, int64_t end) {
-                           spread_rows_dispatch(args, ty, tx, spread.data(), begin, end);
+                           run_for_cpu_isa<SpreadRows>(args, ty, tx, spread.data(), begin, end);
                          });
         at::parallel_for(0, planes * args.in_height,
                          grain_rows(max_count(inverse_y.count), args.in_width),
                          [&](int64_t begin, int64_t end) {
-                           gather_rows_dispatch(args, inverse_y,
-                                                static_cast<const acc_t*>(spread.data()), begin,
-                                                end);
+                           run_for_cpu_isa<GatherRows>(
+                               args, inverse_y, static_cast<const acc_t*>(spread.data()), begin,
+                               end);
                          });
       });
   return grad_input;

@@ -1,11 +1,13 @@
 // Run-time choice of the CPU instruction set for the hot loops, so one build is portable
 // (no -march=native) and still uses AVX-512 / AVX2+FMA where the machine has them.
 //
-// A kernel is written once as an always-inline template over its vector width; small
-// wrappers carrying CRL_TARGET_AVX512 / CRL_TARGET_AVX2 instantiate it for each ISA, and the
-// tensor-level code picks one with cpu_isa(). The environment variable CRL_CPU_ISA
+// A kernel is a struct with an always-inline `template <CpuIsa Isa> static run(args...)`;
+// run_for_cpu_isa<Kernel>(args...) calls it from a wrapper compiled for the chosen ISA
+// (CRL_TARGET_AVX512 / CRL_TARGET_AVX2), into which the kernel and everything it inlines
+// compile as zmm, ymm or baseline code. The environment variable CRL_CPU_ISA
 // (= avx512 | avx2 | default) forces a choice, e.g. to test every path on one machine; a
-// forced ISA the CPU lacks falls back to the best one it has.
+// forced ISA the CPU lacks falls back to the best one it has. torch.ops.crl._cpu_isa()
+// (isa.cpp) names the choice.
 #pragma once
 
 #include <cstdlib>
@@ -47,6 +49,7 @@ inline CpuIsa cpu_isa() {
   return isa;
 }
 
+// The CRL_CPU_ISA spelling of `isa`.
 inline const char* cpu_isa_name(CpuIsa isa) {
   switch (isa) {
     case CpuIsa::kAvx512:
@@ -56,6 +59,36 @@ inline const char* cpu_isa_name(CpuIsa isa) {
     default:
       return "default";
   }
+}
+
+// The per-ISA wrappers of run_for_cpu_isa. Arguments go by const reference (pointers as
+// `T* const&`), so nothing is copied on the way in. (Functions, not lambdas: a lambda does
+// not take its enclosing function's target attribute.)
+#if CRL_HAS_X86_ISA_DISPATCH
+template <typename Kernel, typename... Args>
+CRL_TARGET_AVX512 void run_avx512(const Args&... args) {
+  Kernel::template run<CpuIsa::kAvx512>(args...);
+}
+template <typename Kernel, typename... Args>
+CRL_TARGET_AVX2 void run_avx2(const Args&... args) {
+  Kernel::template run<CpuIsa::kAvx2>(args...);
+}
+#endif
+
+// Kernel::run<cpu_isa()>(args...), compiled for that instruction set.
+template <typename Kernel, typename... Args>
+void run_for_cpu_isa(const Args&... args) {
+#if CRL_HAS_X86_ISA_DISPATCH
+  switch (cpu_isa()) {
+    case CpuIsa::kAvx512:
+      return run_avx512<Kernel>(args...);
+    case CpuIsa::kAvx2:
+      return run_avx2<Kernel>(args...);
+    default:
+      break;
+  }
+#endif
+  Kernel::template run<CpuIsa::kDefault>(args...);
 }
 
 }  // namespace crl

@@ -418,60 +418,20 @@ CRL_INLINE void backward_rows(const WarpArgs<scalar_t>& args, int64_t begin, int
   }
 }
 
-// Wrappers per instruction set (csrc/cpu/isa.h): the always-inline row loops compile to
-// AVX-512, AVX2+FMA or baseline code inside each, chosen at run time by cpu_isa().
-#if CRL_HAS_X86_ISA_DISPATCH
-template <typename scalar_t>
-CRL_TARGET_AVX512 void forward_rows_avx512(const WarpArgs<scalar_t>& args, int64_t begin,
-                                           int64_t end) {
-  forward_rows<CpuIsa::kAvx512>(args, begin, end);
-}
-template <typename scalar_t>
-CRL_TARGET_AVX2 void forward_rows_avx2(const WarpArgs<scalar_t>& args, int64_t begin,
-                                       int64_t end) {
-  forward_rows<CpuIsa::kAvx2>(args, begin, end);
-}
-template <typename scalar_t>
-CRL_TARGET_AVX512 void backward_rows_avx512(const WarpArgs<scalar_t>& args, int64_t begin,
-                                            int64_t end) {
-  backward_rows<CpuIsa::kAvx512>(args, begin, end);
-}
-template <typename scalar_t>
-CRL_TARGET_AVX2 void backward_rows_avx2(const WarpArgs<scalar_t>& args, int64_t begin,
-                                        int64_t end) {
-  backward_rows<CpuIsa::kAvx2>(args, begin, end);
-}
-#endif
-
-template <typename scalar_t>
-void forward_rows_dispatch(const WarpArgs<scalar_t>& args, int64_t begin, int64_t end) {
-#if CRL_HAS_X86_ISA_DISPATCH
-  switch (cpu_isa()) {
-    case CpuIsa::kAvx512:
-      return forward_rows_avx512(args, begin, end);
-    case CpuIsa::kAvx2:
-      return forward_rows_avx2(args, begin, end);
-    default:
-      break;
+// The row loops as kernels of run_for_cpu_isa (csrc/cpu/isa.h): compiled for AVX-512,
+// AVX2+FMA or baseline, chosen at run time.
+struct ForwardRows {
+  template <CpuIsa Isa, typename scalar_t>
+  static CRL_INLINE void run(const WarpArgs<scalar_t>& args, int64_t begin, int64_t end) {
+    forward_rows<Isa>(args, begin, end);
   }
-#endif
-  forward_rows<CpuIsa::kDefault>(args, begin, end);
-}
-
-template <typename scalar_t>
-void backward_rows_dispatch(const WarpArgs<scalar_t>& args, int64_t begin, int64_t end) {
-#if CRL_HAS_X86_ISA_DISPATCH
-  switch (cpu_isa()) {
-    case CpuIsa::kAvx512:
-      return backward_rows_avx512(args, begin, end);
-    case CpuIsa::kAvx2:
-      return backward_rows_avx2(args, begin, end);
-    default:
-      break;
+};
+struct BackwardRows {
+  template <CpuIsa Isa, typename scalar_t>
+  static CRL_INLINE void run(const WarpArgs<scalar_t>& args, int64_t begin, int64_t end) {
+    backward_rows<Isa>(args, begin, end);
   }
-#endif
-  backward_rows<CpuIsa::kDefault>(args, begin, end);
-}
+};
 
 // Rows per parallel task: enough work (about 16k pixels) to amortise the task's setup.
 int64_t grain_rows(int64_t channels, int64_t width) {
@@ -496,7 +456,9 @@ at::Tensor warp_cpu(const at::Tensor& image_arg, const at::Tensor& disparity_arg
     args.height = image.size(2);
     args.width = image.size(3);
     at::parallel_for(0, image.size(0) * args.height, grain_rows(args.channels, args.width),
-                     [&](int64_t begin, int64_t end) { forward_rows_dispatch(args, begin, end); });
+                     [&](int64_t begin, int64_t end) {
+                       run_for_cpu_isa<ForwardRows>(args, begin, end);
+                     });
   });
   return top;
 }
@@ -529,7 +491,7 @@ std::tuple<at::Tensor, at::Tensor> warp_backward_cpu(const at::Tensor& grad_outp
         args.width = image.size(3);
         at::parallel_for(0, image.size(0) * args.height, grain_rows(args.channels, args.width),
                          [&](int64_t begin, int64_t end) {
-                           backward_rows_dispatch(args, begin, end);
+                           run_for_cpu_isa<BackwardRows>(args, begin, end);
                          });
       });
   return {grad_image, grad_disparity};

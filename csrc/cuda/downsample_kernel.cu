@@ -9,7 +9,9 @@
 //             3. per (plane, yt, x) gather of the x-transpose over the outputs reading x
 //             4. per (plane, i, x)  gather of the y-transpose, 0 at NaN inputs
 // No atomics: bitwise deterministic. Weights are recomputed per tap (a few flops in double)
-// rather than read from tables, so nothing is copied to the device per call.
+// rather than read from tables, so nothing is copied to the device per call; the taps are
+// those of downsample_weighted_taps / _sources, as in the CPU tables, so a tap of weight 0
+// is never read (an inf there would give 0 * inf = NaN).
 #include <ATen/ATen.h>
 #include <ATen/Dispatch.h>
 #include <ATen/OpMathType.h>
@@ -45,7 +47,7 @@ __global__ void vertical_kernel(const scalar_t* __restrict__ input, acc_t* __res
     const int64_t yt = (index / width) % axis_y.size_out;
     const int64_t plane = index / (width * axis_y.size_out);
     int64_t first = 0, last = 0;
-    downsample_taps(axis_y, yt, first, last);
+    downsample_weighted_taps(axis_y, yt, first, last);
     const double centre = downsample_centre(axis_y, yt);
     const scalar_t* column = input + plane * axis_y.size_in * width + x;
     acc_t v_sum = acc_t(0), valid_sum = acc_t(0), nan_sum = acc_t(0);
@@ -70,7 +72,7 @@ template <typename acc_t>
 __device__ __forceinline__ acc_t horizontal_sum(const acc_t* row, const DownsampleAxis& axis_x,
                                                 int64_t xt) {
   int64_t first = 0, last = 0;
-  downsample_taps(axis_x, xt, first, last);
+  downsample_weighted_taps(axis_x, xt, first, last);
   const double centre = downsample_centre(axis_x, xt);
   acc_t sum = acc_t(0);
   for (int64_t i = first; i <= last; ++i) {
@@ -114,12 +116,10 @@ template <typename acc_t>
 __device__ __forceinline__ acc_t transpose_sum(const acc_t* src, int64_t stride,
                                                const DownsampleAxis& axis, int64_t i) {
   int64_t first = 0, last = 0;
-  downsample_sources(axis, i, first, last);
+  downsample_weighted_sources(axis, i, first, last);
   acc_t sum = acc_t(0);
   for (int64_t t = first; t <= last; ++t) {
-    // The tent is 0 outside t's window (the window holds its whole support), so no test.
-    const double w = downsample_tent(i, downsample_centre(axis, t), axis.scale);
-    sum += static_cast<acc_t>(w) * src[t * stride];
+    sum += static_cast<acc_t>(downsample_weight(axis, t, i)) * src[t * stride];
   }
   return sum;
 }
