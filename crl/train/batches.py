@@ -55,6 +55,12 @@ class ResumableBatchSampler:
                 iteration += 1
 
 
+# What a training batch carries; other per-pixel fields (occlusion masks, ...) are dropped
+# before the transform, which would otherwise resample them for nothing (3x the time of
+# DispNet augmentation on a 320 x 640 sample).
+TRAINING_FIELDS = ("left", "right", "disparity", "name")
+
+
 class SeededSamples(Dataset):
     """dataset[(index, seed, iteration)] -> dataset[index] passed through
     `transform(sample, generator, iteration)` (a crl.data.augment callable, or None) with a
@@ -68,7 +74,7 @@ class SeededSamples(Dataset):
 
     def __getitem__(self, key):
         index, seed, iteration = key
-        sample = self.dataset[index]
+        sample = {k: v for k, v in self.dataset[index].items() if k in TRAINING_FIELDS}
         if self.transform is None:
             return sample
         return self.transform(sample, torch.Generator().manual_seed(seed), iteration)
