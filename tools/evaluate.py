@@ -164,3 +164,5 @@ if __name__ == "__main__":
         main()
     except (RuntimeError, ValueError, OSError) as error:
         sys.exit(f"evaluate.py: error: {error}")
+    except KeyboardInterrupt:
+        sys.exit("evaluate.py: interrupted")
