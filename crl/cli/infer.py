@@ -78,7 +78,7 @@ def _warn(text):
 def read_pair(left_path, right_path, warn=_warn):
     """-> (left, right) 3 x H x W tensors in [0, 1], and the left view as H x W x 3 uint8.
 
-    The views must have one size of at least 64 x 64. A grey view beside a colour one is
+    The views must be the same size, at least 64 x 64. A grey view beside a colour one is
     matched by making both grey (a warning says so)."""
     from crl.data.images import read_rgb, rgb_to_tensor
     from crl.inference.fit import check_min_size
@@ -88,10 +88,9 @@ def read_pair(left_path, right_path, warn=_warn):
         raise ValueError(f"stereo pair sizes differ: {left_path} is {left.shape[1]} x {left.shape[0]}, "
                          f"{right_path} is {right.shape[1]} x {right.shape[0]} (width x height)")
     check_min_size(left.shape[0], left.shape[1], f"the pair {left_path}, {right_path}")
-    grey = {left_path: _is_grey(left), right_path: _is_grey(right)}
-    if grey[left_path] != grey[right_path]:
-        colour_path = right_path if grey[left_path] else left_path
-        grey_path = left_path if grey[left_path] else right_path
+    left_grey, right_grey = _is_grey(left), _is_grey(right)
+    if left_grey != right_grey:
+        grey_path, colour_path = (left_path, right_path) if left_grey else (right_path, left_path)
         warn(f"warning: {grey_path} is greyscale but {colour_path} is colour; using both as grey")
         left, right = _as_grey(left), _as_grey(right)
     return rgb_to_tensor(left), rgb_to_tensor(right), left

@@ -60,25 +60,28 @@ def error_legend(width: int) -> np.ndarray:
     return canvas
 
 
-def compose_panel(rows: list, tile_width: int, tile_height: int, top: float) -> np.ndarray:
-    """rows: [[(title, H x W x 3 uint8 RGB) or None, ...], ...] -> one RGB image: the tiles in
-    a grid (None leaves a blank), the disparity bar at the right, the error legend below."""
-    columns = max(len(row) for row in rows)
-    cell_height = TITLE_HEIGHT + tile_height
-    blank = np.full((cell_height, tile_width, 3), BACKGROUND, np.uint8)
-    grid_rows = []
-    for row in rows:
-        cells = [titled(tile, title, tile_width, tile_height) if tile is not None else blank
-                 for title, tile in (entry or ("", None) for entry in row)]
-        cells += [blank] * (columns - len(cells))
-        spaced = [part for cell in cells for part in (cell, _gap(cell_height, GAP))][:-1]
-        grid_rows.append(np.concatenate(spaced, axis=1))
-    grid = np.concatenate([part for row in grid_rows for part in (row, _gap(GAP, row.shape[1]))][:-1])
-    bar = disparity_bar(grid.shape[0], top)
-    body = np.concatenate([grid, _gap(grid.shape[0], GAP), bar], axis=1)
-    legend = error_legend(body.shape[1])
-    return np.concatenate([body, legend])
-
-
-def _gap(height: int, width: int) -> np.ndarray:
+def _blank(height: int, width: int) -> np.ndarray:
     return np.full((height, width, 3), BACKGROUND, np.uint8)
+
+
+def _join(parts: list, axis: int) -> np.ndarray:
+    """Images side by side (axis 1) or stacked (axis 0), GAP white pixels between them."""
+    spaced = []
+    for part in parts:
+        if spaced:
+            size = part.shape[0] if axis == 1 else part.shape[1]
+            spaced.append(_blank(size, GAP) if axis == 1 else _blank(GAP, size))
+        spaced.append(part)
+    return np.concatenate(spaced, axis=axis)
+
+
+def compose_panel(rows: list, tile_width: int, tile_height: int, top: float) -> np.ndarray:
+    """rows: [[(title, H x W x 3 uint8 RGB), ...], ...] -> one RGB image: the tiles in a grid
+    (a short row is filled with blanks), the disparity bar (0 .. top px) at the right and the
+    error legend below."""
+    columns = max(len(row) for row in rows)
+    blank = _blank(TITLE_HEIGHT + tile_height, tile_width)
+    grid = _join([_join([titled(tile, title, tile_width, tile_height) for title, tile in row]
+                        + [blank] * (columns - len(row)), axis=1) for row in rows], axis=0)
+    body = _join([grid, disparity_bar(grid.shape[0], top)], axis=1)
+    return np.concatenate([body, error_legend(body.shape[1])])
