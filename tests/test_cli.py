@@ -180,7 +180,7 @@ def test_outputs_that_cannot_be_written_are_refused_before_any_work(checkpoint, 
         assert captured.out == ""  # refused before the table, not after it
 
 
-def test_export_and_slim_check_their_output_file_first(checkpoint, tmp_path, capsys):
+def test_export_and_slim_check_their_output_file_first(checkpoint, tmp_path, capsys, monkeypatch):
     (tmp_path / "folder.pt2").mkdir()
     (tmp_path / "taken").write_text("x")
     for command in (["export", str(tmp_path / "folder.pt2")],
@@ -190,6 +190,12 @@ def test_export_and_slim_check_their_output_file_first(checkpoint, tmp_path, cap
             in capsys.readouterr().err
     assert main(["export", str(tmp_path / "taken" / "crl.pt2"), "--checkpoint", str(checkpoint)]) == 2
     assert f"{tmp_path / 'taken'} is a file, so nothing can be made under it" in capsys.readouterr().err
+    locked = tmp_path / "locked.pt2"
+    locked.write_bytes(b"")
+    real_access = os.access
+    monkeypatch.setattr(os, "access", lambda path, mode: Path(path) != locked and real_access(path, mode))
+    assert main(["export", str(locked), "--checkpoint", str(checkpoint)]) == 2
+    assert f"output {locked}: the file exists and is not writable" in capsys.readouterr().err
 
 
 def test_bad_images_are_refused_or_warned_about(checkpoint, tmp_path, capsys):
@@ -225,6 +231,9 @@ def test_folders_and_globs_that_give_no_images_say_why(checkpoint, tmp_path, cap
                               (tmp_path / "absent.png", "no such file or folder")):
         assert main(["infer", "--left", str(argument), "--right", str(left)]) == 2
         assert f"--left {argument}: {message}" in capsys.readouterr().err
+    write_rgb(tmp_path / "left" / "a.jpg", np.zeros((64, 100, 3), np.uint8))  # beside left/a.png
+    assert main(["infer", "--left", str(tmp_path / "left"), "--right", str(tmp_path / "left")]) == 2
+    assert "several images would write the same output 'a'" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("lefts, rights, pattern, names", [

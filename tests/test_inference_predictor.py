@@ -4,7 +4,6 @@ import pytest
 import torch
 
 from crl.inference import ModelFileError, Predictor, load_predictor
-from crl.inference.device import resolve_device
 from crl.inference.model_file import slim_model_file
 from crl.net import build_cascade, build_net
 
@@ -139,10 +138,3 @@ def test_pairs_under_64_pixels_a_side_are_refused(cascade_checkpoint):
 def test_unusable_devices_are_refused_before_loading(device, message):
     with pytest.raises(ValueError, match=message):
         Predictor(build_net(NEGATIVE_NET, phase="TEST"), device=device)
-
-
-@pytest.mark.skipif(torch.cuda.is_available(), reason="this machine has a CUDA device")
-def test_cuda_without_a_gpu_is_refused():
-    with pytest.raises(ValueError, match=r"--device cuda: (this torch .* is a CPU-only build|"
-                                         r"no CUDA GPU is visible)"):
-        resolve_device("cuda", "--device")

@@ -49,6 +49,12 @@ def test_out_of_range_values_name_the_field(text, location, expected):
     assert expected in str(info.value)
 
 
+def test_input_shapes_given_in_python_are_checked_too():
+    with pytest.raises(ValueError, match=r"expected input 'x' dimensions of at least 1, found "
+                                         r"\(1, 2, 0, 8\)"):
+        build_net(conv("num_output: 1 kernel_size: 1"), "TEST", {"x": (1, 2, 0, 8)})
+
+
 def test_a_weight_too_big_for_memory_is_refused_before_allocating(monkeypatch):
     # 16 x 2 x 3 x 3 floats = 1152 bytes: over a 1000-byte budget, refused without allocating.
     monkeypatch.setattr(checks, "memory_bytes", lambda: 1000)
