@@ -18,6 +18,8 @@ Limits, said rather than hidden:
 import torch
 import torch.nn.functional as F
 
+from crl.ops.geometry import correlation1d_geometry, downsample_tent_weights
+
 
 def correlation1d(left, right, pad, kernel_size, max_displacement, stride_1, stride_2,
                   single_direction):
@@ -27,19 +29,20 @@ def correlation1d(left, right, pad, kernel_size, max_displacement, stride_1, str
         raise NotImplementedError(
             f"ONNX export of Correlation1D: expected kernel_size 1 and stride_1 1, found "
             f"kernel_size {kernel_size}, stride_1 {stride_1}")
-    radius = max_displacement // stride_2
-    shift = {0: -radius, 1: 0, -1: -(radius + 1)}[single_direction]
-    count = 2 * radius + 1 if single_direction == 0 else radius + 1
-    out_width = left.shape[-1] + 2 * pad - 2 * max_displacement
+    geometry = correlation1d_geometry(
+        left.shape[-2], left.shape[-1], pad=pad, kernel_size=kernel_size,
+        max_displacement=max_displacement, stride_1=stride_1, stride_2=stride_2,
+        single_direction=single_direction)
+    out_width = geometry.out_width
     # Zeros on both sides, wide enough that every read (window start X = x + md - pad, plus
-    # offsets down to -md) lands inside the padded rows.
-    margin = pad + max_displacement
+    # offsets down to -(r + 1) stride_2) lands inside the padded rows.
+    margin = pad + max_displacement + stride_2
     left_p, right_p = F.pad(left, (margin, margin)), F.pad(right, (margin, margin))
     start = max_displacement - pad + margin
     window = left_p[..., start:start + out_width]
     channels = []
-    for c in range(count):
-        offset = (c + shift) * stride_2
+    for c in range(geometry.out_channels):
+        offset = geometry.offset(c)
         shifted = right_p[..., start + offset:start + offset + out_width]
         channels.append((window * shifted).mean(dim=1, keepdim=True))
     return torch.cat(channels, dim=1)
@@ -62,20 +65,9 @@ def warp(image, disparity):
     return result
 
 
-def tent_matrix(size_in: int, size_out: int, dtype, device):
-    """size_out x size_in weights of crl::downsample along one axis, rows summing to 1:
-    centre c(t) = t (Sb - 1) / (St - 1), tent max(0, 1 - |i - c| / s), s = max(step, 1);
-    one output index centres a tent of half-width (Sb + 1) / 2 (csrc/downsample.h)."""
-    if size_out == 1:
-        scale = (size_in + 1) / 2.0 if size_in > 1 else 1.0
-        centre = torch.full((1,), (size_in - 1) / 2.0, dtype=torch.float64, device=device)
-    else:
-        scale = max((size_in - 1) / (size_out - 1), 1.0)
-        # The integer product first, so integer centres are exact (as the C++ geometry).
-        centre = (torch.arange(size_out, dtype=torch.float64, device=device) * (size_in - 1)
-                  / (size_out - 1))
-    taps = torch.arange(size_in, dtype=torch.float64, device=device)
-    weight = (1.0 - (taps[None, :] - centre[:, None]).abs() / scale).clamp(min=0.0)
+def tent_matrix(size_in: int, size_out: int, dtype, device) -> torch.Tensor:
+    """size_out x size_in weights of crl::downsample along one axis, rows summing to 1."""
+    weight = downsample_tent_weights(size_in, size_out, device=device)
     return (weight / weight.sum(dim=1, keepdim=True)).to(dtype)
 
 

@@ -1,4 +1,5 @@
-"""Resampling layers: Downsample and Warp (CRL's custom ops), Resample and Remap (pure torch)."""
+"""Resampling layers: Downsample and Warp (adapters building the crl.ops modules of CRL's custom
+ops), Resample and Remap (pure torch)."""
 
 import torch
 import torch.nn as nn
@@ -9,28 +10,11 @@ from crl.layers.registry import LAYERS, Built
 
 
 def ops():
-    """crl.ops, imported on first use because it loads the C++ extension. Modules look their
-    op up at call time (one sys.modules lookup), so a net builds, and deep-copies, before
-    every op has landed."""
+    """crl.ops, imported on first use because it loads the C++ extension: a net without the
+    custom layers builds without it, and one with them fails at build time with the build
+    command."""
     from crl import ops as crl_ops
     return crl_ops
-
-
-class Downsample(nn.Module):
-    """Caffe DispNet Downsample (SPEC §2): N x C x Hb x Wb -> N x C x Ht x Wt, align-corners tent
-    filter that leaves NaNs out; values are not rescaled. The size comes from the reference
-    bottom at run time, or is fixed (`downsample_param`)."""
-
-    def __init__(self, size=None):
-        super().__init__()
-        self.size = size
-
-    def forward(self, x, reference=None):
-        size = self.size if reference is None else tuple(reference.shape[-2:])
-        return ops().downsample(x, size)
-
-    def extra_repr(self) -> str:
-        return f"size={self.size}" if self.size else "size=reference"
 
 
 class Resample(nn.Module):
@@ -58,14 +42,6 @@ class Resample(nn.Module):
 
     def extra_repr(self) -> str:
         return f"{self.mode}, antialias={self.antialias}, size={self.size or 'reference'}"
-
-
-class Warp(nn.Module):
-    """CRL's synthesized view (SPEC §2): top(n, c, y, x) = image(n, c, y, x - d(n, y, x)),
-    linear along x, taps outside the image read zero. image N x C x H x W, disparity N x 1 x H x W."""
-
-    def forward(self, image, disparity):
-        return ops().warp(image, disparity)
 
 
 class Remap(nn.Module):
@@ -101,8 +77,8 @@ def build_downsample(layer, bottom_shapes) -> Built:
     fixed, size = _target_size(layer, bottom_shapes, layer.block("downsample_param"),
                                "top_height", "top_width")
     n, c = bottom_shapes[0][:2]
-    ops()  # a missing C++ extension fails here, at build time, with its build command
-    return Built(Downsample(fixed), [(n, c, *size)])
+    height, width = fixed or (0, 0)  # (0, 0): the size comes from the reference bottom
+    return Built(ops().Downsample(top_height=height, top_width=width), [(n, c, *size)])
 
 
 @LAYERS.register("Resample")
@@ -129,8 +105,7 @@ def build_warp(layer, bottom_shapes) -> Built:
     if disparity[1] != 1 or disparity[0] != image[0] or disparity[2:] != image[2:]:
         raise layer.error(f"expected disparity '{layer.bottoms[1]}' N x 1 x H x W matching image "
                           f"{tuple(image)}, found {tuple(disparity)}", "bottom")
-    ops()  # a missing C++ extension fails here, at build time, with its build command
-    return Built(Warp(), [tuple(image)])
+    return Built(ops().Warp(), [tuple(image)])
 
 
 @LAYERS.register("Remap")

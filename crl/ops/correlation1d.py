@@ -14,7 +14,7 @@ from torch import nn
 
 from crl.ops import _extension  # noqa: F401  (registers torch.ops.crl.correlation1d)
 from crl.ops._autocast import run_in_float32_under_autocast
-from crl.ops.reference.correlation1d import correlation1d_geometry
+from crl.ops.geometry import correlation1d_geometry
 
 _PARAMS = ("pad", "kernel_size", "max_displacement", "stride_1", "stride_2", "single_direction")
 
@@ -43,13 +43,14 @@ def _correlation1d_fake(left, right, pad, kernel_size, max_displacement, stride_
     torch._check(left.device == right.device and left.dtype == right.dtype,
                  lambda: f"crl::correlation1d: 'left' and 'right' must share device and dtype, "
                          f"got {left.device}/{left.dtype} and {right.device}/{right.dtype}")
-    out_channels, out_height, out_width, _ = correlation1d_geometry(
-        left.shape[1], left.shape[2], left.shape[3], pad=pad, kernel_size=kernel_size,
+    geometry = correlation1d_geometry(
+        left.shape[2], left.shape[3], pad=pad, kernel_size=kernel_size,
         max_displacement=max_displacement, stride_1=stride_1, stride_2=stride_2,
         single_direction=single_direction)
-    torch._check(out_height > 0 and out_width > 0,
+    torch._check(geometry.out_height > 0 and geometry.out_width > 0,
                  lambda: f"crl::correlation1d: input {tuple(left.shape)} is too small")
-    return left.new_empty(left.shape[0], out_channels, out_height, out_width)
+    return left.new_empty(left.shape[0], geometry.out_channels, geometry.out_height,
+                          geometry.out_width)
 
 
 @torch.library.register_fake("crl::correlation1d_backward")
