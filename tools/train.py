@@ -10,13 +10,34 @@ Multi-process / multi-GPU: launch the same command under torchrun, e.g.
 """
 
 import argparse
+import os
+import signal
 import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from crl.train.segment import SegmentOptions, train_segment  # noqa: E402
-from crl.train.trainer import NonFiniteLossError  # noqa: E402
+from crl.train.run_lock import RunLockedError  # noqa: E402
+from crl.train.trainer import NonFiniteLossError, TrainingInterrupted  # noqa: E402
+
+
+def stop_like_ctrl_c(signum, frame):
+    """SIGTERM (kill, a parent that died) ends the run as Ctrl-C does."""
+    raise KeyboardInterrupt
+
+
+def die_with_parent():
+    """Under tools/train.sh (CRL_DIE_WITH_PARENT=1): get SIGTERM when the script dies, even
+    by kill -9, instead of training on as an orphan (Linux prctl PR_SET_PDEATHSIG)."""
+    if os.environ.get("CRL_DIE_WITH_PARENT") != "1" or not sys.platform.startswith("linux"):
+        return
+    import ctypes
+
+    PR_SET_PDEATHSIG = 1
+    ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+    if os.getppid() == 1:  # the parent died before the call
+        raise SystemExit("tools/train.py: the launching script is gone; not starting")
 
 
 def parse_crop(text):
@@ -82,6 +103,8 @@ def build_parser():
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--image-every", type=int, default=0, help="TensorBoard images every N its")
     p.add_argument("--snapshot", type=int, default=-1, help="override the solver's snapshot")
+    p.add_argument("--keep-checkpoints", type=int, default=3, metavar="K",
+                   help="keep the K newest checkpoint_iter_*.pt besides model_final.pt (0: all)")
     p.add_argument("--display", type=int, default=-1, help="override the solver's display")
     p.add_argument("--device", default="", help="cpu or cuda (default: cuda when available)")
     p.add_argument("--no-channels-last", action="store_true",
@@ -99,21 +122,29 @@ def options_from_args(args):
         segment=args.segment, schedule=args.schedule, net1=args.net1, net2=args.net2,
         solver=args.solver, out=args.out or args.resume, data_root=args.data_root,
         dataset_options=parse_key_values(args.data_option), iters=args.iters, batch=args.batch,
-        crop=args.crop, augment=args.augment, augment_ramp=args.augment_ramp, weights=args.weights, resume=args.resume, seed=args.seed,
+        crop=args.crop, augment=args.augment, augment_ramp=args.augment_ramp,
+        weights=args.weights, resume=args.resume, seed=args.seed,
         workers=args.workers, val_every=args.val_every, val_samples=args.val_samples,
         val_split=args.val_split, val_real=tuple(args.val_real), no_validation=args.no_validation,
         tensorboard=not args.no_tensorboard, progress=not args.no_progress,
-        image_every=args.image_every, snapshot=args.snapshot, display=args.display,
+        image_every=args.image_every, snapshot=args.snapshot,
+        keep_checkpoints=args.keep_checkpoints, display=args.display,
         device=args.device, channels_last=not args.no_channels_last, bf16=args.bf16)
 
 
 def main(argv=None):
     options = options_from_args(build_parser().parse_args(argv))
+    signal.signal(signal.SIGTERM, stop_like_ctrl_c)
+    signal.signal(signal.SIGINT, signal.default_int_handler)  # even when started with it ignored
+    die_with_parent()
     try:
         final = train_segment(options)
-    except NonFiniteLossError as error:
+    except (NonFiniteLossError, RunLockedError) as error:
         print(f"tools/train.py: {error}", file=sys.stderr)
         return 2
+    except TrainingInterrupted as error:
+        print(f"tools/train.py: {error}", file=sys.stderr)
+        return 130
     if final is not None:
         print(f"segment {options.segment}: final weights {final}")
     return 0

@@ -70,12 +70,28 @@ solver_for() {  # stage letter
   esac
 }
 
+# The segment runs in the background so that Ctrl-C / kill -INT / kill -TERM of this script
+# reach it, as SIGTERM (a background job of a script starts with SIGINT ignored); it stops
+# cleanly, naming the checkpoint to resume from. CRL_DIE_WITH_PARENT makes it stop too if
+# this script is killed with -9.
+CHILD=""
+forward() { [ -n "$CHILD" ] && kill -TERM "$CHILD" 2>/dev/null; return 0; }
+trap forward INT TERM
 launch() {
+  local status=0
   if [ "$NPROC" -gt 1 ]; then
-    "$PYTHON" -m torch.distributed.run --standalone --nproc_per_node "$NPROC" "$ROOT/tools/train.py" "$@"
+    "$PYTHON" -m torch.distributed.run --standalone --nproc_per_node "$NPROC" "$ROOT/tools/train.py" "$@" &
   else
-    "$PYTHON" "$ROOT/tools/train.py" "$@"
+    CRL_DIE_WITH_PARENT=1 "$PYTHON" "$ROOT/tools/train.py" "$@" &
   fi
+  CHILD=$!
+  # wait returns early when a trapped signal arrives: wait again for the child's own status.
+  while true; do
+    wait "$CHILD" && status=0 || status=$?
+    kill -0 "$CHILD" 2>/dev/null || break
+  done
+  CHILD=""
+  [ "$status" -eq 0 ] || exit "$status"
 }
 
 run_segment() {  # index segment previous_weights

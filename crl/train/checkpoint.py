@@ -128,3 +128,21 @@ def split_stages(model_state, stage_prefixes):
     for prefix in stage_prefixes:
         stages.append({k[len(prefix):]: v for k, v in model_state.items() if k.startswith(prefix)})
     return stages
+
+
+def prune_checkpoints(folder, keep):
+    """Delete all but the `keep` newest checkpoint_iter_*.pt of `folder` (keep <= 0: none
+    deleted); model_final.pt and the checkpoint the pointer names always stay."""
+    if keep <= 0:
+        return []
+    folder = Path(folder)
+    pointer = folder / LAST_POINTER
+    pinned = pointer.read_text().strip() if pointer.is_file() else None
+    found = sorted((int(m.group(1)), p) for p in folder.glob("checkpoint_iter_*.pt")
+                   if (m := CHECKPOINT_PATTERN.match(p.name)))
+    removed = []
+    for _, path in found[:-keep]:
+        if path.name != pinned:
+            path.unlink(missing_ok=True)
+            removed.append(path)
+    return removed

@@ -16,6 +16,7 @@ from crl.train import checkpoint as ckpt
 from crl.train.batches import training_batches
 from crl.train.distributed import init_distributed, shutdown_distributed
 from crl.train.model import SegmentModel, read_spec
+from crl.train.run_lock import RunLock
 from crl.train.run_log import NullRunLog, RunLog
 from crl.train.schedule import parse_schedule
 from crl.train.solver_config import load_solver
@@ -57,6 +58,7 @@ class SegmentOptions:
     progress: bool = True
     image_every: int = 0
     snapshot: int = -1                 # -1: the solver's
+    keep_checkpoints: int = 3          # checkpoint_iter_*.pt kept besides model_final.pt (0: all)
     display: int = -1                  # -1: the solver's
     device: str = ""                   # "" : cuda when available
     stop_after: int = 0                # leave after N updates (tests / benchmarks)
@@ -150,7 +152,10 @@ def train_segment(options):
     (segment,) = parse_schedule(options.segment)
     context = init_distributed(options.device or None)
     try:
-        return _train(options, segment, context)
+        if not context.is_main:
+            return _train(options, segment, context)
+        with RunLock(options.resume or options.out):
+            return _train(options, segment, context)
     finally:
         shutdown_distributed(context)
 
@@ -194,7 +199,8 @@ def _train(options, segment, context):
                       autocast_dtype=torch.bfloat16 if options.bf16 else None,
                       settings=LoopSettings(out_dir=out, image_every=options.image_every,
                                             val_every=options.val_every,
-                                            stop_after=options.stop_after))
+                                            stop_after=options.stop_after,
+                                            keep_checkpoints=options.keep_checkpoints))
     if resume_path is not None:
         trainer.resume(resume_path)
     try:

@@ -22,6 +22,10 @@ from crl.train.optim import make_optimizer
 PHASES = ("data", "forward", "backward", "optimizer")
 
 
+class TrainingInterrupted(RuntimeError):
+    """Ctrl-C (or SIGTERM) stopped the loop; the message says where and how to go on."""
+
+
 class NonFiniteLossError(RuntimeError):
     """The loss became NaN or infinite; the message names the iteration and the last good
     checkpoint to go back to."""
@@ -35,6 +39,7 @@ class LoopSettings:
     image_every: int = 0      # TensorBoard disparity images every N iterations (0: at display)
     val_every: int = 0        # validation every N iterations (0: only at the end, if a validator)
     stop_after: int = 0       # leave the loop after N updates of this process (tests, benchmarks)
+    keep_checkpoints: int = 3  # checkpoint_iter_*.pt kept besides model_final.pt (0: all)
     extra_info: dict = field(default_factory=dict)
 
 
@@ -85,6 +90,7 @@ class Trainer:
         self.iteration = 0
         self.elapsed = 0.0  # seconds of training steps (validation and snapshots left out), resumed
         self.loss_weights_shown = None
+        self.validated_at = None  # the iteration of the last validation, not to repeat it
         self.loss_window = deque(maxlen=max(solver.average_loss, 1))
         self.last_checkpoint = None
         self.times = StepTimes()
@@ -106,6 +112,7 @@ class Trainer:
         if self.context.is_main:
             ckpt.save_checkpoint(path, **self.state())
             ckpt.write_last_pointer(self.settings.out_dir, path)
+            ckpt.prune_checkpoints(self.settings.out_dir, self.settings.keep_checkpoints)
         self.last_checkpoint = Path(path)
         return path
 
@@ -126,7 +133,23 @@ class Trainer:
 
     # ---- the loop ----------------------------------------------------------------------
     def train(self):
-        """Run from self.iteration to solver.max_iter; returns the final checkpoint's path."""
+        """Run from self.iteration to solver.max_iter; returns the final checkpoint's path.
+
+        The last validation runs before model_final.pt is written, so a segment with a
+        model_final.pt has everything it promised; an interruption after the last update
+        resumes from the checkpoint written at max_iter. Ctrl-C raises TrainingInterrupted.
+        """
+        try:
+            return self._train()
+        except KeyboardInterrupt:
+            last = self.last_checkpoint or ckpt.latest_checkpoint(self.settings.out_dir)
+            where = (f"the last checkpoint is {last}; rerun the same command to resume from it"
+                     if last else "no checkpoint was written yet; rerunning starts the segment anew")
+            raise TrainingInterrupted(f"stopped at iteration {self.iteration}: {where}") from None
+
+    def _train(self):
+        if self.iteration >= self.solver.max_iter:
+            return self._finish()
         batches = self.make_batches(self.iteration)
         self.model.train()
         done_here = 0
@@ -140,11 +163,18 @@ class Trainer:
                 self.validate()
             if self.settings.stop_after and done_here >= self.settings.stop_after:
                 return None
+        return self._finish()
+
+    def _finish(self):
+        """Validate the final weights, then write model_final.pt (the segment's 'done')."""
+        at_end = self.settings.out_dir / ckpt.checkpoint_name(self.iteration)
+        if self.validator is not None and not at_end.is_file():
+            self.save(at_end)  # validation may be interrupted: resume here, not earlier
+        if self.validator is not None and self.validated_at != self.iteration:
+            self.validate()
         final = None
         if self.solver.snapshot_after_train:
             final = self.save(self.settings.out_dir / ckpt.FINAL_NAME)
-        if self.validator is not None:
-            self.validate()
         return final
 
     def run_step(self, batches):
@@ -243,6 +273,7 @@ class Trainer:
                                           batch["disparity"][0].detach())
 
     def validate(self):
+        self.validated_at = self.iteration
         if self.context.is_main:
             self.model.eval()
             with torch.no_grad():

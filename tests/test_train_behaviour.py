@@ -1,0 +1,160 @@
+"""A training run that behaves: bounded checkpoints, one run per folder, Ctrl-C that says
+how to go on, a segment done only once everything it promised is written, signals of
+tools/train.sh reaching the segment it runs."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import torch
+
+from crl.data import RandomCrop
+from crl.train import checkpoint as ckpt
+from crl.train.batches import training_batches
+from crl.train.run_lock import RunLock, RunLockedError
+from crl.train.run_log import RunLog
+from crl.train.trainer import LoopSettings, Trainer, TrainingInterrupted
+
+from test_train_loop import SOLVER, dataset, standin_model  # noqa: F401 (fixture)
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def trainer_for(out, dataset, solver, validator=None, keep=3, interrupt_at=None):  # noqa: F811
+    def batches(first):
+        stream = training_batches(dataset, 2, transform=RandomCrop((32, 64)), seed=5, start_iteration=first)
+        for iteration, batch in enumerate(stream, start=first):
+            if iteration == interrupt_at:
+                raise KeyboardInterrupt
+            yield batch
+
+    run_log = RunLog(out, total=solver.max_iter, start=0, tensorboard=False, progress=False)
+    return Trainer(standin_model(1), solver, batches, run_log=run_log, run_info={"segment": "1S"},
+                   validator=validator,
+                   settings=LoopSettings(out_dir=out, keep_checkpoints=keep))
+
+
+def test_only_the_newest_checkpoints_are_kept(tmp_path, dataset):  # noqa: F811
+    trainer = trainer_for(tmp_path, dataset, SOLVER.with_overrides(max_iter=8, snapshot=1), keep=2)
+    trainer.train()
+    trainer.run_log.close()
+    names = sorted(p.name for p in tmp_path.glob("*.pt"))
+    assert names == [ckpt.checkpoint_name(7), ckpt.checkpoint_name(8), ckpt.FINAL_NAME]
+
+
+def test_keep_zero_keeps_every_checkpoint(tmp_path, dataset):  # noqa: F811
+    trainer = trainer_for(tmp_path, dataset, SOLVER.with_overrides(max_iter=4, snapshot=1), keep=0)
+    trainer.train()
+    trainer.run_log.close()
+    assert len(list(tmp_path.glob("checkpoint_iter_*.pt"))) == 4
+
+
+def test_ctrl_c_names_the_iteration_and_the_checkpoint_to_resume_from(tmp_path, dataset):  # noqa: F811
+    trainer = trainer_for(tmp_path, dataset, SOLVER.with_overrides(max_iter=8, snapshot=2),
+                          interrupt_at=5)
+    with pytest.raises(TrainingInterrupted, match=r"stopped at iteration 5: the last checkpoint is "
+                                                   r".*checkpoint_iter_00000004.pt; rerun the same"):
+        trainer.train()
+    trainer.run_log.close()
+    early = trainer_for(tmp_path / "early", dataset, SOLVER.with_overrides(max_iter=8, snapshot=4),
+                        interrupt_at=1)
+    with pytest.raises(TrainingInterrupted, match="no checkpoint was written yet"):
+        early.train()
+    early.run_log.close()
+
+
+def test_a_segment_is_final_only_after_its_last_validation(tmp_path, dataset):  # noqa: F811
+    calls = []
+
+    def interrupted_validator(model, iteration):
+        calls.append(iteration)
+        raise KeyboardInterrupt
+
+    solver = SOLVER.with_overrides(max_iter=5, snapshot=0)
+    trainer = trainer_for(tmp_path, dataset, solver, validator=interrupted_validator)
+    with pytest.raises(TrainingInterrupted, match="checkpoint_iter_00000005"):
+        trainer.train()
+    trainer.run_log.close()
+    assert not (tmp_path / ckpt.FINAL_NAME).exists()  # not done: validation did not finish
+
+    def validator(model, iteration):
+        calls.append(iteration)
+        return {"epe": 1.5, "three_pe": 2.0, "pixels": 10, "samples": 1}
+
+    resumed = trainer_for(tmp_path, dataset, solver, validator=validator)
+    resumed.resume(ckpt.latest_checkpoint(tmp_path))
+    assert resumed.train() == tmp_path / ckpt.FINAL_NAME
+    resumed.run_log.close()
+    assert calls == [5, 5] and (tmp_path / ckpt.FINAL_NAME).is_file()
+    assert "1.5" in (tmp_path / "val_log.csv").read_text()
+
+
+def test_a_second_run_into_the_same_folder_is_refused(tmp_path):
+    with RunLock(tmp_path):
+        assert (tmp_path / "train.lock").read_text().strip() == str(os.getpid())
+        sleeper = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(30)"])
+        try:
+            (tmp_path / "other").mkdir()
+            (tmp_path / "other" / "train.lock").write_text(f"{sleeper.pid}\n")
+            with pytest.raises(RunLockedError, match=rf"another run \(pid {sleeper.pid}\)"):
+                RunLock(tmp_path / "other").__enter__()
+        finally:
+            sleeper.kill()
+            sleeper.wait()
+        with RunLock(tmp_path / "other"):  # its owner is gone: the stale lock is taken over
+            pass
+    assert not (tmp_path / "train.lock").exists()
+
+
+SMOKE = ["1S", "--net1", str(ROOT / "prototxt/narrow/dispfulnet_w8.prototxt"), "--iters", "100000",
+         "--crop", "64x128", "--", "--no-tensorboard", "--no-progress", "--no-validation",
+         "--display", "1", "--data-option", "height=64", "--data-option", "width=128",
+         "--data-option", "max_disparity=16", "--data-option", "length=64"]
+
+
+def start_train_sh(out):
+    env = {**os.environ, "PYTHON": sys.executable, "OMP_NUM_THREADS": "1"}
+    process = subprocess.Popen(["bash", str(ROOT / "tools/train.sh"), *SMOKE[:1], "--out", str(out),
+                                *SMOKE[1:]], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                               text=True, env=env, start_new_session=True)
+    lines = []
+    deadline = time.time() + 120
+    while time.time() < deadline:
+        line = process.stdout.readline()
+        lines.append(line)
+        if line.startswith("Iteration 2,"):
+            return process, lines
+    process.kill()
+    raise AssertionError("train.sh did not start training:\n" + "".join(lines))
+
+
+def segment_pids(out):
+    found = subprocess.run(["pgrep", "-f", f"tools/train.py.*{out}"], capture_output=True, text=True)
+    return [int(pid) for pid in found.stdout.split()]
+
+
+def test_ctrl_c_of_train_sh_reaches_the_segment_and_says_how_to_resume(tmp_path):
+    process, lines = start_train_sh(tmp_path / "run")
+    time.sleep(1)  # a person's Ctrl-C comes in the middle of training, not at its first line
+    process.send_signal(signal.SIGINT)
+    rest, _ = process.communicate(timeout=60)
+    assert process.returncode == 130
+    assert "stopped at iteration" in rest and "rerun" in rest, rest
+    assert "Traceback" not in rest
+    assert not segment_pids(tmp_path / "run")
+
+
+def test_kill_9_of_train_sh_takes_the_segment_down_too(tmp_path):
+    process, _ = start_train_sh(tmp_path / "run")
+    assert segment_pids(tmp_path / "run")
+    process.kill()
+    process.wait()
+    deadline = time.time() + 30
+    while segment_pids(tmp_path / "run") and time.time() < deadline:
+        time.sleep(0.2)
+    assert not segment_pids(tmp_path / "run")
+    assert torch.__version__  # the test process itself is unaffected

@@ -1,0 +1,134 @@
+#!/usr/bin/env python
+"""Learning curves of training runs: validation EPE against iteration and wall time.
+
+    python tools/plot_training.py --run schedule=/work/runs/probe_a --run fixed=runs/probe_b \\
+        --out docs/model/probes.png --csv docs/model/probes.csv
+
+Each --run is LABEL=DIR, DIR a segment folder (with val_log.csv) or a schedule folder
+(tools/train.sh --out: segments 1_1F, 2_2F, ... are chained, iterations and seconds
+continuing from one segment to the next). One panel per validation set in the logs
+(the held-out synthetic split; each --val-real dataset), EPE against iteration and
+against training seconds. Needs matplotlib (in the dev extra).
+"""
+
+import argparse
+import csv
+import re
+import sys
+from pathlib import Path
+
+SEGMENT_DIR = re.compile(r"^(\d+)_[0-9][A-Z]$")
+
+
+def segment_dirs(folder: Path) -> list:
+    """The segment folders of a run, in schedule order (the folder itself for a segment)."""
+    if (folder / "val_log.csv").is_file():
+        return [folder]
+    found = sorted((int(m.group(1)), p) for p in folder.iterdir()
+                   if p.is_dir() and (m := SEGMENT_DIR.match(p.name)))
+    if not found:
+        raise SystemExit(f"plot_training.py: {folder} has no val_log.csv and no segment folders")
+    return [path for _, path in found]
+
+
+def read_curve(folder: Path) -> list:
+    """Validation rows of a run, chained over its segments: dicts with 'segment',
+    'iteration' and 'elapsed_s' counted from the run's start, and every EPE column."""
+    rows, iteration_offset, seconds_offset = [], 0, 0.0
+    for segment in segment_dirs(folder):
+        path = segment / "val_log.csv"
+        if not path.is_file():
+            continue
+        with open(path, newline="") as handle:
+            segment_rows = list(csv.DictReader(handle))
+        for row in segment_rows:
+            values = {k: float(v) for k, v in row.items() if v not in ("", None)}
+            values["iteration"] += iteration_offset
+            values["elapsed_s"] = values.get("elapsed_s", 0.0) + seconds_offset
+            rows.append({"segment": segment.name, **values})
+        if segment_rows:
+            iteration_offset = rows[-1]["iteration"]
+            seconds_offset = rows[-1]["elapsed_s"]
+    return rows
+
+
+def epe_columns(curves: dict) -> list:
+    """'epe', 'motorcycle_epe', ...: the EPE columns that any curve has."""
+    names = []
+    for rows in curves.values():
+        for row in rows:
+            names += [k for k in row if k.endswith("epe") and k not in names]
+    return names
+
+
+def write_csv(curves: dict, path: Path) -> None:
+    columns = ["run", "segment", "iteration", "elapsed_s"] + sorted(
+        {k for rows in curves.values() for row in rows for k in row} -
+        {"segment", "iteration", "elapsed_s"})
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=columns)
+        writer.writeheader()
+        for label, rows in curves.items():
+            for row in rows:
+                writer.writerow({"run": label, **row})
+
+
+def plot(curves: dict, path: Path, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    metrics = epe_columns(curves)
+    figure, axes = plt.subplots(len(metrics), 2, figsize=(11, 3.4 * len(metrics)), squeeze=False)
+    for row_axes, metric in zip(axes, metrics):
+        name = metric[:-len("epe")].rstrip("_") or "synthetic validation"
+        for label, rows in curves.items():
+            points = [r for r in rows if metric in r]
+            for axis, x_key, scale in ((row_axes[0], "iteration", 1.0), (row_axes[1], "elapsed_s", 60.0)):
+                axis.plot([r[x_key] / scale for r in points], [r[metric] for r in points],
+                          marker="o", markersize=3, label=label)
+        row_axes[0].set_xlabel("iteration")
+        row_axes[1].set_xlabel("training minutes")
+        for axis in row_axes:
+            axis.set_ylabel(f"EPE (px), {name}")
+            axis.grid(alpha=0.3)
+        row_axes[0].legend(fontsize=8)
+    figure.suptitle(title)
+    figure.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    figure.savefig(path, dpi=90)
+    plt.close(figure)
+
+
+def parse_run(text: str):
+    label, sep, folder = text.partition("=")
+    if not sep or not label or not folder:
+        raise argparse.ArgumentTypeError(f"--run expects LABEL=DIR, got {text!r}")
+    path = Path(folder)
+    if not path.is_dir():
+        raise argparse.ArgumentTypeError(f"--run {text}: {folder} is not a folder")
+    return label, path
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--run", type=parse_run, action="append", required=True, metavar="LABEL=DIR")
+    parser.add_argument("--out", type=Path, required=True, help="PNG to write")
+    parser.add_argument("--csv", type=Path, help="also write the plotted points to this CSV")
+    parser.add_argument("--title", default="validation EPE")
+    args = parser.parse_args(argv)
+    curves = {label: read_curve(folder) for label, folder in args.run}
+    empty = [label for label, rows in curves.items() if not rows]
+    if empty:
+        parser.error(f"no validation rows in the run(s) {', '.join(empty)}")
+    plot(curves, args.out, args.title)
+    if args.csv:
+        write_csv(curves, args.csv)
+    print(f"wrote {args.out}" + (f" and {args.csv}" if args.csv else ""))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
