@@ -42,7 +42,7 @@ TRAIN_PY=(--bf16 --augment dispnet --augment-ramp 2000 --workers 0 --val-every 1
           --val-samples 16 --val-real motorcycle --no-progress)
 # One call per segment, each with its solver and length; train.sh skips finished segments.
 "$ROOT/tools/train.sh" 1F       "${COMMON[@]}" --solver "$STAGE1_SOLVER" --iters 11000 -- "${TRAIN_PY[@]}"
-"$ROOT/tools/train.sh" 1F-2F    "${COMMON[@]}" --solver "$STAGE2_SOLVER" --iters 3000 -- "${TRAIN_PY[@]}"
-"$ROOT/tools/train.sh" 1F-2F-0F "${COMMON[@]}" --solver "$STAGE2_SOLVER" --iters 1000 -- "${TRAIN_PY[@]}"
+"$ROOT/tools/train.sh" 1F-2F    "${COMMON[@]}" --solver "$STAGE2_SOLVER" --iters 2000 -- "${TRAIN_PY[@]}"
+"$ROOT/tools/train.sh" 1F-2F-0F "${COMMON[@]}" --solver "$STAGE2_SOLVER" --iters 600 -- "${TRAIN_PY[@]}"
 "$PYTHON" -m crl.cli slim "$OUT/3_0F/model_final.pt" "$ROOT/crl/models/default.pt" --half \
-    --note "tools/train_default_model.sh: 1F 11000 + 2F 3000 + 0F 1000 iterations, synthetic scenes"
+    --note "tools/train_default_model.sh: 1F 11000 + 2F 2000 + 0F 600 iterations, synthetic scenes"

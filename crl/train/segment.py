@@ -95,11 +95,17 @@ def make_training_data(options, segment):
     from crl.data import make_dataset
 
     root = options.data_root or None
-    train = make_dataset(segment.dataset, root, "train", **options.dataset_options)
+    dataset_options = dict(options.dataset_options)
+    if segment.dataset == "synthetic":
+        # Scenes the size of the training crop unless asked otherwise: the run's size sets
+        # the cost of rendering and of validation (a smoke run stays a matter of seconds).
+        dataset_options.setdefault("height", options.crop[0])
+        dataset_options.setdefault("width", options.crop[1])
+    train = make_dataset(segment.dataset, root, "train", **dataset_options)
     validation = None
     if not options.no_validation:
         split = options.val_split or VALIDATION_SPLITS.get(segment.dataset, "val")
-        validation = make_dataset(segment.dataset, root, split, **options.dataset_options)
+        validation = make_dataset(segment.dataset, root, split, **dataset_options)
     return train, validation
 
 

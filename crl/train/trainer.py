@@ -168,13 +168,16 @@ class Trainer:
     def _finish(self):
         """Validate the final weights, then write model_final.pt (the segment's 'done')."""
         at_end = self.settings.out_dir / ckpt.checkpoint_name(self.iteration)
-        if self.validator is not None and not at_end.is_file():
+        temporary = self.validator is not None and not at_end.is_file()
+        if temporary:
             self.save(at_end)  # validation may be interrupted: resume here, not earlier
         if self.validator is not None and self.validated_at != self.iteration:
             self.validate()
         final = None
         if self.solver.snapshot_after_train:
             final = self.save(self.settings.out_dir / ckpt.FINAL_NAME)
+            if temporary and self.context.is_main:
+                at_end.unlink(missing_ok=True)  # model_final.pt holds the same state
         return final
 
     def run_step(self, batches):
