@@ -1,7 +1,8 @@
 # Builds crl's ops into a shared library for C++ / libtorch users, loadable from Python with
-# torch.ops.load_library("build/libcrl_ops.so"), plus a C++ test of the kernels run by ctest.
+# torch.ops.load_library("build/libcrl_ops.so"). The ops' tests are the pytest suite (tests/),
+# which runs them through the Python extension built from the same sources.
 #   cmake -S . -B build -DCMAKE_PREFIX_PATH="$(python -c 'import torch; print(torch.utils.cmake_prefix_path)')"
-#   cmake --build build -j2 && ctest --test-dir build --output-on-failure
+#   cmake --build build -j2
 # The Python module stub csrc/module.cpp is left out: this library needs no Python.
 cmake_minimum_required(VERSION 3.18)
 project(crl_ops LANGUAGES CXX)
@@ -36,15 +37,4 @@ target_include_directories(crl_ops PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/csrc)
 target_link_libraries(crl_ops PUBLIC ${TORCH_LIBRARIES} OpenMP::OpenMP_CXX)
 if(CRL_WITH_CUDA)
   target_compile_definitions(crl_ops PUBLIC CRL_WITH_CUDA)
-endif()
-
-# One executable from every csrc/test/*.cpp (each op adds its own file); the tests call the
-# ops through the dispatcher, so the library is linked with --no-as-needed to keep its
-# registrations even though no symbol of it is referenced.
-enable_testing()
-file(GLOB CRL_TEST_SOURCES CONFIGURE_DEPENDS csrc/test/*.cpp)
-if(CRL_TEST_SOURCES)
-  add_executable(crl_ops_test ${CRL_TEST_SOURCES})
-  target_link_libraries(crl_ops_test PRIVATE -Wl,--no-as-needed crl_ops -Wl,--as-needed)
-  add_test(NAME crl_ops_test COMMAND crl_ops_test)
 endif()

@@ -1,8 +1,7 @@
 """Builds the C++ extension `crl._C` (the ops in csrc/), with CUDA kernels when possible.
 
-CPU sources: csrc/*.cpp and csrc/cpu/*.cpp (csrc/test/ holds the ctest programme and is
-built by CMakeLists.txt only). CUDA sources csrc/cuda/*.cu are added when torch is a CUDA
-build and a toolkit is found (CUDA_HOME); set CRL_FORCE_CPU=1 to build CPU-only anyway.
+CPU sources: csrc/*.cpp and csrc/cpu/*.cpp. CUDA sources csrc/cuda/*.cu are added when torch
+is a CUDA build and a toolkit is found (CUDA_HOME); set CRL_FORCE_CPU=1 to build CPU-only anyway.
 Install:  pip install --no-build-isolation -e .
 """
 

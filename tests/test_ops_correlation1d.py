@@ -158,6 +158,20 @@ def test_non_contiguous_inputs():
         torch.testing.assert_close(got, want, rtol=0, atol=0)
 
 
+@pytest.mark.parametrize("combo", [(0, 1, 1, 1, 1, 0), (40, 1, 40, 1, 1, 0), (2, 3, 2, 1, 2, -1),
+                                   (4, 3, 4, 2, 1, 1)])
+def test_backward_satisfies_the_adjoint_identities(combo):
+    # Correlation1D is linear in each input: sum(G * F(L, R)) = sum(grad_left * L)
+    # = sum(grad_right * R).
+    left, right = _pair((2, 4, 7, 43), seed=7)
+    out = correlation1d(left, right, **_params(combo))
+    grad = torch.randn(out.shape, dtype=torch.float64, generator=torch.Generator().manual_seed(8))
+    grad_left, grad_right = torch.ops.crl.correlation1d_backward(grad, left, right, *combo)
+    value = (grad * out).sum().item()
+    assert (grad_left * left).sum().item() == pytest.approx(value, rel=1e-12, abs=1e-12)
+    assert (grad_right * right).sum().item() == pytest.approx(value, rel=1e-12, abs=1e-12)
+
+
 @pytest.mark.parametrize("combo", [(2, 1, 2, 1, 1, 0), (1, 3, 2, 2, 1, -1), (0, 3, 3, 1, 2, 1)])
 def test_gradcheck_float64(combo):
     params = _params(combo)

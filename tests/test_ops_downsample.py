@@ -124,10 +124,20 @@ def test_non_contiguous_input(dtype):
                                torch.ops.crl.downsample_backward(grad.contiguous(), x.contiguous()))
 
 
+def test_integer_centres_are_exact():
+    # 767 -> 384: step 766 / 383 = 2 exactly, so output t is centred on input 2 t with weights
+    # 1/2, 1, 1/2, and a ramp comes out as exactly 2 t inside (the ends are clipped windows);
+    # 7 -> 1 centres one tent on input 3.
+    ramp = torch.arange(767, dtype=torch.float64).view(1, 1, 1, 767)
+    assert torch.equal(ops.downsample(ramp, (1, 384)).flatten()[1:-1],
+                       2 * torch.arange(1, 383, dtype=torch.float64))
+    assert ops.downsample(ramp[..., :7], (1, 1)).item() == 3.0
+
+
 @pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
 @pytest.mark.parametrize("in_size, out_size", [
     ((384, 768), (96, 192)), ((97, 131), (12, 16)), ((50, 70), (17, 23)), ((9, 12), (20, 31)),
-    ((33, 45), (1, 1)),
+    ((33, 45), (1, 1)), ((384, 384), (6, 192)), ((1, 33), (4, 1)),
 ])
 def test_backward_matches_reference_with_nans(in_size, out_size, dtype):
     gen = torch.Generator().manual_seed(11)
@@ -139,6 +149,19 @@ def test_backward_matches_reference_with_nans(in_size, out_size, dtype):
     reference.downsample(ref, out_size).backward(grad)
     torch.testing.assert_close(ours.grad, ref.grad, **TOLERANCE[dtype])
     assert torch.equal(ours.grad[x.isnan()], torch.zeros_like(ours.grad[x.isnan()]))
+
+
+@pytest.mark.parametrize("in_size, out_size", [
+    ((48, 64), (24, 32)), ((48, 64), (3, 4)), ((37, 53), (11, 20)), ((9, 12), (20, 31)),
+])
+def test_backward_is_the_adjoint(in_size, out_size):
+    # Downsample is linear in its NaN-free input, so sum(G * D(x)) = sum(D^T(G) * x).
+    gen = torch.Generator().manual_seed(17)
+    x = torch.randn(1, 3, *in_size, dtype=torch.float64, generator=gen)
+    grad = torch.randn(1, 3, *out_size, dtype=torch.float64, generator=gen)
+    lhs = (grad * ops.downsample(x, out_size)).sum().item()
+    rhs = (torch.ops.crl.downsample_backward(grad, x) * x).sum().item()
+    assert lhs == pytest.approx(rhs, rel=1e-12, abs=1e-12)
 
 
 @pytest.mark.parametrize("in_size, out_size", [
@@ -170,16 +193,25 @@ def test_empty_batch():
 
 @pytest.mark.parametrize("dtype", [torch.float16, torch.bfloat16])
 def test_reduced_precision_accumulates_in_float(dtype):
+    # Long sums checked at half an ulp of the narrow type against float64 (rtol 0.6 eps):
+    # 256 x 384 -> 2 x 3 reads some 10^4 taps per output (30% NaN), and the backward of
+    # 8 x 8 -> 256 x 256 gathers some 5000 outputs per input. Sums in the narrow type would
+    # be off by many ulps.
     gen = torch.Generator().manual_seed(14)
-    x = with_nans(torch.randn(1, 2, 64, 96, generator=gen), 0.2, gen).to(dtype)
-    out = ops.downsample(x, (8, 12))
+    tolerance = dict(rtol=0.6 * torch.finfo(dtype).eps, atol=1e-6)
+    x = with_nans(torch.randn(1, 2, 256, 384, generator=gen), 0.3, gen).to(dtype)
+    out = ops.downsample(x, (2, 3))
     assert out.dtype == dtype
-    torch.testing.assert_close(out.float(), reference.downsample(x.float(), (8, 12)),
-                               rtol=1e-2, atol=1e-2, equal_nan=True)
-    grad = torch.randn(1, 2, 8, 12, generator=gen).to(dtype)
-    torch.testing.assert_close(torch.ops.crl.downsample_backward(grad, x).float(),
-                               torch.ops.crl.downsample_backward(grad.float(), x.float()),
-                               rtol=1e-2, atol=1e-3)
+    torch.testing.assert_close(out.double(), reference.downsample(x.double(), (2, 3)),
+                               equal_nan=True, **tolerance)
+    x = torch.randn(1, 2, 8, 8, generator=gen).to(dtype)
+    grad = torch.randn(1, 2, 256, 256, generator=gen).to(dtype)
+    exact = x.double().requires_grad_()
+    reference.downsample(exact, (256, 256)).backward(grad.double())
+    grad_input = torch.ops.crl.downsample_backward(grad, x)
+    assert grad_input.dtype == dtype
+    torch.testing.assert_close(grad_input.double(), exact.grad,
+                               rtol=0.6 * torch.finfo(dtype).eps, atol=1e-4)
 
 
 def test_bitwise_deterministic_across_thread_counts():

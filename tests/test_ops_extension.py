@@ -42,21 +42,33 @@ def test_meta_tensors_give_shapes_without_computing():
     assert out.shape == (2, 3, 4, 14) and out.device.type == "meta"
 
 
+def _correctly_rounded(dtype) -> dict:
+    """Tolerances of a float32 accumulation rounded once to `dtype`: half an ulp of the result
+    (at most eps / 2 relative), with room for the float32 sums' own rounding."""
+    return dict(rtol=0.6 * torch.finfo(dtype).eps, atol=1e-6)
+
+
 @pytest.mark.parametrize("dtype", [torch.float16, torch.bfloat16])
 def test_half_and_bfloat16_accumulate_in_float32(dtype):
+    # Long sums (1024 channels forward, about 250 offsets per element backward) checked at
+    # half an ulp of the narrow type against float64: summing in the narrow type would be off
+    # by many ulps.
     g = torch.Generator().manual_seed(0)
-    left = torch.randn(1, 64, 3, 40, generator=g).to(dtype)
-    right = torch.randn(1, 64, 3, 40, generator=g).to(dtype)
+    left, right = (torch.randn(1, 1024, 2, 40, generator=g).to(dtype) for _ in range(2))
     out = correlation1d(left, right, pad=5, max_displacement=5)
     assert out.dtype == dtype
-    expected = reference.correlation1d(left.double(), right.double(), pad=5,
-                                       max_displacement=5)
-    # Float accumulation: only the output's rounding to the narrow type is left.
-    eps = torch.finfo(dtype).eps
-    torch.testing.assert_close(out.double(), expected, rtol=eps, atol=eps)
-    grads = torch.ops.crl.correlation1d_backward(torch.ones_like(out), left, right,
-                                                 5, 1, 5, 1, 1, 0)
-    assert all(grad.dtype == dtype and torch.isfinite(grad).all() for grad in grads)
+    expected = reference.correlation1d(left.double(), right.double(), pad=5, max_displacement=5)
+    torch.testing.assert_close(out.double(), expected, **_correctly_rounded(dtype))
+
+    left, right = (torch.randn(1, 2, 1, 256, generator=g).to(dtype) for _ in range(2))
+    grad = torch.randn(1, 257, 1, 256, generator=g).to(dtype)
+    grads = torch.ops.crl.correlation1d_backward(grad, left, right, 128, 1, 128, 1, 1, 0)
+    a, b = left.double().requires_grad_(), right.double().requires_grad_()
+    reference.correlation1d(a, b, pad=128, max_displacement=128).backward(grad.double())
+    for got, want in zip(grads, (a.grad, b.grad)):
+        assert got.dtype == dtype
+        torch.testing.assert_close(got.double(), want, rtol=0.6 * torch.finfo(dtype).eps,
+                                   atol=1e-4)
 
 
 def test_missing_extension_names_the_build_command(monkeypatch):

@@ -122,6 +122,17 @@ def test_backward_matches_reference(shape, dtype):
             torch.testing.assert_close(a.grad, b.grad, **TOLERANCE[dtype])
 
 
+def test_image_gradient_is_the_adjoint():
+    # Warp is linear in the image, so sum(G * warp(I, d)) = sum(grad_image * I) for any d.
+    gen = torch.Generator().manual_seed(11)
+    image = torch.randn(2, 3, 4, 33, dtype=torch.float64, generator=gen)
+    disparity = random_disparity(2, 4, 33, torch.float64, -5, 40, gen)
+    grad = torch.randn(2, 3, 4, 33, dtype=torch.float64, generator=gen)
+    grad_image, _ = torch.ops.crl.warp_backward(grad, image, disparity)
+    lhs = (grad * ops.warp(image, disparity)).sum().item()
+    assert lhs == pytest.approx((grad_image * image).sum().item(), rel=1e-12, abs=1e-12)
+
+
 def away_from_kinks(disparity):
     """Moves every x - d off the integers (where the derivative in d jumps) by >= 0.2 px."""
     frac = disparity - disparity.floor()
@@ -168,19 +179,30 @@ def test_empty_batch_and_channels():
 
 @pytest.mark.parametrize("dtype", [torch.float16, torch.bfloat16])
 def test_reduced_precision_accumulates_in_float(dtype):
+    # Checked at half an ulp of the narrow type against float64 (rtol 0.6 eps): the
+    # interpolation, and two long sums of the backward: the odd columns all sample near
+    # x - d = 5.25 (d = x - 5.25 rounded to the narrow type), so a few image columns gather
+    # about a thousand shares each, and the disparity gradient sums 256 channels. Arithmetic
+    # in the narrow type would be off by many ulps. Disparities are multiples of 1/16, so that
+    # x - d is exact in float32 (at W = 2048 a finer fraction would be rounded there).
     gen = torch.Generator().manual_seed(5)
-    image = torch.randn(2, 3, 5, 37, generator=gen).to(dtype)
-    disparity = random_disparity(2, 5, 37, torch.float32, -5, 40, gen).to(dtype)
+    width = 2048
+    image = torch.randn(1, 256, 1, width, generator=gen).to(dtype)
+    disparity = (torch.arange(width, dtype=torch.float32) - 5.25).view(1, 1, 1, width).to(dtype)
+    random = (torch.rand(1, 1, 1, width // 2, generator=gen) * 40 - 5).mul(16).round().div(16)
+    disparity[..., ::2] = random.to(dtype)
+    grad = torch.randn(1, 256, 1, width, generator=gen).to(dtype)
     out = ops.warp(image, disparity)
     assert out.dtype == dtype
-    expected = reference.warp(image.float(), disparity.float())
-    torch.testing.assert_close(out.float(), expected, rtol=1e-2, atol=2e-2)
-    grad = torch.randn(2, 3, 5, 37, generator=gen).to(dtype)
-    grad_image, grad_disparity = torch.ops.crl.warp_backward(grad, image, disparity)
-    ref_image, ref_disparity = torch.ops.crl.warp_backward(grad.float(), image.float(),
-                                                           disparity.float())
-    torch.testing.assert_close(grad_image.float(), ref_image, rtol=1e-2, atol=2e-2)
-    torch.testing.assert_close(grad_disparity.float(), ref_disparity, rtol=1e-2, atol=5e-2)
+    tolerance = dict(rtol=0.6 * torch.finfo(dtype).eps, atol=1e-4)
+    exact = [t.double().requires_grad_() for t in (image, disparity)]
+    expected = reference.warp(*exact)
+    torch.testing.assert_close(out.double(), expected.detach(), **tolerance)
+    expected.backward(grad.double())
+    for got, want in zip(torch.ops.crl.warp_backward(grad, image, disparity),
+                         (exact[0].grad, exact[1].grad)):
+        assert got.dtype == dtype
+        torch.testing.assert_close(got.double(), want, **tolerance)
 
 
 def test_bitwise_deterministic_across_thread_counts():
