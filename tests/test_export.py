@@ -1,10 +1,9 @@
-"""Export (crl.export, `crl export`) and the whole-net benchmark (tools/bench_net.py).
+"""Export (crl.export, `crl export`) and the whole-net benchmark (crl.bench.network).
 
 Nets are the shipped specs at 1/16 width with random weights (tests/inference_fixtures.py)
 on 64 x 128 inputs, so every export runs in seconds.
 """
 
-import importlib.util
 import json
 import subprocess
 import sys
@@ -216,16 +215,9 @@ def test_crl_export_command(checkpoint, tmp_path, capsys):
 
 # --- the benchmark's hand-coded net and a smoke run ----------------------------------------
 
-def _bench_module(name, relative):
-    spec = importlib.util.spec_from_file_location(name, ROOT / relative)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 @pytest.mark.parametrize("stage1_only", [True, False])
 def test_handcoded_crl_equals_the_prototxt_graph(stage1_only):
-    from bench.network.handcoded_crl import HandCRL, load_caffenet_weights
+    from crl.bench.network.handcoded_crl import HandCRL, load_caffenet_weights
     from crl.net import build_cascade, build_net
 
     torch.manual_seed(0)
@@ -247,9 +239,10 @@ def test_handcoded_crl_equals_the_prototxt_graph(stage1_only):
 
 
 def test_bench_net_smoke(tmp_path, capsys):
-    bench_net = _bench_module("bench_net", "tools/bench_net.py")
+    from crl.bench.network.timing import main as bench_net_main
+
     report = tmp_path / "bench.json"
-    assert bench_net.main(["--divide", "16", "--size", "60x120", "--repeats", "1",
+    assert bench_net_main(["--divide", "16", "--size", "60x120", "--repeats", "1",
                            "--probe-repeats", "1", "--json", str(report)]) == 0
     printed = capsys.readouterr().out
     assert "graph / hand" in printed and "where the time goes" in printed

@@ -18,15 +18,13 @@ from pathlib import Path
 
 import torch
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from crl.data import RandomCrop, make_dataset  # noqa: E402
-from crl.train.batches import training_batches  # noqa: E402
-from crl.train.run_log import NullRunLog  # noqa: E402
-from crl.train.schedule import parse_schedule  # noqa: E402
-from crl.train.segment import build_segment_model, set_seeds  # noqa: E402
-from crl.train.solver_config import load_solver  # noqa: E402
-from crl.train.trainer import PHASES, LoopSettings, Trainer  # noqa: E402
+from crl.data import RandomCrop, make_dataset
+from crl.train.batches import training_batches
+from crl.train.run_log import NullRunLog
+from crl.train.schedule import parse_schedule
+from crl.train.segment import build_segment_model, set_seeds
+from crl.train.solver_config import load_solver
+from crl.train.trainer import PHASES, LoopSettings, Trainer
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -6,9 +6,6 @@ F.leaky_relu, torch.cat and the torch.ops.crl ops) instead of through CaffeNet's
 dictionary. Submodules carry the layer names, so a CaffeNet's / Cascade's state_dict loads
 unchanged (`load_caffenet_weights`) and both compute the same numbers. `divide` gives the
 1/divide-width variant of the specs (crl.proto.narrow), for quick checks.
-
-It lives in bench/network/, a folder without __init__.py, because tools/bench_ops.py runs
-every module of the `bench` package as an op benchmark.
 """
 
 import torch
@@ -63,7 +60,8 @@ class MeanSubtraction(nn.Module):
 
 
 class HandDispFulNet(nn.Module):
-    """Stage 1: left, right N x 3 x H x W -> pr_s1 N x 1 x H x W (H, W multiples of 64)."""
+    """Stage 1: left, right N x 3 x H x W -> pr_s1 N x 1 x H x W (H, W multiples of 64),
+    clamped to >= 0 as the spec's clamp_pr_s1."""
 
     def __init__(self, divide=1):
         super().__init__()
@@ -125,12 +123,12 @@ class HandDispFulNet(nn.Module):
         pr_2 = self.pr_s1_2(iconv1)
         deconv0 = lrelu(self.deconv0(iconv1))
         iconv0 = self.iconv0(torch.cat((deconv0, self.pr_s1_2_up(pr_2), left), 1))
-        return self.pr_s1(iconv0)
+        return F.relu(self.pr_s1(iconv0))  # clamp_pr_s1
 
 
 class HandDispResNet(nn.Module):
     """Stage 2 (Table 1 of the CRL paper): left, right N x 3 x H x W and pr_s1 N x 1 x H x W
-    -> pr_s2 N x 1 x H x W = pr_s1 + res_1."""
+    -> pr_s2 N x 1 x H x W = pr_s1 + res_1; every pr_s2 sum clamped to >= 0 (clamp_pr_s2*)."""
 
     def __init__(self, divide=1):
         super().__init__()
@@ -175,12 +173,12 @@ class HandDispResNet(nn.Module):
         iconv2 = merge(self.iconv2, self.upconv2, self.pr_s2_4_up, iconv3, conv2_1, pr_4)
         pr_2 = self._refine(pr_s1, self.res_2(iconv2))
         res_1 = merge(self.res_1, self.upconv1, self.pr_s2_2_up, iconv2, conv1, pr_2)
-        return pr_s1 + res_1
+        return F.relu(pr_s1 + res_1)  # clamp_pr_s2
 
     @staticmethod
     def _refine(pr_s1, residual):
-        """pr_s2_N = Downsample(pr_s1) to the residual's size + res_N."""
-        return crl.ops.downsample(pr_s1, residual.shape[-2:]) + residual
+        """pr_s2_N = Downsample(pr_s1) to the residual's size + res_N, clamped to >= 0."""
+        return F.relu(crl.ops.downsample(pr_s1, residual.shape[-2:]) + residual)
 
 
 class HandCRL(nn.Module):

@@ -12,7 +12,7 @@ import math
 
 import torch
 
-from bench.common import Report
+from crl.bench.common import Report
 from crl.ops import downsample
 from crl.ops import reference
 from crl.ops.reference.downsample import _axis_taps

@@ -13,7 +13,7 @@ max_displacement 40, kernel_size 1 -> 81 channels) and issue 2's DispNetC-like s
 import torch
 import torch.nn.functional as F
 
-from bench.common import Report
+from crl.bench.common import Report
 from crl.ops import correlation1d
 
 CASES = [

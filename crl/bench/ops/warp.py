@@ -11,7 +11,7 @@ goes to the image and the grid. Two disparity fields:
 import torch
 import torch.nn.functional as F
 
-from bench.common import Report
+from crl.bench.common import Report
 from crl.ops import warp
 
 N, C, H, W = 1, 3, 384, 1280
