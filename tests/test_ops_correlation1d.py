@@ -89,7 +89,8 @@ def test_wide_rows_match_reference():
     left, right = _pair((1, 3, 2, 4096), seed=5)
     expected = reference.correlation1d(left, right, **params)
     torch.testing.assert_close(correlation1d(left, right, **params), expected, rtol=0, atol=1e-13)
-    grad = torch.randn(expected.shape, dtype=torch.float64, generator=torch.Generator().manual_seed(6))
+    grad = torch.randn(expected.shape, dtype=torch.float64,
+                       generator=torch.Generator().manual_seed(6))
     l_ref, r_ref = left.clone().requires_grad_(), right.clone().requires_grad_()
     reference.correlation1d(l_ref, r_ref, **params).backward(grad)
     grad_left, grad_right = torch.ops.crl.correlation1d_backward(grad, left, right,

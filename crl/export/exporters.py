@@ -13,6 +13,7 @@ does that. The ONNX file uses standard operators only (crl/export/portable_ops.p
 import copy
 import importlib.util
 import warnings
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import torch
@@ -30,7 +31,7 @@ class FinalDisparity(nn.Module):
     """forward(left, right) -> network's final disparity blob (N x 1 x H x W); the tensor
     (not the dict of blobs) is what tracing and ONNX need."""
 
-    def __init__(self, network):
+    def __init__(self, network: nn.Module):
         super().__init__()
         if network.disparity_blob is None:
             raise ValueError("network: expected a net with a one-channel disparity output, "
@@ -38,7 +39,7 @@ class FinalDisparity(nn.Module):
         self.network = network
         self.blob = network.disparity_blob
 
-    def forward(self, left, right):
+    def forward(self, left: torch.Tensor, right: torch.Tensor) -> torch.Tensor:
         return self.network(left=left, right=right)[self.blob]
 
 
@@ -46,7 +47,7 @@ class SizeGuard(nn.Module):
     """A scripted front of a traced net: refuses inputs of another size than the trace's
     (the Downsample sizes are constants in the trace), with a message that says so."""
 
-    def __init__(self, traced, height: int, width: int):
+    def __init__(self, traced: nn.Module, height: int, width: int):
         super().__init__()
         self.traced = traced
         self.height = height
@@ -61,7 +62,7 @@ class SizeGuard(nn.Module):
         return self.traced(left, right)
 
 
-def check_size(size, argument: str = "size") -> tuple:
+def check_size(size: Sequence[int], argument: str = "size") -> tuple[int, int]:
     """(H, W) -> (H, W), refusing sides that are not positive multiples of 64; the message
     names `argument`."""
     height, width = (int(side) for side in size)
@@ -71,7 +72,7 @@ def check_size(size, argument: str = "size") -> tuple:
     return height, width
 
 
-def example_inputs(size, batch: int = 1) -> tuple:
+def example_inputs(size: Sequence[int], batch: int = 1) -> tuple[torch.Tensor, torch.Tensor]:
     """Random left, right of batch x 3 x H x W in [0, 1] for tracing."""
     height, width = check_size(size)
     if batch < 1:
@@ -80,13 +81,14 @@ def example_inputs(size, batch: int = 1) -> tuple:
     return tuple(torch.rand(batch, 3, height, width, generator=generator) for _ in range(2))
 
 
-def _frozen(network) -> FinalDisparity:
+def _frozen(network: nn.Module) -> FinalDisparity:
     """A copy of the net, wrapped, in eval mode with gradients off (the export is for
     inference; the caller's net keeps its mode and its requires_grad flags)."""
     return FinalDisparity(copy.deepcopy(network).eval().requires_grad_(False)).eval()
 
 
-def to_torchscript(network, size, batch: int = 1) -> torch.jit.ScriptModule:
+def to_torchscript(network: nn.Module, size: Sequence[int],
+                   batch: int = 1) -> torch.jit.ScriptModule:
     """torch.jit.trace at `size` (any batch runs afterwards), fronted by SizeGuard."""
     module = _frozen(network)
     inputs = example_inputs(size, batch)
@@ -110,7 +112,8 @@ def dynamic_shapes() -> dict:
     return {"left": shape, "right": shape}
 
 
-def to_exported_program(network, size, batch: int = 1, dynamic: bool = True):
+def to_exported_program(network: nn.Module, size: Sequence[int], batch: int = 1,
+                        dynamic: bool = True) -> torch.export.ExportedProgram:
     """torch.export.export of the wrapped net; with `dynamic` the program takes any batch
     and any sides that are multiples of 64 from 128 to 4096 (the custom ops' register_fake
     give the shapes), else exactly batch x 3 x H x W."""
@@ -123,7 +126,7 @@ def to_exported_program(network, size, batch: int = 1, dynamic: bool = True):
     return torch.export.export(_frozen(network), example_inputs(size, batch))
 
 
-def to_onnx(network, size, batch: int = 1):
+def to_onnx(network: nn.Module, size: Sequence[int], batch: int = 1) -> "torch.onnx.ONNXProgram":
     """-> torch.onnx.ONNXProgram at a fixed size, with the crl ops replaced by their
     standard-operator formulas (portable_ops). Needs the onnx and onnxscript packages."""
     from crl.export.portable_ops import decompositions
@@ -139,7 +142,7 @@ def to_onnx(network, size, batch: int = 1):
                              external_data=False, verbose=False)
 
 
-def format_for(path, file_format=None) -> str:
+def format_for(path: str | Path, file_format: str | None = None) -> str:
     """The format named, or the one the suffix of `path` implies (.pt, .pt2, .onnx)."""
     if file_format is None:
         by_suffix = {suffix: name for name, suffix in FORMATS.items()}
@@ -153,7 +156,8 @@ def format_for(path, file_format=None) -> str:
     return file_format
 
 
-def export_network(network, path, size, file_format=None, batch: int = 1,
+def export_network(network: nn.Module, path: str | Path, size: Sequence[int],
+                   file_format: str | None = None, batch: int = 1,
                    dynamic: bool = True) -> Path:
     """Write `network` to `path` in `file_format` (default: from the suffix). Returns the path."""
     file_format = format_for(path, file_format)
@@ -169,7 +173,8 @@ def export_network(network, path, size, file_format=None, batch: int = 1,
     return path
 
 
-def export_model_file(model_path, path, size, file_format=None, batch: int = 1,
+def export_model_file(model_path: str | Path, path: str | Path, size: Sequence[int],
+                      file_format: str | None = None, batch: int = 1,
                       dynamic: bool = True) -> Path:
     """A crl checkpoint / model file -> `path` (the net rebuilt from its stored specs)."""
     from crl.inference.predictor import Predictor
@@ -179,7 +184,7 @@ def export_model_file(model_path, path, size, file_format=None, batch: int = 1,
     return export_network(network, path, size, file_format, batch, dynamic)
 
 
-def load(path):
+def load(path: str | Path) -> Callable[[torch.Tensor, torch.Tensor], torch.Tensor]:
     """A file written by export_network -> a callable (left, right) -> disparity:
     torch.jit.load for .pt, torch.export.load(...).module() for .pt2. Registers the crl ops
     first, which both need. (ONNX files are for onnxruntime and the like.)"""

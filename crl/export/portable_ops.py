@@ -21,8 +21,9 @@ import torch.nn.functional as F
 from crl.ops.geometry import correlation1d_geometry, downsample_tent_weights
 
 
-def correlation1d(left, right, pad, kernel_size, max_displacement, stride_1, stride_2,
-                  single_direction):
+def correlation1d(left: torch.Tensor, right: torch.Tensor, pad: int, kernel_size: int,
+                  max_displacement: int, stride_1: int, stride_2: int,
+                  single_direction: int) -> torch.Tensor:
     """left, right N x C x H x W -> N x D x H x (W + 2 pad - 2 max_displacement), as
     crl::correlation1d: channel c = mean over channels of left(x) * right(x + o_c)."""
     if kernel_size != 1 or stride_1 != 1:
@@ -48,7 +49,7 @@ def correlation1d(left, right, pad, kernel_size, max_displacement, stride_1, str
     return torch.cat(channels, dim=1)
 
 
-def warp(image, disparity):
+def warp(image: torch.Tensor, disparity: torch.Tensor) -> torch.Tensor:
     """image N x C x H x W, disparity N x 1 x H x W -> image(x - d), linear along x, taps
     outside [0, W - 1] read zero (as crl::warp)."""
     width = image.shape[-1]
@@ -65,13 +66,14 @@ def warp(image, disparity):
     return result
 
 
-def tent_matrix(size_in: int, size_out: int, dtype, device) -> torch.Tensor:
+def tent_matrix(size_in: int, size_out: int, dtype: torch.dtype,
+                device: torch.device) -> torch.Tensor:
     """size_out x size_in weights of crl::downsample along one axis, rows summing to 1."""
     weight = downsample_tent_weights(size_in, size_out, device=device)
     return (weight / weight.sum(dim=1, keepdim=True)).to(dtype)
 
 
-def downsample(input, height, width):
+def downsample(input: torch.Tensor, height: int, width: int) -> torch.Tensor:
     """input N x C x Hb x Wb -> N x C x height x width, Caffe Downsample for finite inputs:
     the separable tent filter as rows @ input @ columns^T."""
     if (height, width) == tuple(input.shape[-2:]):

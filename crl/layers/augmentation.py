@@ -14,6 +14,7 @@ import torch
 import torch.nn as nn
 
 from crl.layers.registry import LAYERS, Built
+from crl.proto import LayerSpec
 
 
 class DataAugmentation(nn.Module):
@@ -27,7 +28,7 @@ class DataAugmentation(nn.Module):
         self.register_buffer("mean", mean.float())
         self.register_buffer("batches_seen", torch.zeros((), dtype=torch.long))
 
-    def forward(self, image, *ignored_bottoms):
+    def forward(self, image: torch.Tensor, *ignored_bottoms: torch.Tensor) -> torch.Tensor:
         if self.training and int(self.batches_seen) < self.recompute_mean:
             with torch.no_grad():
                 seen = self.batches_seen.to(self.mean.dtype)
@@ -41,7 +42,7 @@ class DataAugmentation(nn.Module):
 
 
 @LAYERS.register("DataAugmentation")
-def build_data_augmentation(layer, bottom_shapes) -> Built:
+def build_data_augmentation(layer: LayerSpec, bottom_shapes: list) -> Built:
     """DataAugmentation(image[, augmentation params]) -> image minus the stored mean.
 
     augmentation_param: recompute_mean (batches), mean (starting values, one per channel),

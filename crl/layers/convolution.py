@@ -15,6 +15,7 @@ from crl.layers.checks import (UNBOUNDED, expect_at_least, expect_bottoms, expec
                                expect_same_shapes)
 from crl.layers.fillers import fill
 from crl.layers.registry import LAYERS, Built
+from crl.proto import LayerSpec
 
 
 class Convolution(nn.Module):
@@ -33,7 +34,7 @@ class Convolution(nn.Module):
         self.weight = nn.Parameter(torch.empty(shape))
         self.bias = nn.Parameter(torch.zeros(out_channels)) if bias else None
 
-    def forward(self, *bottoms):
+    def forward(self, *bottoms: torch.Tensor) -> torch.Tensor | tuple[torch.Tensor, ...]:
         if self.transposed:
             tops = tuple(F.conv_transpose2d(x, self.weight, self.bias, self.stride, self.pad, 0,
                                             self.group, self.dilation) for x in bottoms)
@@ -139,12 +140,12 @@ def _build(layer, bottom_shapes, transposed: bool) -> Built:
 
 
 @LAYERS.register("Convolution")
-def build_convolution(layer, bottom_shapes) -> Built:
+def build_convolution(layer: LayerSpec, bottom_shapes: list) -> Built:
     """Caffe Convolution (convolution_param)."""
     return _build(layer, bottom_shapes, transposed=False)
 
 
 @LAYERS.register("Deconvolution")
-def build_deconvolution(layer, bottom_shapes) -> Built:
+def build_deconvolution(layer: LayerSpec, bottom_shapes: list) -> Built:
     """Caffe Deconvolution (convolution_param): the transpose of Convolution."""
     return _build(layer, bottom_shapes, transposed=True)

@@ -1,4 +1,4 @@
-"""Correlation1D, DispNetC's cost volume (SPEC §2): the adapter that builds crl.ops.Correlation1D."""
+"""Correlation1D, DispNetC's cost volume (SPEC §2): the adapter building crl.ops.Correlation1D."""
 
 from crl.layers.checks import expect_block_value, expect_bottoms, expect_same_shapes, expect_tops
 from crl.layers.registry import LAYERS, Built
@@ -6,8 +6,8 @@ from crl.layers.sampling import ops
 from crl.proto import LayerSpec
 
 
-def correlation1d_shape(shape, pad: int, kernel_size: int, max_displacement: int, stride_1: int,
-                        stride_2: int, single_direction: int) -> tuple:
+def correlation1d_shape(shape: tuple, pad: int, kernel_size: int, max_displacement: int,
+                        stride_1: int, stride_2: int, single_direction: int) -> tuple:
     """Top shape N x D x H_out x W_out of Correlation1D for a bottom of `shape` N x C x H x W."""
     from crl.ops.geometry import correlation1d_geometry
     n, _, height, width = shape

@@ -6,6 +6,7 @@ import torch.nn.functional as F
 
 from crl.layers.checks import UNBOUNDED, expect_bottoms, expect_same_shapes, expect_tops
 from crl.layers.registry import LAYERS, Built
+from crl.proto import LayerSpec
 
 
 class ReLU(nn.Module):
@@ -15,7 +16,7 @@ class ReLU(nn.Module):
         super().__init__()
         self.negative_slope = negative_slope
 
-    def forward(self, x):
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
         if self.negative_slope == 0.0:
             return F.relu(x)
         return F.leaky_relu(x, self.negative_slope)
@@ -32,7 +33,7 @@ class NegReLU(nn.Module):
         super().__init__()
         self.positive_slope = positive_slope
 
-    def forward(self, x):
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
         if self.positive_slope == 0.0:
             return torch.clamp(x, max=0.0)
         return torch.where(x < 0, x, self.positive_slope * x)
@@ -41,7 +42,7 @@ class NegReLU(nn.Module):
 class AbsVal(nn.Module):
     """Caffe AbsVal: top = |x|."""
 
-    def forward(self, x):
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
         return x.abs()
 
 
@@ -52,7 +53,7 @@ class Power(nn.Module):
         super().__init__()
         self.power, self.scale, self.shift = power, scale, shift
 
-    def forward(self, x):
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
         y = x * self.scale if self.scale != 1.0 else x
         y = y + self.shift if self.shift != 0.0 else y
         return y if self.power == 1.0 else y.pow(self.power)
@@ -72,7 +73,7 @@ class Eltwise(nn.Module):
         self.operation, self.coeffs = operation, tuple(coeffs)
         self.plain_sum = all(c == 1.0 for c in self.coeffs)
 
-    def forward(self, *bottoms):
+    def forward(self, *bottoms: torch.Tensor) -> torch.Tensor:
         if self.operation == "PROD":
             top = bottoms[0]
             for x in bottoms[1:]:
@@ -105,32 +106,32 @@ def _unary(layer, bottom_shapes):
 
 
 @LAYERS.register("ReLU")
-def build_relu(layer, bottom_shapes) -> Built:
+def build_relu(layer: LayerSpec, bottom_shapes: list) -> Built:
     """Caffe ReLU (relu_param.negative_slope)."""
     return Built(ReLU(layer.block("relu_param").negative_slope), _unary(layer, bottom_shapes))
 
 
 @LAYERS.register("NegReLU")
-def build_neg_relu(layer, bottom_shapes) -> Built:
+def build_neg_relu(layer: LayerSpec, bottom_shapes: list) -> Built:
     """CRL release NegReLU: min(x, 0)."""
     return Built(NegReLU(layer.block("relu_param").negative_slope), _unary(layer, bottom_shapes))
 
 
 @LAYERS.register("AbsVal")
-def build_abs_val(layer, bottom_shapes) -> Built:
+def build_abs_val(layer: LayerSpec, bottom_shapes: list) -> Built:
     """Caffe AbsVal."""
     return Built(AbsVal(), _unary(layer, bottom_shapes))
 
 
 @LAYERS.register("Power")
-def build_power(layer, bottom_shapes) -> Built:
+def build_power(layer: LayerSpec, bottom_shapes: list) -> Built:
     """Caffe Power (power_param: power, scale, shift)."""
     block = layer.block("power_param")
     return Built(Power(block.power, block.scale, block.shift), _unary(layer, bottom_shapes))
 
 
 @LAYERS.register("Eltwise")
-def build_eltwise(layer, bottom_shapes) -> Built:
+def build_eltwise(layer: LayerSpec, bottom_shapes: list) -> Built:
     """Caffe Eltwise (eltwise_param: operation, coeff); coeff only with SUM, one per bottom."""
     expect_bottoms(layer, bottom_shapes, 1, UNBOUNDED)
     expect_tops(layer, 1)

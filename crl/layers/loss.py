@@ -14,6 +14,7 @@ import torch.nn as nn
 
 from crl.layers.checks import expect_bottoms, expect_same_shapes, expect_tops
 from crl.layers.registry import LAYERS, Built
+from crl.proto import LayerSpec
 
 
 class L1Loss(nn.Module):
@@ -26,7 +27,7 @@ class L1Loss(nn.Module):
         self.normalize_by_num_entries = normalize_by_num_entries
         self.epsilon, self.plateau = epsilon, plateau
 
-    def forward(self, prediction, target=None):
+    def forward(self, prediction: torch.Tensor, target: torch.Tensor | None = None) -> torch.Tensor:
         diff = prediction if target is None else prediction - target
         valid = ~torch.isnan(diff)
         diff = torch.where(valid, diff, torch.zeros((), dtype=diff.dtype, device=diff.device))
@@ -50,7 +51,7 @@ class L1Loss(nn.Module):
 
 
 @LAYERS.register("L1Loss", is_loss=True)
-def build_l1_loss(layer, bottom_shapes) -> Built:
+def build_l1_loss(layer: LayerSpec, bottom_shapes: list) -> Built:
     """L1Loss(prediction[, target]) -> scalar (l1_loss_param)."""
     expect_bottoms(layer, bottom_shapes, 1, 2)
     expect_tops(layer, 1)

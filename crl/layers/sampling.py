@@ -1,15 +1,18 @@
 """Resampling layers: Downsample and Warp (adapters building the crl.ops modules of CRL's custom
 ops), Resample and Remap (pure torch)."""
 
+from types import ModuleType
+
 import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
 from crl.layers.checks import expect_bottoms, expect_tops
 from crl.layers.registry import LAYERS, Built
+from crl.proto import LayerSpec
 
 
-def ops():
+def ops() -> ModuleType:
     """crl.ops, imported on first use because it loads the C++ extension: a net without the
     custom layers builds without it, and one with them fails at build time with the build
     command."""
@@ -32,7 +35,7 @@ class Resample(nn.Module):
         super().__init__()
         self.mode, self.antialias, self.size = mode, antialias, size
 
-    def forward(self, x, reference=None):
+    def forward(self, x: torch.Tensor, reference: torch.Tensor | None = None) -> torch.Tensor:
         size = self.size if reference is None else tuple(reference.shape[-2:])
         if self.mode == "NEAREST":
             return F.interpolate(x, size=size, mode="nearest-exact")
@@ -49,7 +52,7 @@ class Remap(nn.Module):
     `coords` (N x 2 x Ho x Wo, channel 0 = x, 1 = y), bilinear, zero outside; this is
     grid_sample with zeros padding and align_corners=True (pixel i at -1 + 2 i / (W - 1))."""
 
-    def forward(self, image, coords):
+    def forward(self, image: torch.Tensor, coords: torch.Tensor) -> torch.Tensor:
         height, width = image.shape[-2:]
         grid_x = coords[:, 0] * (2.0 / max(width - 1, 1)) - 1.0
         grid_y = coords[:, 1] * (2.0 / max(height - 1, 1)) - 1.0
@@ -70,7 +73,7 @@ def _target_size(layer, bottom_shapes, block, height_field: str, width_field: st
 
 
 @LAYERS.register("Downsample")
-def build_downsample(layer, bottom_shapes) -> Built:
+def build_downsample(layer: LayerSpec, bottom_shapes: list) -> Built:
     """Downsample(input[, reference]) (downsample_param: top_height, top_width)."""
     expect_bottoms(layer, bottom_shapes, 1, 2)
     expect_tops(layer, 1)
@@ -82,7 +85,7 @@ def build_downsample(layer, bottom_shapes) -> Built:
 
 
 @LAYERS.register("Resample")
-def build_resample(layer, bottom_shapes) -> Built:
+def build_resample(layer: LayerSpec, bottom_shapes: list) -> Built:
     """Resample(input[, reference]) (resample_param: type LINEAR | NEAREST, antialias,
     height, width). CUBIC is refused: Caffe's cubic kernel (a = -0.5) is not torch's."""
     expect_bottoms(layer, bottom_shapes, 1, 2)
@@ -97,7 +100,7 @@ def build_resample(layer, bottom_shapes) -> Built:
 
 
 @LAYERS.register("Warp")
-def build_warp(layer, bottom_shapes) -> Built:
+def build_warp(layer: LayerSpec, bottom_shapes: list) -> Built:
     """Warp(image, disparity) -> image warped by the disparity."""
     expect_bottoms(layer, bottom_shapes, 2)
     expect_tops(layer, 1)
@@ -109,7 +112,7 @@ def build_warp(layer, bottom_shapes) -> Built:
 
 
 @LAYERS.register("Remap")
-def build_remap(layer, bottom_shapes) -> Built:
+def build_remap(layer: LayerSpec, bottom_shapes: list) -> Built:
     """Remap(image, coords) with coords N x 2 x Ho x Wo absolute (x, y) pixel positions."""
     expect_bottoms(layer, bottom_shapes, 2)
     expect_tops(layer, 1)

@@ -5,6 +5,7 @@ import torch.nn as nn
 
 from crl.layers.checks import UNBOUNDED, expect_bottoms, expect_tops
 from crl.layers.registry import LAYERS, Built
+from crl.proto import LayerSpec
 
 
 class Concat(nn.Module):
@@ -14,7 +15,7 @@ class Concat(nn.Module):
         super().__init__()
         self.axis = axis
 
-    def forward(self, *bottoms):
+    def forward(self, *bottoms: torch.Tensor) -> torch.Tensor:
         return torch.cat(bottoms, self.axis)
 
     def extra_repr(self) -> str:
@@ -28,7 +29,7 @@ class Slice(nn.Module):
         super().__init__()
         self.axis, self.sizes = axis, tuple(sizes)
 
-    def forward(self, x):
+    def forward(self, x: torch.Tensor) -> torch.Tensor | tuple[torch.Tensor, ...]:
         pieces = torch.split(x, self.sizes, self.axis)
         return pieces[0] if len(pieces) == 1 else pieces
 
@@ -39,7 +40,7 @@ class Slice(nn.Module):
 class Silence(nn.Module):
     """Caffe Silence: consumes its bottoms (so they are not net outputs), produces nothing."""
 
-    def forward(self, *bottoms):
+    def forward(self, *bottoms: torch.Tensor) -> tuple:
         return ()
 
 
@@ -52,7 +53,7 @@ def _axis(layer, block, name: str, ndim: int) -> int:
 
 
 @LAYERS.register("Input")
-def build_input(layer, bottom_shapes) -> Built:
+def build_input(layer: LayerSpec, bottom_shapes: list) -> Built:
     """Caffe Input (input_param.shape: one shape for all tops, or one per top). The net feeds
     these tops from its caller; the shapes are only defaults for shape inference."""
     if bottom_shapes:
@@ -72,7 +73,7 @@ def build_input(layer, bottom_shapes) -> Built:
 
 
 @LAYERS.register("Concat")
-def build_concat(layer, bottom_shapes) -> Built:
+def build_concat(layer: LayerSpec, bottom_shapes: list) -> Built:
     """Caffe Concat (concat_param.axis, or the legacy concat_dim)."""
     expect_bottoms(layer, bottom_shapes, 1, UNBOUNDED)
     expect_tops(layer, 1)
@@ -90,7 +91,7 @@ def build_concat(layer, bottom_shapes) -> Built:
 
 
 @LAYERS.register("Slice")
-def build_slice(layer, bottom_shapes) -> Built:
+def build_slice(layer: LayerSpec, bottom_shapes: list) -> Built:
     """Caffe Slice (slice_param: axis, slice_point; equal pieces when no slice_point)."""
     expect_bottoms(layer, bottom_shapes, 1)
     block = layer.block("slice_param")
@@ -120,7 +121,7 @@ def build_slice(layer, bottom_shapes) -> Built:
 
 
 @LAYERS.register("Silence")
-def build_silence(layer, bottom_shapes) -> Built:
+def build_silence(layer: LayerSpec, bottom_shapes: list) -> Built:
     """Caffe Silence: no tops."""
     expect_tops(layer, 0)
     return Built(Silence(), [])

@@ -36,7 +36,8 @@ class ErrorCounts:
         self.d1 += other.d1
 
 
-def count_errors(pred, gt, mask, thresholds, max_disparity=None) -> ErrorCounts:
+def count_errors(pred: torch.Tensor, gt: torch.Tensor, mask: torch.Tensor,
+                 thresholds: tuple[float, ...], max_disparity: float | None = None) -> ErrorCounts:
     """Error counts of one image over `mask` (bool, like gt)."""
     error, scored_gt = scored_errors(pred, gt, mask, max_disparity)
     return ErrorCounts(
@@ -51,7 +52,7 @@ def _rate(count: int, pixels: int) -> float:
     return 100.0 * count / pixels if pixels else math.nan
 
 
-def figures(counts: dict[str, ErrorCounts], thresholds) -> dict:
+def figures(counts: dict[str, ErrorCounts], thresholds: tuple[float, ...]) -> dict:
     """{"epe", "bad<t>", "d1", "pixels"} over all parts, plus "d1_bg" / "d1_fg" when split."""
     total = ErrorCounts()
     for part in counts.values():
@@ -75,12 +76,14 @@ class MetricAccumulator:
         max_disparity: optional; pixels with gt above it are not scored.
     """
 
-    def __init__(self, thresholds=(1.0, 2.0, 3.0), max_disparity=None):
+    def __init__(self, thresholds: tuple[float, ...] = (1.0, 2.0, 3.0),
+                 max_disparity: float | None = None):
         self.thresholds = tuple(float(t) for t in thresholds)
         self.max_disparity = max_disparity
         self.images: list[dict] = []  # {"name": str, "counts": {region: {part: ErrorCounts}}}
 
-    def update(self, pred, gt, *, noc_mask=None, fg_mask=None, name=None) -> dict:
+    def update(self, pred: torch.Tensor, gt: torch.Tensor, *, noc_mask: torch.Tensor | None = None,
+               fg_mask: torch.Tensor | None = None, name: str | None = None) -> dict:
         """Scores one image (tensors of equal shape) and returns its figures per region."""
         regions = {"all": torch.ones_like(gt, dtype=torch.bool)}
         if noc_mask is not None:

@@ -39,7 +39,8 @@ def valid_mask(
     return valid
 
 
-def scored_errors(pred, gt, mask=None, max_disparity=None) -> tuple[torch.Tensor, torch.Tensor]:
+def scored_errors(pred: torch.Tensor, gt: torch.Tensor, mask: torch.Tensor | None = None,
+                  max_disparity: float | None = None) -> tuple[torch.Tensor, torch.Tensor]:
     """(|pred - gt|, gt) at the scored pixels, as flat float64 tensors."""
     _check_shapes(pred, gt, mask)
     valid = valid_mask(gt, mask, max_disparity)
@@ -53,13 +54,16 @@ def scored_errors(pred, gt, mask=None, max_disparity=None) -> tuple[torch.Tensor
     return (scored_pred - scored_gt).abs(), scored_gt
 
 
-def end_point_error(pred, gt, mask=None, max_disparity=None) -> torch.Tensor:
+def end_point_error(pred: torch.Tensor, gt: torch.Tensor, mask: torch.Tensor | None = None,
+                    max_disparity: float | None = None) -> torch.Tensor:
     """EPE: mean |pred - gt| over scored pixels (NaN when there are none)."""
     error, _ = scored_errors(pred, gt, mask, max_disparity)
     return error.mean() if error.numel() else torch.tensor(float("nan"), dtype=torch.float64)
 
 
-def bad_pixel_rate(pred, gt, threshold: float = 3.0, mask=None, max_disparity=None) -> torch.Tensor:
+def bad_pixel_rate(pred: torch.Tensor, gt: torch.Tensor, threshold: float = 3.0,
+                   mask: torch.Tensor | None = None,
+                   max_disparity: float | None = None) -> torch.Tensor:
     """bad-tau: percent of scored pixels with |pred - gt| > threshold (tau = 3 is CRL's 3PE)."""
     error, _ = scored_errors(pred, gt, mask, max_disparity)
     if not error.numel():
@@ -72,7 +76,8 @@ def d1_outliers(error: torch.Tensor, gt: torch.Tensor) -> torch.Tensor:
     return (error > D1_ABSOLUTE) & (error > D1_RELATIVE * gt.abs())
 
 
-def d1_error(pred, gt, mask=None, max_disparity=None) -> torch.Tensor:
+def d1_error(pred: torch.Tensor, gt: torch.Tensor, mask: torch.Tensor | None = None,
+             max_disparity: float | None = None) -> torch.Tensor:
     """KITTI D1: percent of scored pixels that are D1 outliers."""
     error, scored_gt = scored_errors(pred, gt, mask, max_disparity)
     if not error.numel():

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+from collections.abc import Callable, Sequence
 
 import cv2
 import torch
@@ -12,7 +13,7 @@ from crl.metrics.accumulator import MetricAccumulator
 from crl.metrics.visualize import colourise_disparity, colourise_error
 
 
-def as_disparity_map(prediction, sample: dict) -> torch.Tensor:
+def as_disparity_map(prediction: object, sample: dict) -> torch.Tensor:
     """Checks a method's output against the sample and returns it as float32 1 x H x W."""
     if not torch.is_tensor(prediction):
         raise TypeError(
@@ -45,14 +46,14 @@ def save_maps(directory: str, sample: dict, prediction: torch.Tensor, max_dispar
 
 
 def evaluate(
-    dataset,
-    method,
+    dataset: Sequence[dict],
+    method: Callable[[dict], torch.Tensor],
     *,
-    thresholds=(1.0, 2.0, 3.0),
-    max_disparity=None,
-    maps_dir=None,
-    progress=True,
-    description="evaluating",
+    thresholds: tuple[float, ...] = (1.0, 2.0, 3.0),
+    max_disparity: float | None = None,
+    maps_dir: str | None = None,
+    progress: bool = True,
+    description: str = "evaluating",
 ) -> MetricAccumulator:
     """Scores `method(sample) -> disparity` on every sample of `dataset`.
 

@@ -1,6 +1,7 @@
 """Loads the compiled extension `crl._C`, which registers the ops as `torch.ops.crl.*`."""
 
 import importlib
+from types import ModuleType
 
 import torch  # noqa: F401  (the extension links against libtorch, which must be loaded first)
 
@@ -11,7 +12,7 @@ _INSTALL_HINT = (
 )
 
 
-def load():
+def load() -> ModuleType:
     """Imports `crl._C` once; raises ImportError with the build command when it is missing."""
     try:
         return importlib.import_module("crl._C")

@@ -34,13 +34,13 @@ class Correlation1DGeometry:
         return (d + self.shift) * self.stride_2
 
 
-def _ceil_div(num, den: int):
+def _ceil_div(num: int, den: int) -> int:
     """ceil(num / den) for den > 0 and any num (also a SymInt)."""
     return -((-num) // den)
 
 
-def correlation1d_geometry(height, width, *, pad: int, kernel_size: int, max_displacement: int,
-                           stride_1: int, stride_2: int,
+def correlation1d_geometry(height: int, width: int, *, pad: int, kernel_size: int,
+                           max_displacement: int, stride_1: int, stride_2: int,
                            single_direction: int) -> Correlation1DGeometry:
     """The Correlation1D geometry for an input of H x W (Caffe's correlation_param names)."""
     kernel_radius = (kernel_size - 1) // 2
@@ -58,7 +58,8 @@ def correlation1d_geometry(height, width, *, pad: int, kernel_size: int, max_dis
         shift=shift, stride_2=stride_2)
 
 
-def downsample_tent_weights(size_in: int, size_out: int, device=None) -> torch.Tensor:
+def downsample_tent_weights(size_in: int, size_out: int,
+                            device: torch.device | None = None) -> torch.Tensor:
     """size_out x size_in float64 tent weights of Downsample along one axis (csrc/downsample.h):
 
     centre c(t) = t (Sb - 1) / (St - 1) (corners aligned), half-width s = max((Sb - 1) / (St - 1),

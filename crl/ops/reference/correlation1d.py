@@ -8,8 +8,9 @@ import torch
 import torch.nn.functional as F
 
 
-def correlation1d(left, right, *, pad=0, kernel_size=1, max_displacement=1, stride_1=1,
-                  stride_2=1, single_direction=0):
+def correlation1d(left: torch.Tensor, right: torch.Tensor, *, pad: int = 0, kernel_size: int = 1,
+                  max_displacement: int = 1, stride_1: int = 1, stride_2: int = 1,
+                  single_direction: int = 0) -> torch.Tensor:
     """left, right: N x C x H x W -> N x D x H_out x W_out, computed in the inputs' dtype."""
     n, channels, height, width = left.shape
     # Window centres: every position whose window and whole reach of offsets fit the padded

@@ -11,7 +11,7 @@ import math
 import torch
 
 
-def axis_geometry(size_in, size_out):
+def axis_geometry(size_in: int, size_out: int) -> tuple[list[float], float]:
     """Where output index t lands on the input axis, and how wide its tent is.
 
     Returns (centres, scale): centres[t] = t (size_in - 1) / (size_out - 1)
@@ -48,7 +48,7 @@ def _axis_taps(size_in, size_out, device):
     return torch.where(inside, index, torch.zeros_like(index)).long(), weight
 
 
-def downsample(input, size):
+def downsample(input: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
     """Resize N x C x Hb x Wb to N x C x Ht x Wt, size = (Ht, Wt).
 
     top = sum(w v) / sum(w) over the non-NaN taps of the window, w the product

@@ -6,7 +6,7 @@ Tests and benchmarks only; the library uses `crl.ops.warp` (the C++ op).
 import torch
 
 
-def warp(image, disparity):
+def warp(image: torch.Tensor, disparity: torch.Tensor) -> torch.Tensor:
     """Sample each row of `image` at x - d with linear interpolation along x.
 
     image: N x C x H x W; disparity: N x 1 x H x W (positive, in pixels).
