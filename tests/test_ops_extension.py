@@ -1,6 +1,8 @@
 """The crl._C extension: op registration, schemas, dispatch keys, reduced-precision dtypes."""
 
 import importlib
+import subprocess
+import sys
 
 import pytest
 import torch
@@ -83,3 +85,16 @@ def test_missing_extension_names_the_build_command(monkeypatch):
 def test_package_exports():
     for name in ("correlation1d", "Correlation1D"):
         assert hasattr(crl.ops, name)
+
+
+def test_the_library_does_not_import_the_slow_references():
+    # crl/ops/reference is for tests and benchmarks only (STYLE): importing and using the
+    # library must not load it.
+    script = ("import sys, torch, crl.ops, crl.layers, crl.net, crl.export, crl.inference\n"
+              "import crl.export.portable_ops\n"
+              "crl.ops.correlation1d(torch.randn(1, 2, 3, 8), torch.randn(1, 2, 3, 8), pad=1)\n"
+              "print(sorted(m for m in sys.modules if m.startswith('crl.ops.reference')))\n")
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "[]"
