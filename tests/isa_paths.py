@@ -6,11 +6,9 @@ with torch.ops.crl._cpu_isa() that the forced path is the one in use. A path the
 (the kernels would fall back to the best one it has) skips the test and says so.
 """
 
-import os
-import subprocess
-import sys
-
 import pytest
+
+from fresh_process import run_python
 
 ISA_PATHS = ("default", "avx2", "avx512")
 
@@ -20,15 +18,12 @@ _LACKS_ISA = 77
 
 def run_under_isa(script: str, isa: str, timeout: float = 120) -> None:
     """Runs `script` with CRL_CPU_ISA=isa in a fresh interpreter; fails on its failure."""
-    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     prelude = (
         "import sys, torch, crl.ops\n"
         f"if torch.ops.crl._cpu_isa() != {isa!r}:\n"
         "    print(torch.ops.crl._cpu_isa())\n"
         f"    sys.exit({_LACKS_ISA})\n")
-    env = dict(os.environ, CRL_CPU_ISA=isa, PYTHONPATH=root)
-    done = subprocess.run([sys.executable, "-c", prelude + script], env=env,
-                          capture_output=True, text=True, timeout=timeout)
+    done = run_python(prelude + script, {"CRL_CPU_ISA": isa}, timeout)
     if done.returncode == _LACKS_ISA:
         pytest.skip(f"this CPU lacks the {isa} path (the kernels run {done.stdout.strip()})")
     assert done.returncode == 0, f"CRL_CPU_ISA={isa}:\n{done.stderr}"

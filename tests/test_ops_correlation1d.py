@@ -1,8 +1,6 @@
 """crl.ops.correlation1d (SPEC §2 Correlation1D): reference equality, gradients, errors."""
 
 import itertools
-import subprocess
-import sys
 
 import pytest
 import torch
@@ -10,6 +8,7 @@ import torch
 from crl.ops import Correlation1D, correlation1d
 from crl.ops import reference
 
+from fresh_process import output_of
 from isa_paths import ISA_PATHS, run_under_isa
 
 # pad, kernel_size, max_displacement, stride_1, stride_2, single_direction (issue 2's grid).
@@ -114,10 +113,7 @@ def test_backward_scratch_grows_linearly_with_width():
         "before = peak_mib()\n"
         "backward(8192)\n"
         "print(peak_mib() - before)\n")
-    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
-                          timeout=120)
-    assert done.returncode == 0, done.stderr
-    growth_mib = float(done.stdout)
+    growth_mib = float(output_of(script))
     assert growth_mib < 48, f"one W = 8192 backward grew the peak RSS by {growth_mib:.0f} MiB"
 
 

@@ -1,14 +1,14 @@
 """The crl._C extension: op registration, schemas, dispatch keys, reduced-precision dtypes."""
 
 import importlib
-import subprocess
-import sys
 
 import pytest
 import torch
 
 import crl.ops
 from crl.ops import _extension, correlation1d, reference
+
+from fresh_process import output_of
 
 CORRELATION_PARAMS = ("int pad, int kernel_size, int max_displacement, int stride_1, "
                       "int stride_2, int single_direction")
@@ -94,7 +94,4 @@ def test_the_library_does_not_import_the_slow_references():
               "import crl.export.portable_ops\n"
               "crl.ops.correlation1d(torch.randn(1, 2, 3, 8), torch.randn(1, 2, 3, 8), pad=1)\n"
               "print(sorted(m for m in sys.modules if m.startswith('crl.ops.reference')))\n")
-    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
-                          timeout=120)
-    assert done.returncode == 0, done.stderr
-    assert done.stdout.strip() == "[]"
+    assert output_of(script) == "[]"

@@ -1,23 +1,16 @@
 """torch.ops.crl._cpu_isa(): the CPU vector path the kernels run (csrc/cpu/isa.h)."""
 
-import os
-import subprocess
-import sys
-
 import torch
 
 import crl.ops  # noqa: F401  (registers torch.ops.crl.*)
 
+from fresh_process import output_of
 from isa_paths import ISA_PATHS
 
 
 def _isa_under(forced: str) -> str:
-    env = dict(os.environ, CRL_CPU_ISA=forced)
-    done = subprocess.run([sys.executable, "-c",
-                           "import torch, crl.ops; print(torch.ops.crl._cpu_isa())"],
-                          env=env, capture_output=True, text=True, timeout=60)
-    assert done.returncode == 0, done.stderr
-    return done.stdout.strip()
+    return output_of("import torch, crl.ops; print(torch.ops.crl._cpu_isa())",
+                     {"CRL_CPU_ISA": forced})
 
 
 def test_cpu_isa_is_one_of_the_paths():
