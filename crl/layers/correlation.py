@@ -1,6 +1,7 @@
 """Correlation1D, DispNetC's cost volume (SPEC §2): the adapter building crl.ops.Correlation1D."""
 
-from crl.layers.checks import expect_block_value, expect_bottoms, expect_same_shapes, expect_tops
+from crl.layers.checks import (expect_at_least, expect_block_value, expect_bottoms,
+                               expect_same_shapes, expect_tops)
 from crl.layers.registry import LAYERS, Built
 from crl.layers.sampling import ops
 from crl.proto import LayerSpec
@@ -29,6 +30,7 @@ def build_correlation1d(layer: LayerSpec, bottom_shapes: list) -> Built:
                        "an odd number")
     expect_block_value(layer, block, "max_displacement", max_displacement is not None,
                        "a value")
+    expect_at_least(layer, block, ("stride_1", "stride_2"))  # a zero would divide by zero
     expect_block_value(layer, block, "single_direction", block.single_direction in (-1, 0, 1),
                        "-1, 0 or 1")
     expect_block_value(layer, block, "do_abs", not block.do_abs, "false (not supported)")
