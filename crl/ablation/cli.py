@@ -1,0 +1,161 @@
+"""tools/ablation.py: train the ten models of the paper's Table 3 on one dataset with one
+recipe, evaluate them, and write the table (Markdown, CSV) and a bar plot (PNG).
+
+Rerunning the same command continues: finished models are skipped, an interrupted one
+resumes, evaluations of unchanged checkpoints are reused.
+"""
+
+import argparse
+import signal
+import sys
+from pathlib import Path
+
+from crl.ablation.evaluation import HELD_OUT, evaluate_model
+from crl.ablation.models import TABLE3, final_checkpoint
+from crl.ablation.plot import bar_plot
+from crl.ablation.recipe import (DEFAULT_SOLVER1, DEFAULT_SOLVER2, AblationError, Recipe,
+                                 check_recipe, prepare)
+from crl.ablation.table import csv_rows, markdown, set_heading, summarise, write_csv
+from crl.ablation.training import Terminated, stop_on_sigterm, train_model
+
+PROG = "tools/ablation.py"
+EPILOG = """examples:
+  tools/ablation.py --dataset S --divide 8 --iters 2 --crop 64x128 --out runs/ablation_smoke -- --data-option length=4
+  tools/ablation.py --dataset F --data F=/data/FlyingThings3D --out runs/table3 --seeds 1 2
+docs/ablation.md has the CPU-scale and the paper's (GPU) commands.
+"""
+
+
+def parse_crop(text):
+    try:
+        height, width = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected HxW such as 256x512, got {text!r}") from None
+    if height <= 0 or width <= 0 or height % 64 or width % 64:
+        raise argparse.ArgumentTypeError(f"sides must be positive multiples of 64, got {text}")
+    return f"{height}x{width}"
+
+
+def build_parser():
+    p = argparse.ArgumentParser(prog=PROG, description=__doc__, epilog=EPILOG,
+                                formatter_class=argparse.RawDescriptionHelpFormatter,
+                                usage=f"{PROG} --dataset L [options] [-- extra tools/train.py flags]")
+    p.add_argument("--dataset", required=True, metavar="L",
+                   help="dataset letter of the schedules: F FlyingThings3D, K KITTI 2015, S synthetic")
+    p.add_argument("--data", action="append", default=[], metavar="L=DIR",
+                   help="the dataset's folder (not for S), as tools/train.sh takes it")
+    p.add_argument("--out", default="", help="output folder (default runs/ablation_L)")
+    p.add_argument("--divide", type=int, default=1, help="width divisor of all four specs (1: full)")
+    p.add_argument("--min-channels", type=int, default=1, help="no narrowed layer below this")
+    p.add_argument("--iters", type=int, default=0, help="iterations of every segment (0: solver's)")
+    for stage, what in ((1, "stage-1 (1D)"), (2, "stage-2 (2D)"), (0, "fine-tuning (0D)")):
+        p.add_argument(f"--iters{stage}", type=int, default=None, help=f"iterations of {what} segments")
+    p.add_argument("--crop", type=parse_crop, default=None,
+                   help="training crop HxW (default: tools/train.sh's)")
+    p.add_argument("--seeds", type=int, nargs="+", default=[1], help="repeat everything per seed")
+    p.add_argument("--solver1", default=str(DEFAULT_SOLVER1), help="solver of stage-1 segments")
+    p.add_argument("--solver2", default=str(DEFAULT_SOLVER2), help="solver of stage-2 segments")
+    p.add_argument("--solver0", default="", help="solver of fine-tuning segments (default --solver2)")
+    p.add_argument("--nproc", type=int, default=1, help="processes per segment (DDP, tools/train.sh)")
+    p.add_argument("--real", action="append", default=None, metavar="DATASET",
+                   help="real pairs to evaluate on too, repeatable (default motorcycle)")
+    p.add_argument("--no-real", action="store_true", help="evaluate on the held-out split only")
+    p.add_argument("--eval-samples", type=int, default=0,
+                   help="held-out samples to evaluate on (0: the whole split)")
+    p.add_argument("--device", default="", help="evaluation device (default cuda when available)")
+    return p
+
+
+def recipe_from_args(args, extra):
+    letter = args.dataset.upper()
+    roots = dict(item.partition("=")[::2] for item in args.data)
+    stray = [item for item in roots if item.upper() != letter]
+    if stray:
+        raise AblationError(f"--data {stray[0]}=...: this ablation trains on {letter} only")
+    root = roots.get(letter) or roots.get(letter.lower(), "")
+    iters = {stage: args.iters if given is None else given
+             for stage, given in ((1, args.iters1), (2, args.iters2), (0, args.iters0))}
+    solvers = {1: args.solver1, 2: args.solver2, 0: args.solver0 or args.solver2}
+    return Recipe(letter=letter, data_root=str(Path(root).resolve()) if root else "",
+                  divide=args.divide, min_channels=args.min_channels, iters=iters,
+                  crop=args.crop or "", solvers=solvers, nproc=args.nproc, extra=tuple(extra))
+
+
+def check_evaluation(args):
+    """The evaluation options, checked before any training: (device, real dataset names)."""
+    import torch
+
+    from crl.data import dataset_names
+    from crl.inference.device import resolve_device
+
+    if args.eval_samples < 0:
+        raise AblationError(f"--eval-samples must be >= 0, got {args.eval_samples}")
+    device = args.device or ("cuda" if torch.cuda.is_available() else "cpu")
+    resolve_device(device, "--device")
+    real = [] if args.no_real else (args.real or ["motorcycle"])
+    unknown = [name for name in real if name not in dataset_names()]
+    if unknown:
+        raise AblationError(f"--real {unknown[0]}: not a dataset; known: {', '.join(dataset_names())}")
+    return device, real
+
+
+def describe(recipe, out, seeds):
+    width = "full width" if recipe.divide == 1 else f"1/{recipe.divide} width" + (
+        f", at least {recipe.min_channels} channels a layer" if recipe.min_channels > 1 else "")
+    iters = ", ".join(f"{stage}{recipe.letter} {count or 'solver max_iter'}"
+                      for stage, count in recipe.iters.items())
+    solvers = ", ".join(f"{stage}{recipe.letter} `{Path(path).name}`"
+                        for stage, path in recipe.solvers.items())
+    lines = [f"Trained by `{PROG}` into `{out}`: {recipe.dataset}"
+             f"{f' (`{recipe.data_root}`)' if recipe.data_root else ''}, {width}, "
+             f"crop {recipe.crop or 'tools/train.sh default'}; iterations {iters}; solvers {solvers}; "
+             f"seeds {', '.join(map(str, seeds))}."]
+    if recipe.extra:
+        lines.append(f"tools/train.py flags: `{' '.join(recipe.extra)}`.")
+    return lines
+
+
+def run(args, extra):
+    recipe = recipe_from_args(args, extra)
+    check_recipe(recipe, args.seeds)
+    device, real = check_evaluation(args)
+    out = Path(args.out or f"runs/ablation_{recipe.letter}")
+    workspace = prepare(recipe, out)
+    for seed in args.seeds:
+        for model in TABLE3:
+            if not train_model(recipe, workspace, model, seed):
+                print(f"== {model.label}, seed {seed}: done", flush=True)
+    results = {}
+    for seed in args.seeds:
+        for model in TABLE3:
+            checkpoint = final_checkpoint(out, seed, model, recipe.letter)
+            scores, fresh = evaluate_model(checkpoint, real, args.eval_samples, device)
+            results[(model.key, seed)] = scores
+            print(f"{model.label}, seed {seed}: EPE {scores[HELD_OUT]['epe']:.3f}"
+                  f"{'' if fresh else ' (evaluated before)'}", flush=True)
+    sets = [HELD_OUT, *real]
+    summary = summarise(results, TABLE3, args.seeds, sets)
+    write_csv(csv_rows(summary, TABLE3, args.seeds, sets, recipe.letter), out / "table3.csv")
+    (out / "table3.md").write_text(markdown(results, TABLE3, args.seeds, sets,
+                                            describe(recipe, out, args.seeds)))
+    titles = {name: set_heading(results, TABLE3, args.seeds, name) for name in sets}
+    bar_plot(summary, titles, out / "table3.png")
+    print(f"wrote {out / 'table3.md'}, {out / 'table3.csv'}, {out / 'table3.png'}")
+
+
+def main(argv=None):
+    argv = list(sys.argv[1:] if argv is None else argv)
+    extra = argv[argv.index("--") + 1:] if "--" in argv else []
+    args = build_parser().parse_args(argv[:argv.index("--")] if "--" in argv else argv)
+    previous = stop_on_sigterm()
+    try:
+        run(args, extra)
+    except (AblationError, ImportError, OSError, ValueError) as error:
+        print(f"{PROG}: error: {error}", file=sys.stderr)
+        return 2
+    except (KeyboardInterrupt, Terminated):
+        print(f"{PROG}: stopped; rerun the same command to continue", file=sys.stderr)
+        return 130
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    return 0

@@ -1,0 +1,152 @@
+"""The ablation's table: EPE / 3PE per model, per seed and as mean +- spread over seeds, in
+Markdown (beside the paper's Table 3) and CSV, and the paper's claims checked against it.
+
+`results` maps (model key, seed) to {set: {"epe", "three_pe", "samples", "description"}}
+(crl.ablation.evaluation). The spread is the sample standard deviation over seeds (n - 1 in
+the denominator); with one seed there is none.
+"""
+
+import csv
+import math
+import statistics
+
+from crl.ablation.models import PAPER_TABLE3, STAGE_NAMES, Model
+from crl.ablation.evaluation import HELD_OUT
+
+METRICS = (("epe", "EPE", 2), ("three_pe", "3PE", 2))  # key, heading, decimals
+
+
+def mean_and_spread(values):
+    """(mean, sample standard deviation or None for a single value)."""
+    values = list(values)
+    if not values:
+        raise ValueError("no values to summarise")
+    return statistics.mean(values), statistics.stdev(values) if len(values) > 1 else None
+
+
+def summarise(results, models, seeds, sets):
+    """{(model key, set, metric): (per-seed values, mean, spread)}."""
+    summary = {}
+    for model in models:
+        for name in sets:
+            for metric, _, _ in METRICS:
+                values = [results[(model.key, seed)][name][metric] for seed in seeds]
+                summary[(model.key, name, metric)] = (values, *mean_and_spread(values))
+    return summary
+
+
+def csv_rows(summary, models, seeds, sets, letter):
+    """One dict per model: its description, then per set and metric the mean, the spread and
+    each seed's value, then the paper's numbers."""
+    rows = []
+    for model in models:
+        row = {"model": model.key, "stage1": STAGE_NAMES[model.stage1],
+               "stage2": STAGE_NAMES.get(model.stage2, ""), "training": model.training,
+               "schedule": model.schedule(letter), "seeds": " ".join(map(str, seeds))}
+        for name in sets:
+            for metric, heading, _ in METRICS:
+                values, mean, spread = summary[(model.key, name, metric)]
+                column = f"{name}_{heading.lower()}"
+                row[f"{column}_mean"] = mean
+                row[f"{column}_spread"] = "" if spread is None else spread
+                row.update({f"{column}_seed{seed}": value for seed, value in zip(seeds, values)})
+        row["paper_epe"], row["paper_3pe"] = PAPER_TABLE3[model.key]
+        rows.append(row)
+    return rows
+
+
+def write_csv(rows, path):
+    with open(path, "w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+
+
+def format_value(mean, spread, decimals):
+    text = f"{mean:.{decimals}f}"
+    return text if spread is None else f"{text} ± {spread:.{decimals}f}"
+
+
+def set_table(summary, models, seeds, name, with_paper):
+    """Markdown lines of one evaluation set's table."""
+    headings = ["stage 1", "stage 2", "training", "EPE", "3PE"]
+    if len(seeds) > 1:
+        headings += [f"seed {seed} EPE / 3PE" for seed in seeds]
+    if with_paper:
+        headings.append("paper EPE / 3PE")
+    lines = ["| " + " | ".join(headings) + " |", "|---|---|---|" + "---:|" * (len(headings) - 3)]
+    for model in models:
+        cells = [STAGE_NAMES[model.stage1], STAGE_NAMES.get(model.stage2, "-"), model.training]
+        per_seed = []
+        for metric, _, decimals in METRICS:
+            values, mean, spread = summary[(model.key, name, metric)]
+            cells.append(format_value(mean, spread, decimals))
+            per_seed.append(values)
+        if len(seeds) > 1:
+            cells += [f"{epe:.2f} / {three_pe:.2f}" for epe, three_pe in zip(*per_seed)]
+        if with_paper:
+            cells.append("{:.2f} / {:.2f}".format(*PAPER_TABLE3[model.key]))
+        lines.append("| " + " | ".join(cells) + " |")
+    return lines
+
+
+def paper_claims():
+    """[(claim, [(model the paper finds better, model it finds worse), ...]), ...]."""
+    stage2_configs = [("", False)] + [(net, tuned) for net in ("dispnets", "dispresnet")
+                                      for tuned in (False, True)]
+    one = [(Model("dispfulnet", net, tuned), Model("dispnetc", net, tuned))
+           for net, tuned in stage2_configs]
+    two, three_s, three_r = [], [], []
+    for stage1 in ("dispnetc", "dispfulnet"):
+        alone, direct, residual = Model(stage1), Model(stage1, "dispnets"), Model(stage1, "dispresnet")
+        two += [(direct, alone), (residual, alone), (residual, direct)]
+        three_s.append((direct, Model(stage1, "dispnets", True)))
+        three_r.append((Model(stage1, "dispresnet", True), residual))
+    return [("(i) DispFulNet beats DispNetC as stage 1", one),
+            ("(ii) a stage 2 helps, residual DispResNet more than direct DispNetS", two),
+            ("(iii) overall fine-tuning hurts DispNetS", three_s),
+            ("(iii) overall fine-tuning helps DispResNet", three_r)]
+
+
+def claim_lines(summary, name):
+    """Markdown table: each of the paper's pairwise claims on set `name`'s mean EPE."""
+    lines = ["| claim | the paper: lower EPE first | ours: EPE | difference | noise | holds |",
+             "|---|---|---|---:|---:|---|"]
+    for claim, pairs in paper_claims():
+        for index, (better, worse) in enumerate(pairs):
+            _, low, low_spread = summary[(better.key, name, "epe")]
+            _, high, high_spread = summary[(worse.key, name, "epe")]
+            difference = high - low
+            noise = None if low_spread is None else math.hypot(low_spread, high_spread)
+            verdict = "yes" if difference > 0 else "no"
+            if noise is not None and abs(difference) <= noise:
+                verdict += ", within noise"
+            cells = ["" if index else claim, f"{better.label} < {worse.label}",
+                     f"{low:.2f} vs {high:.2f}", f"{difference:+.2f}",
+                     "-" if noise is None else f"{noise:.2f}", verdict]
+            lines.append("| " + " | ".join(cells) + " |")
+    return lines
+
+
+def set_heading(results, models, seeds, name):
+    first = results[(models[0].key, seeds[0])][name]
+    pairs = "pair" if first["samples"] == 1 else "pairs"
+    return f"{first['description']} ({first['samples']} {pairs})"
+
+
+def markdown(results, models, seeds, sets, preamble=()):
+    """The whole Markdown report: `preamble` lines, one table per set (the paper's numbers
+    beside the held-out split), then the claims on the held-out split."""
+    summary = summarise(results, models, seeds, sets)
+    spread = ("mean ± sample standard deviation over seeds " + ", ".join(map(str, seeds))
+              if len(seeds) > 1 else f"seed {seeds[0]}")
+    lines = ["# Table 3 ablation", "", *preamble, "",
+             f"EPE in pixels, 3PE in % of valid pixels with an error over 3 px; {spread}. The "
+             f"paper's numbers: FlyingThings3D test, full width (Pang et al. 2017, Table 3).", ""]
+    for name in sets:
+        lines += [f"## {set_heading(results, models, seeds, name)}", "",
+                  *set_table(summary, models, seeds, name, with_paper=name == HELD_OUT), ""]
+    lines += [f"## The paper's claims on {set_heading(results, models, seeds, HELD_OUT)}", "",
+              "Noise: the two rows' seed spreads combined (square root of the sum of squares).", "",
+              *claim_lines(summary, HELD_OUT), ""]
+    return "\n".join(lines)

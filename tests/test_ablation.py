@@ -1,0 +1,216 @@
+"""tools/ablation.py (crl.ablation): the whole Table 3 pipeline at smoke scale through
+tools/train.sh, then its parts: the table's arithmetic against values worked by hand, the
+paper's claims, DispNetC's stage-1 solver, the recipe guard and the messages for bad input."""
+
+import csv
+import math
+import os
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+
+from crl.ablation import cli
+from crl.ablation.models import (PAPER_TABLE3, STAGE_NAMES, TABLE3, Model, final_checkpoint,
+                                 model_dir)
+from crl.ablation.recipe import DEFAULT_SOLVER1, AblationError, Recipe, Workspace, prepare
+from crl.ablation.solvers import solver_text, spec_loss_weights
+from crl.ablation.table import csv_rows, mean_and_spread, markdown, summarise
+from crl.ablation.training import train_command
+from crl.train.loss_schedule import check_tops, weights_at
+from crl.train.solver_config import load_solver, parse_solver_text
+
+ROOT = Path(__file__).resolve().parents[1]
+
+# Ten one-iteration models at 1/8 width on 64 x 128 synthetic scenes, batch 1, validated
+# only by the ablation's own evaluation: seconds per model.
+SMOKE = ["--dataset", "S", "--divide", "8", "--iters", "1", "--crop", "64x128", "--eval-samples", "1",
+         "--", "--data-option", "length=1", "--batch", "1", "--augment", "crop", "--no-validation",
+         "--no-tensorboard", "--no-progress"]
+
+
+def table_rows(markdown_text, heading):
+    """The body rows of the Markdown table under `## heading...`."""
+    section = markdown_text.split(f"## {heading}", 1)[1].split("\n## ", 1)[0]
+    return [line for line in section.splitlines() if line.startswith("| ") and "---" not in line][1:]
+
+
+def test_smoke_run_trains_ten_models_and_a_rerun_skips_them(tmp_path, capfd):
+    out = tmp_path / "ablation"
+    assert cli.main(["--out", str(out), *SMOKE]) == 0
+    finals = [final_checkpoint(out, 1, model, "S") for model in TABLE3]
+    assert all(path.is_file() for path in finals)
+    # Stage 1 trained once per net, each separate cascade once: the other rows link to them.
+    tuned = model_dir(out, 1, Model("dispfulnet", "dispresnet", True))
+    assert (tuned / "1_1S").resolve() == (model_dir(out, 1, Model("dispfulnet")) / "1_1S").resolve()
+    assert (tuned / "2_2S").resolve() == \
+        (model_dir(out, 1, Model("dispfulnet", "dispresnet")) / "2_2S").resolve()
+    assert not (tuned / "3_0S").is_symlink()
+    first = capfd.readouterr().out
+    assert first.count("tools/train.sh 1S ") == 2 and first.count("tools/train.sh 1S-2S-0S ") == 4
+
+    stamps = {path: path.stat().st_mtime_ns for path in finals}
+    stamps.update({path.parent / "evaluation.json": (path.parent / "evaluation.json").stat().st_mtime_ns
+                   for path in finals})
+    assert cli.main(["--out", str(out), *SMOKE]) == 0
+    second = capfd.readouterr().out
+    assert "tools/train.sh" not in second and "== segment" not in second
+    assert second.count("(evaluated before)") == 10
+    assert all(path.stat().st_mtime_ns == stamp for path, stamp in stamps.items())
+
+    text = (out / "table3.md").read_text()
+    assert len(table_rows(text, "synthetic val")) == 10
+    assert len(table_rows(text, "motorcycle")) == 10
+    with open(out / "table3.csv", newline="") as handle:
+        rows = list(csv.DictReader(handle))
+    assert [row["model"] for row in rows] == [model.key for model in TABLE3]
+    assert all(math.isfinite(float(row["val_epe_mean"])) for row in rows)
+    assert (out / "table3.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def fake_results(seeds, value):
+    """results as crl.ablation.evaluation gives them, EPE value(model, seed), 3PE ten times it."""
+    results = {}
+    for model in TABLE3:
+        for seed in seeds:
+            epe = value(model, seed)
+            results[(model.key, seed)] = {
+                name: {"epe": epe, "three_pe": 10 * epe, "samples": 4, "description": description}
+                for name, description in (("val", "synthetic val"), ("motorcycle", "motorcycle"))}
+    return results
+
+
+def test_mean_and_spread_by_hand():
+    mean, spread = mean_and_spread([1.0, 2.0, 4.0])
+    assert mean == pytest.approx(7 / 3)
+    # ((4/3)^2 + (1/3)^2 + (5/3)^2) / (3 - 1) = 42 / 18
+    assert spread == pytest.approx(math.sqrt(42 / 18))
+    assert mean_and_spread([2.5]) == (2.5, None)
+    with pytest.raises(ValueError):
+        mean_and_spread([])
+
+
+def test_table_per_seed_values_means_and_spreads():
+    seeds = [1, 2]
+    results = fake_results(seeds, lambda model, seed: 1.0 if seed == 1 else 2.0)
+    summary = summarise(results, TABLE3, seeds, ["val", "motorcycle"])
+    rows = csv_rows(summary, TABLE3, seeds, ["val", "motorcycle"], "S")
+    assert len(rows) == 10
+    row = rows[-1]
+    assert row["model"] == "dispfulnet+dispresnet+finetune" and row["schedule"] == "1S-2S-0S"
+    assert (row["val_epe_seed1"], row["val_epe_seed2"]) == (1.0, 2.0)
+    assert row["val_epe_mean"] == 1.5 and row["val_epe_spread"] == pytest.approx(math.sqrt(0.5))
+    assert row["motorcycle_3pe_mean"] == 15.0
+    assert (row["paper_epe"], row["paper_3pe"]) == (1.32, 6.20)
+
+    text = markdown(results, TABLE3, seeds, ["val", "motorcycle"])
+    val_rows = table_rows(text, "synthetic val")
+    assert len(val_rows) == 10
+    assert val_rows[-1].endswith(
+        "| 1.50 ± 0.71 | 15.00 ± 7.07 | 1.00 / 10.00 | 2.00 / 20.00 | 1.32 / 6.20 |")
+    assert all("1.32 / 6.20" not in line for line in table_rows(text, "motorcycle"))
+
+
+def test_claims_follow_the_means_and_the_noise():
+    # Seed-to-seed noise 0.1 on every row; DispFulNet rows 1.0 lower than DispNetC ones,
+    # fine-tuning changes nothing (so claim iii is within noise).
+    def value(model, seed):
+        stage2 = {"": 5.0, "dispnets": 4.0, "dispresnet": 3.0}[model.stage2]
+        return stage2 - (1.0 if model.stage1 == "dispfulnet" else 0.0) + 0.1 * seed
+
+    text = markdown(fake_results([1, 2], value), TABLE3, [1, 2], ["val"])
+    claims = text.split("## The paper's claims", 1)[1].splitlines()
+    first = next(line for line in claims if "DispFulNet < DispNetC" in line)
+    assert "| +1.00 | 0.10 | yes |" in first
+    # Claim (iii)'s rows compare a separate model with its fine-tuned self.
+    tuned = [line for line in claims if line.startswith("| ") and
+             line.split(" | ")[1].count("overall fine-tune") == 1 and "separate" in line]
+    assert len(tuned) == 4 and all("| 0.10 | no, within noise |" in line for line in tuned)
+
+
+def test_dispnetc_gets_the_stage1_schedule_on_its_own_loss_tops(tmp_path):
+    recipe = Recipe(letter="S", divide=8)
+    workspace = prepare(recipe, tmp_path)
+    assert workspace.solvers[("dispfulnet", 1)] == DEFAULT_SOLVER1
+    derived = load_solver(workspace.solvers[("dispnetc", 1)])
+    original = load_solver(DEFAULT_SOLVER1)
+    assert replace(derived, loss_weight_schedule=()) == replace(original, loss_weight_schedule=())
+    tops = spec_loss_weights(workspace.specs["dispnetc"])
+    assert "loss_s1" not in tops
+    check_tops(derived.loss_weight_schedule, set(tops), "derived")  # raises on a foreign top
+    fulnet = spec_loss_weights(workspace.specs["dispfulnet"])
+    for iteration in (0, 300, 1200, 1500, 1800, 5000):
+        full = weights_at(original.loss_weight_schedule, iteration, fulnet)
+        ours = weights_at(derived.loss_weight_schedule, iteration, tops)
+        assert {k: v for k, v in full.items() if k not in ("loss_s1", "loss_s1_2")} == \
+            {k: v for k, v in ours.items() if k != "loss_s1_2"}
+        assert ours["loss_s1_2"] == max(full["loss_s1_2"], full["loss_s1"])
+    assert weights_at(derived.loss_weight_schedule, 1800, tops)["loss_s1_2"] == 1.0
+
+
+@pytest.mark.parametrize("name", sorted(p.name for p in (ROOT / "prototxt").glob("solver_*.prototxt")))
+def test_solver_text_reads_back_as_the_same_solver(name):
+    config = load_solver(ROOT / "prototxt" / name)
+    assert parse_solver_text(solver_text(config, "# header")) == config
+
+
+def test_each_model_trains_its_last_segment_with_its_kind_of_solver(tmp_path):
+    solvers = {1: "one.prototxt", 2: "two.prototxt", 0: "zero.prototxt"}
+    recipe = Recipe(letter="S", divide=8, solvers=solvers, iters={1: 30, 2: 20, 0: 10})
+    workspace = Workspace(tmp_path, {name: Path(f"{name}.prototxt") for name in STAGE_NAMES},
+                          {**{(net, stage): Path(path) for net in ("dispnetc", "dispfulnet")
+                              for stage, path in solvers.items()},
+                           ("dispnetc", 1): Path("c.prototxt")})
+    command = train_command(recipe, workspace, Model("dispnetc"), 2)
+    assert command[1] == "1S" and "--net2" not in command
+    assert command[command.index("--solver") + 1] == "c.prototxt"
+    assert command[command.index("--iters") + 1] == "30"
+    assert command[command.index("--") + 1:] == ["--seed", "2"]
+    command = train_command(recipe, workspace, Model("dispfulnet", "dispnets", True), 1)
+    assert command[1] == "1S-2S-0S"
+    assert command[command.index("--solver") + 1] == "zero.prototxt"
+    assert command[command.index("--iters") + 1] == "10"
+    assert command[command.index("--net2") + 1].endswith("dispnets.prototxt")
+
+
+def test_a_folder_started_with_another_recipe_is_refused(tmp_path):
+    prepare(Recipe(letter="S", divide=8), tmp_path)
+    prepare(Recipe(letter="S", divide=8), tmp_path)
+    with pytest.raises(AblationError, match=r"divide: 8 then, 4 now"):
+        prepare(Recipe(letter="S", divide=4), tmp_path)
+
+
+def test_the_paper_table_has_the_ten_models():
+    assert [model.key for model in TABLE3] == list(PAPER_TABLE3)
+    assert len({model.key for model in TABLE3}) == 10
+
+
+@pytest.mark.parametrize("arguments, message", [
+    (["--dataset", "X"], "--dataset X: not a dataset letter; known: F (flyingthings3d), K (kitti2015), "
+                         "S (synthetic)"),
+    (["--dataset", "F"], "--dataset F (flyingthings3d) needs its folder: --data F=DIR"),
+    (["--dataset", "F", "--data", "F=/no/such/folder"], "--data F=/no/such/folder: no such folder"),
+    (["--dataset", "S", "--data", "K=/tmp"], "--data K=...: this ablation trains on S only"),
+    (["--dataset", "S", "--seeds", "1", "1"], "--seeds must be distinct"),
+    (["--dataset", "S", "--solver2", "/no/solver.prototxt"], "--solver2 /no/solver.prototxt: no such"),
+    (["--dataset", "S", "--real", "nowhere"], "--real nowhere: not a dataset; known:"),
+    (["--dataset", "S", "--", "--seed", "3"], "--seed after --: the ablation sets it for each model; "
+                                              "use --seeds"),
+])
+def test_bad_input_is_one_clear_line_before_any_work(arguments, message, tmp_path, capsys):
+    out = tmp_path / "ablation"
+    assert cli.main(["--out", str(out), *arguments]) == 2
+    error = capsys.readouterr().err
+    assert error.startswith("tools/ablation.py: error: ") and message in error
+    assert error.count("\n") == 1
+    assert not out.exists()
+
+
+def test_the_entry_point_runs(tmp_path):
+    import subprocess
+    import sys
+
+    result = subprocess.run([sys.executable, str(ROOT / "tools" / "ablation.py"), "--dataset", "X",
+                             "--out", str(tmp_path / "x")], capture_output=True, text=True,
+                            env=dict(os.environ, PYTHONPATH=""))
+    assert result.returncode == 2 and "not a dataset letter" in result.stderr

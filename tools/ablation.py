@@ -1,0 +1,14 @@
+#!/usr/bin/env python
+"""The paper's Table 3 ablation: train the ten stage-1 / stage-2 models on one dataset with one
+recipe (tools/train.sh), evaluate them, write the table and a bar plot. See docs/ablation.md
+and `--help`; the logic is crl.ablation."""
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from crl.ablation.cli import main  # noqa: E402
+
+if __name__ == "__main__":
+    sys.exit(main())
