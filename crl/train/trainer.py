@@ -42,6 +42,9 @@ class LoopSettings:
     keep_checkpoints: int = 3  # checkpoint_iter_*.pt kept besides model_final.pt (0: all)
     extra_info: dict = field(default_factory=dict)
 
+    def __post_init__(self):
+        self.out_dir = Path(self.out_dir)
+
 
 @dataclass
 class StepTimes:
