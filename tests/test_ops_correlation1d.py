@@ -11,7 +11,7 @@ from crl.ops import reference
 from fresh_process import output_of
 from isa_paths import ISA_PATHS, run_under_isa
 
-# pad, kernel_size, max_displacement, stride_1, stride_2, single_direction (issue 2's grid).
+# pad, kernel_size, max_displacement, stride_1, stride_2, single_direction.
 GRID = list(itertools.product([0, 3], [1, 3], [0, 1, 4], [1, 2], [1, 2], [-1, 0, 1]))
 NAMES = ("pad", "kernel_size", "max_displacement", "stride_1", "stride_2", "single_direction")
 

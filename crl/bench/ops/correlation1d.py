@@ -1,7 +1,7 @@
 """Correlation1D benchmark: crl::correlation1d against pure-PyTorch formulations.
 
 Cases: CRL's cost volume (conv2 features of a 384 x 1280 pair: 1 x 128 x 96 x 320, pad 40,
-max_displacement 40, kernel_size 1 -> 81 channels) and issue 2's DispNetC-like size
+max_displacement 40, kernel_size 1 -> 81 channels) and a DispNetC-like size
 (1 x 256 x 96 x 312, 41 offsets: max_displacement 40, stride_2 2). Baselines, all exact:
 - shift-and-multiply: one (left * shifted right).sum(channels) per offset;
 - band matmul: rows as a batch, channels-last, x in tiles of 64 (the fastest of 16 ... 400

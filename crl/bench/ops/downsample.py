@@ -1,6 +1,6 @@
 """Downsample benchmark: crl::downsample against pure-PyTorch formulations.
 
-Case: issue 2's 1 x 1 x 384 x 1280 disparity (10 % NaN, as sparse ground truth) to each
+Case: a 1 x 1 x 384 x 1280 disparity (10 % NaN, as sparse ground truth) to each
 level 1/2 ... 1/64 of the nets. Baselines, both exact (same NaN rule):
 - dense matmul: the separable tent weights as dense Ht x Hb and Wt x Wb matrices (built once,
   outside the timing), out = Wy (v m) Wx^T / Wy m Wx^T with m the valid mask; autograd gives

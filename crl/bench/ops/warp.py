@@ -1,6 +1,6 @@
 """Warp benchmark: crl::warp against torch.nn.functional.grid_sample.
 
-Case: issue 2's 1 x 3 x 384 x 1280 image. grid_sample (bilinear, zeros padding,
+Case: a 1 x 3 x 384 x 1280 image (KITTI size fitted to multiples of 64). grid_sample (bilinear, zeros padding,
 align_corners=True) runs on the equivalent grid, built once outside the timing (x from
 x - d, y on the pixel rows), so only the sampling and its backward are timed; its gradient
 goes to the image and the grid. Two disparity fields:
