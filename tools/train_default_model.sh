@@ -1,9 +1,11 @@
 #!/usr/bin/env bash
 # Trains the default model that crl ships (crl/models/default.pt): CRL (DispFulNet ->
 # DispResNet) at 1/4 width with at least 16 channels a layer, on synthetic scenes, with the
-# paper's staged schedule: stage 1 alone, stage 2 with stage 1 frozen, then the whole
-# cascade. Sized for 2 CPU cores with AVX-512 BF16 (about 2 hours). Rerunning the same
-# command continues where a killed run stopped; finished segments are skipped.
+# paper's schedule 1F-2F: stage 1 alone, then stage 2 with stage 1 frozen. (A further 0F
+# segment, the whole cascade fine-tuned at batch 2, left the synthetic validation as it was
+# and made Motorcycle worse; docs/model.md.) Sized for 2 CPU cores with AVX-512 BF16
+# (about 100 minutes). Rerunning the same command continues where a killed run stopped;
+# finished segments are skipped.
 #
 #   tools/train_default_model.sh [OUT]          (default OUT: runs/default_model)
 #
@@ -43,6 +45,5 @@ TRAIN_PY=(--bf16 --augment dispnet --augment-ramp 2000 --workers 0 --val-every 1
 # One call per segment, each with its solver and length; train.sh skips finished segments.
 "$ROOT/tools/train.sh" 1F       "${COMMON[@]}" --solver "$STAGE1_SOLVER" --iters 11000 -- "${TRAIN_PY[@]}"
 "$ROOT/tools/train.sh" 1F-2F    "${COMMON[@]}" --solver "$STAGE2_SOLVER" --iters 2000 -- "${TRAIN_PY[@]}"
-"$ROOT/tools/train.sh" 1F-2F-0F "${COMMON[@]}" --solver "$STAGE2_SOLVER" --iters 600 -- "${TRAIN_PY[@]}"
-"$PYTHON" -m crl.cli slim "$OUT/3_0F/model_final.pt" "$ROOT/crl/models/default.pt" --half \
-    --note "tools/train_default_model.sh: 1F 11000 + 2F 2000 + 0F 600 iterations, synthetic scenes"
+"$PYTHON" -m crl.cli slim "$OUT/2_2F/model_final.pt" "$ROOT/crl/models/default.pt" --half \
+    --note "tools/train_default_model.sh: 1F 11000 + 2F 2000 iterations, synthetic scenes"
