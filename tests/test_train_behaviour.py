@@ -158,3 +158,28 @@ def test_kill_9_of_train_sh_takes_the_segment_down_too(tmp_path):
         time.sleep(0.2)
     assert not segment_pids(tmp_path / "run")
     assert torch.__version__  # the test process itself is unaffected
+
+
+def test_a_resumed_run_continues_the_tensorboard_curves_without_duplicates(tmp_path, dataset):  # noqa: F811
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    def trainer(stop_after, resume, start):
+        def batches(first):
+            return training_batches(dataset, 2, transform=RandomCrop((32, 64)), seed=5,
+                                    start_iteration=first)
+
+        run_log = RunLog(tmp_path, total=SOLVER.max_iter, start=start, tensorboard=True,
+                         progress=False, resume=resume)
+        return Trainer(standin_model(1), SOLVER, batches, run_log=run_log, run_info={"segment": "1S"},
+                       settings=LoopSettings(out_dir=tmp_path, stop_after=stop_after))
+
+    first = trainer(5, False, 0)  # stops after update 5; the last snapshot is at iteration 3
+    first.train()
+    first.run_log.close()
+    second = trainer(0, True, 3)
+    second.resume(ckpt.latest_checkpoint(tmp_path))
+    second.train()
+    second.run_log.close()
+    events = EventAccumulator(str(tmp_path / "tensorboard"))
+    events.Reload()
+    assert [e.step for e in events.Scalars("train/loss")] == list(range(SOLVER.max_iter))
