@@ -12,8 +12,7 @@ import torch
 
 from crl.inference.device import resolve_device
 from crl.inference.fit import check_min_size, fit_pair
-
-STAGE1_DISPARITY = "pr_s1"
+from crl.net.cascade import STAGE1_DISPARITY  # the blob that joins the stages
 
 
 class ModelFileError(ValueError):

@@ -12,8 +12,8 @@ from pathlib import Path
 from torch import nn
 
 from crl.net.caffe_net import weighted_loss
+from crl.net.cascade import STAGE1_DISPARITY
 
-STAGE1_PREDICTION = "pr_s1"
 STAGE2_PREDICTION = "pr_s2"
 
 
@@ -77,7 +77,7 @@ class SegmentModel(nn.Module):
         Cascade names a stage's blob as 'k:name'."""
         last = self._stages[-1]
         name = getattr(last, "disparity_blob", None) or (
-            STAGE2_PREDICTION if len(self._stages) > 1 else STAGE1_PREDICTION)
+            STAGE2_PREDICTION if len(self._stages) > 1 else STAGE1_DISPARITY)
         return f"{len(self._stages) - 1}:{name}" if len(self._stages) > 1 else name
 
     def train(self, mode=True):
