@@ -20,7 +20,7 @@ def _alive(pid):
     except ProcessLookupError:
         return False
     except PermissionError:  # alive, owned by someone else
-        return True
+        pass
     return True
 
 

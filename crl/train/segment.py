@@ -132,9 +132,7 @@ def make_validator(options, val_data, device):
         validators[""] = Validator(val_data, options.val_samples, device)
     for name in options.val_real:
         validators[f"{name}_"] = Validator(make_dataset(name, None, "test"), 0, device)
-    if not validators:
-        return None
-    return validators[""] if list(validators) == [""] else ValidatorSet(validators)
+    return ValidatorSet(validators) if validators else None
 
 
 def load_initial_weights(model, path):
