@@ -13,7 +13,9 @@ import pytest
 import torch
 
 from crl.train import checkpoint as ckpt
-from crl.train.segment import SegmentOptions, train_segment
+from crl.train.schedule import parse_schedule
+from crl.train.segment import (SegmentOptions, build_segment_model, load_initial_weights,
+                               train_segment)
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -83,11 +85,15 @@ def final_model(folder):
     return ckpt.load_checkpoint(Path(folder) / ckpt.FINAL_NAME)["model"]
 
 
-def run_schedule(schedule, specs, out, *extra):
+def run_schedule(schedule, specs, out, *extra, before_separator=False):
+    """tools/train.sh on the tiny specs; `extra` goes to train.py, or to train.sh itself with
+    before_separator."""
     data = [f"--data-option={k}={v}" for k, v in SYNTHETIC.items()]
+    own = list(extra) if before_separator else []
+    passed = [] if before_separator else list(extra)
     command = ["bash", str(ROOT / "tools/train.sh"), schedule, "--net1", specs[0], "--net2", specs[1],
-               "--iters", "2", "--crop", "64x128", "--out", str(out), "--",
-               "--no-progress", "--val-samples", "1", *data, *extra]
+               "--iters", "2", "--crop", "64x128", "--out", str(out), *own, "--",
+               "--no-progress", "--val-samples", "1", *data, *passed]
     env = {"PYTHON": sys.executable, "PATH": "/usr/bin:/bin"}
     return subprocess.run(command, capture_output=True, text=True, env=env, timeout=300)
 
@@ -149,7 +155,7 @@ def test_weights_initialise_but_resume_continues(specs, tmp_path):
     trained = final_model(tmp_path / "a")
 
     # --weights: same weights, but iteration 0 and a fresh optimizer.
-    options = segment_options(specs, tmp_path / "b", weights=str(tmp_path / "a" / ckpt.FINAL_NAME),
+    options = segment_options(specs, tmp_path / "b", weights=(str(tmp_path / "a" / ckpt.FINAL_NAME),),
                               stop_after=1, snapshot=0)
     train_segment(options)
     assert [int(r["iteration"]) for r in rows(tmp_path / "b" / "train_log.csv")] == [0]
@@ -162,6 +168,38 @@ def test_weights_initialise_but_resume_continues(specs, tmp_path):
     assert ckpt.load_checkpoint(tmp_path / "a" / ckpt.FINAL_NAME)["iteration"] == 4
     assert not all(torch.equal(trained[k], v) for k, v in final_model(tmp_path / "a").items()
                    if v.is_floating_point())
+
+
+def stage_states(path):
+    payload = ckpt.load_checkpoint(path)
+    return ckpt.split_stages(payload["model"], payload["stage_prefixes"])
+
+
+def test_each_stage_from_the_first_weights_file_that_holds_it(specs, tmp_path):
+    # A cascade (0S) and, separately, a new stage 1 (1S, another seed): a 2S model given both
+    # files starts from the new stage 1 and the cascade's stage 2.
+    train_segment(segment_options(specs, tmp_path / "cascade", segment="0S", iters=2))
+    train_segment(segment_options(specs, tmp_path / "stage1", seed=7, iters=2))
+    cascade = stage_states(tmp_path / "cascade" / ckpt.FINAL_NAME)
+    (stage1,) = stage_states(tmp_path / "stage1" / ckpt.FINAL_NAME)
+    assert not all(torch.equal(v, cascade[0][k]) for k, v in stage1.items())
+
+    model = build_segment_model(parse_schedule("2S")[0], specs[0], specs[1])
+    files = [str(tmp_path / "stage1" / ckpt.FINAL_NAME), str(tmp_path / "cascade" / ckpt.FINAL_NAME)]
+    assert load_initial_weights(model, files) == 2
+    loaded = ckpt.split_stages(model.network.state_dict(), model.stage_prefixes)
+    for want, got in zip((stage1, cascade[1]), loaded):
+        assert want.keys() == got.keys()
+        assert all(torch.equal(want[k], got[k]) for k in want)
+
+    # The same through tools/train.sh: a 2S segment from both files keeps the new stage 1
+    # (stage 2 segments freeze it) and trains on from the cascade's stage 2.
+    out = tmp_path / "via_train_sh"
+    result = run_schedule("2S", specs, out, "--weights", files[0], "--weights", files[1],
+                          before_separator=True)
+    assert result.returncode == 0, result.stderr[-3000:]
+    first, _ = stage_states(out / "1_2S" / ckpt.FINAL_NAME)
+    assert all(torch.equal(stage1[k], first[k]) for k in stage1)
 
 
 def test_train_py_reports_bad_crop(specs, tmp_path):

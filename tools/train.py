@@ -88,7 +88,9 @@ def build_parser():
     p.add_argument("--augment-ramp", type=int, default=0, metavar="N",
                    help="DispNet augmentation grows from none to full strength over N iterations")
     start = p.add_mutually_exclusive_group()
-    start.add_argument("--weights", default="", help="initialise from this checkpoint only")
+    start.add_argument("--weights", action="append", default=[], metavar="FILE",
+                       help="initialise from this checkpoint's weights only (repeatable: each "
+                            "stage from the first file that holds it)")
     start.add_argument("--resume", default="", help="continue the run in this folder exactly")
     p.add_argument("--seed", type=int, default=1, help="used when the solver's random_seed is -1")
     p.add_argument("--workers", type=int, default=0, help="data loader worker processes")
@@ -123,7 +125,7 @@ def options_from_args(args):
         solver=args.solver, out=args.out or args.resume, data_root=args.data_root,
         dataset_options=parse_key_values(args.data_option), iters=args.iters, batch=args.batch,
         crop=args.crop, augment=args.augment, augment_ramp=args.augment_ramp,
-        weights=args.weights, resume=args.resume, seed=args.seed,
+        weights=tuple(args.weights), resume=args.resume, seed=args.seed,
         workers=args.workers, val_every=args.val_every, val_samples=args.val_samples,
         val_split=args.val_split, val_real=tuple(args.val_real), no_validation=args.no_validation,
         tensorboard=not args.no_tensorboard, progress=not args.no_progress,

@@ -21,7 +21,8 @@
 #   --crop HxW          training crop (default 320x768)
 #   --batch N           batch per process (default 4 for one stage, 2 for the cascade)
 #   --solver P          one solver for every segment (default: chosen per segment, below)
-#   --weights FILE      initialise the first segment from this checkpoint
+#   --weights FILE      initialise the first segment from this checkpoint (repeatable: each
+#                       stage from the first file that holds it)
 #   --nproc N           processes per node under torchrun (DDP; one per GPU)
 # Example (seconds on a CPU):
 #   tools/train.sh 1S-2S-0S --iters 5 --crop 64x128 --out runs/smoke -- --no-tensorboard
@@ -37,7 +38,7 @@ SCHEDULE="$1"; shift
 
 NET1="$ROOT/prototxt/dispfulnet.prototxt"
 NET2="$ROOT/prototxt/dispresnet.prototxt"
-OUT="runs/$SCHEDULE"; ITERS=""; CROP=""; BATCH=""; SOLVER=""; WEIGHTS=""; NPROC=1
+OUT="runs/$SCHEDULE"; ITERS=""; CROP=""; BATCH=""; SOLVER=""; WEIGHTS=(); NPROC=1
 declare -A DATA=()
 while [ $# -gt 0 ]; do
   case "$1" in
@@ -49,7 +50,7 @@ while [ $# -gt 0 ]; do
     --crop) CROP="$2"; shift 2 ;;
     --batch) BATCH="$2"; shift 2 ;;
     --solver) SOLVER="$2"; shift 2 ;;
-    --weights) WEIGHTS="$2"; shift 2 ;;
+    --weights) WEIGHTS+=("$2"); shift 2 ;;
     --nproc) NPROC="$2"; shift 2 ;;
     --) shift; break ;;
     *) echo "tools/train.sh: unknown option $1 (see --help)" >&2; exit 2 ;;
@@ -94,8 +95,9 @@ launch() {
   [ "$status" -eq 0 ] || exit "$status"
 }
 
-run_segment() {  # index segment previous_weights
-  local index="$1" seg="$2" previous="$3" dir="$OUT/$1_$2"
+run_segment() {  # index segment [initial weights...]
+  local index="$1" seg="$2" dir="$OUT/$1_$2"; shift 2
+  local initial=("$@")
   local args=(--segment "$seg" --schedule "$SCHEDULE" --net1 "$NET1" --net2 "$NET2"
               --solver "$(solver_for "${seg:0:1}" "${seg:1:1}")")
   [ -n "${DATA[${seg:1:1}]:-}" ] && args+=(--data-root "${DATA[${seg:1:1}]}")
@@ -107,8 +109,9 @@ run_segment() {  # index segment previous_weights
   elif [ -f "$dir/last_checkpoint" ]; then
     echo "== segment $index $seg: resuming $dir"; args+=(--resume "$dir")
   else
-    echo "== segment $index $seg -> $dir${previous:+ (from $previous)}"
-    args+=(--out "$dir"); [ -n "$previous" ] && args+=(--weights "$previous")
+    echo "== segment $index $seg -> $dir${initial[*]:+ (from ${initial[*]})}"
+    args+=(--out "$dir")
+    local file; for file in "${initial[@]}"; do args+=(--weights "$file"); done
   fi
   launch "${args[@]}" "${EXTRA[@]}"
 }
@@ -118,9 +121,9 @@ if ! error=$("$PYTHON" -c "import sys; from crl.train.schedule import parse_sche
 parse_schedule(sys.argv[1])" "$SCHEDULE" 2>&1); then
   echo "tools/train.sh: ${error##*$'\n'}" >&2; exit 2
 fi
-previous="$WEIGHTS"; index=1
+initial=("${WEIGHTS[@]}"); index=1; previous=""
 for seg in ${SCHEDULE//-/ }; do
-  run_segment "$index" "$seg" "$previous"
-  previous="$OUT/${index}_$seg/model_final.pt"; index=$((index + 1))
+  run_segment "$index" "$seg" "${initial[@]}"
+  previous="$OUT/${index}_$seg/model_final.pt"; initial=("$previous"); index=$((index + 1))
 done
 echo "schedule $SCHEDULE: final weights $previous"

@@ -7,7 +7,12 @@
 # (about 100 minutes). Rerunning the same command continues where a killed run stopped;
 # finished segments are skipped.
 #
-#   tools/train_default_model.sh [OUT]          (default OUT: runs/default_model)
+#   tools/train_default_model.sh [OUT]             (default OUT: runs/default_model)
+#   tools/train_default_model.sh --continue [OUT]  (default OUT: runs/default_model_continued)
+#
+# --continue trains the shipped file further instead of from scratch: stage 1 for 9000 more
+# iterations (solver_default_model_continue.prototxt), then stage 2 for 2000 from the new
+# stage 1 and the shipped stage 2, and writes the result over crl/models/default.pt.
 #
 # The synthetic scenes (5000 train, 16 validation, 320 x 640, disparities up to 96 px) are
 # rendered once into OUT/synthetic in the FlyingThings3D layout (about 5 minutes) and read
@@ -21,7 +26,10 @@ set -euo pipefail
 export OMP_WAIT_POLICY="${OMP_WAIT_POLICY:-PASSIVE}"
 ROOT="$(cd "$(dirname "$0")/.." && pwd)"
 PYTHON="${PYTHON:-$ROOT/.venv/bin/python}"
-OUT="${1:-runs/default_model}"
+CONTINUE=0
+if [ "${1:-}" = "--continue" ]; then CONTINUE=1; shift; fi
+if [ "$CONTINUE" = 1 ]; then OUT="${1:-runs/default_model_continued}"; else OUT="${1:-runs/default_model}"; fi
+SHIPPED="$ROOT/crl/models/default.pt"
 DATA="$OUT/synthetic"
 STAGE1_SOLVER="$ROOT/prototxt/solver_default_model.prototxt"
 STAGE2_SOLVER="$ROOT/prototxt/solver_default_model_stage2.prototxt"
@@ -40,10 +48,21 @@ write_scenes test 16
 COMMON=(--net1 "$ROOT/prototxt/narrow/dispfulnet_w4.prototxt"
         --net2 "$ROOT/prototxt/narrow/dispresnet_w4.prototxt"
         --data "F=$DATA" --crop 256x512 --out "$OUT")
-TRAIN_PY=(--bf16 --augment dispnet --augment-ramp 2000 --workers 0 --val-every 1000
+TRAIN_PY=(--bf16 --augment dispnet --workers 0 --val-every 1000
           --val-samples 16 --val-real motorcycle --no-progress)
+if [ "$CONTINUE" = 1 ]; then
+  # Full-strength augmentation from the start (the shipped net has seen the ramp). Stage 2
+  # gets two files: each stage comes from the first that holds it.
+  "$ROOT/tools/train.sh" 1F "${COMMON[@]}" --solver "$ROOT/prototxt/solver_default_model_continue.prototxt" \
+      --weights "$SHIPPED" -- "${TRAIN_PY[@]}"
+  "$ROOT/tools/train.sh" 2F "${COMMON[@]}" --solver "$STAGE2_SOLVER" --iters 2000 \
+      --weights "$OUT/1_1F/model_final.pt" --weights "$SHIPPED" -- "${TRAIN_PY[@]}"
+  "$PYTHON" -m crl.cli slim "$OUT/1_2F/model_final.pt" "$SHIPPED" --half \
+      --note "tools/train_default_model.sh, then --continue: 1F 9000 + 2F 2000 more iterations"
+  exit 0
+fi
 # One call per segment, each with its solver and length; train.sh skips finished segments.
-"$ROOT/tools/train.sh" 1F       "${COMMON[@]}" --solver "$STAGE1_SOLVER" --iters 11000 -- "${TRAIN_PY[@]}"
-"$ROOT/tools/train.sh" 1F-2F    "${COMMON[@]}" --solver "$STAGE2_SOLVER" --iters 2000 -- "${TRAIN_PY[@]}"
+"$ROOT/tools/train.sh" 1F       "${COMMON[@]}" --solver "$STAGE1_SOLVER" --iters 11000 -- "${TRAIN_PY[@]}" --augment-ramp 2000
+"$ROOT/tools/train.sh" 1F-2F    "${COMMON[@]}" --solver "$STAGE2_SOLVER" --iters 2000 -- "${TRAIN_PY[@]}" --augment-ramp 2000
 "$PYTHON" -m crl.cli slim "$OUT/2_2F/model_final.pt" "$ROOT/crl/models/default.pt" --half \
     --note "tools/train_default_model.sh: 1F 11000 + 2F 2000 iterations, synthetic scenes"

@@ -45,7 +45,7 @@ class SegmentOptions:
     crop: tuple = (320, 768)           # training crop H, W (multiples of 64)
     augment: str = "dispnet"           # "dispnet": DispNet augmentation; "crop": random crop only
     augment_ramp: int = 0              # DispNet augmentation reaches full strength after N its
-    weights: str = ""                  # initialise from this checkpoint (no resume)
+    weights: tuple = ()                # initialise from these checkpoints (no resume)
     resume: str = ""                   # continue the run in this folder exactly
     seed: int = 1
     workers: int = 0
@@ -135,10 +135,16 @@ def make_validator(options, val_data, device):
     return ValidatorSet(validators) if validators else None
 
 
-def load_initial_weights(model, path):
-    """--weights: copy the per-stage weights (and input means) of a checkpoint; nothing else."""
-    payload = ckpt.load_checkpoint(path)
-    stages = ckpt.split_stages(payload["model"], payload["stage_prefixes"])
+def load_initial_weights(model, paths):
+    """--weights: copy the per-stage weights (and input means) of checkpoints; nothing else.
+    Each stage comes from the first file that holds it, so a stage-1 checkpoint followed by a
+    cascade's file starts a 2F segment from a new stage 1 and an existing stage 2. Returns the
+    number of stages loaded."""
+    stages = []
+    for path in paths:
+        payload = ckpt.load_checkpoint(path)
+        found = ckpt.split_stages(payload["model"], payload["stage_prefixes"])
+        stages.extend(found[len(stages):])
     return model.load_stage_weights(stages)
 
 
