@@ -1,5 +1,6 @@
 """The crl command as a user runs it: infer on files, folders and globs; demo; slim."""
 
+import argparse
 import importlib.util
 import os
 from pathlib import Path
@@ -10,6 +11,7 @@ import pytest
 import torch
 
 from crl.cli import main
+from crl.cli.infer import read_calibration
 from crl.cli.pairs import expand, output_names
 from crl.data.images import write_rgb
 from crl.data.kitti_png import read_kitti_disparity
@@ -102,6 +104,19 @@ def test_infer_errors_name_the_inputs(checkpoint, tmp_path, capsys):
     assert "none.pt: no such checkpoint" in capsys.readouterr().err
     assert main(base + ["--left", str(left), "--right", str(left), "--focal", "5"]) == 2
     assert "--focal and --baseline go together" in capsys.readouterr().err
+    assert main(base + ["--left", str(left), "--right", str(left),
+                        "--calib", str(tmp_path / "calib.txt")]) == 2
+    assert f"{tmp_path / 'calib.txt'}: no such Middlebury calib.txt file" in capsys.readouterr().err
+
+
+def test_infer_reads_a_middlebury_calib_at_the_image_scale(tmp_path):
+    path = tmp_path / "calib.txt"
+    path.write_text("cam0=[4000 0 1200; 0 4000 1000; 0 0 1]\ncam1=[4000 0 1320; 0 4000 1000; 0 0 1]\n"
+                    "doffs=120\nbaseline=190\nwidth=2900\nheight=2000\nndisp=270\nvmin=20\n")
+    calib = read_calibration(argparse.Namespace(calib=str(path), calib_scale=0.25, focal=None,
+                                                baseline=None, doffs=0.0))
+    assert (calib.focal, calib.baseline, calib.doffs, calib.cx, calib.cy) == (1000, 190, 30, 300, 250)
+    assert (calib.width, calib.height, calib.ndisp) == (725, 500, 68)
 
 
 def test_demo_prints_stage1_cascade_and_sgbm(checkpoint, tmp_path, capsys):

@@ -1,5 +1,6 @@
 """PFM, KITTI 16-bit PNG and Middlebury calib.txt: round trips, byte layout, bad files."""
 
+import re
 import struct
 
 import cv2
@@ -7,9 +8,9 @@ import numpy as np
 import pytest
 
 from crl.data import (
+    StereoCalibration,
     StereoDataError,
     read_kitti_disparity,
-    read_middlebury_calib,
     read_pfm,
     write_kitti_disparity,
     write_pfm,
@@ -98,29 +99,45 @@ dymax=0
 def test_middlebury_calib_fields_and_scaling(tmp_path):
     path = tmp_path / "calib.txt"
     path.write_text(CALIB)
-    calib = read_middlebury_calib(path)
-    assert calib.focal_length == pytest.approx(3979.911)
+    calib = StereoCalibration.from_middlebury(path)
+    assert calib.focal == pytest.approx(3979.911)
+    assert (calib.cx, calib.cy) == pytest.approx((1244.772, 1019.507))
     assert calib.doffs == pytest.approx(1369.115 - 1244.772)
+    assert calib.baseline == pytest.approx(193.001)
     assert (calib.width, calib.height, calib.ndisp) == (2964, 1988, 270)
     quarter = calib.scaled(0.25)
-    assert quarter.focal_length == pytest.approx(3979.911 / 4)
-    assert (quarter.width, quarter.height, quarter.ndisp) == (741, 497, 68)
-    assert quarter.cam0[2, 2] == 1.0
+    assert quarter.focal == pytest.approx(3979.911 / 4)
+    assert (quarter.cx, quarter.cy) == pytest.approx((1244.772 / 4, 1019.507 / 4))
+    assert quarter.doffs == pytest.approx((1369.115 - 1244.772) / 4)
+    assert quarter.baseline == calib.baseline  # the cameras did not move
+    assert (quarter.width, quarter.height, quarter.ndisp) == (741, 497, 68)  # ndisp rounds up
 
 
-def test_middlebury_calib_errors_name_file_line_and_column(tmp_path):
+@pytest.mark.parametrize("edit, message", [
+    (lambda text: text.replace("doffs=124.343", "doffs=abc"),
+     r"calib\.txt:3:7: expected a number for 'doffs', got 'abc'"),
+    (lambda text: text.replace("ndisp=270\n", ""), r"calib\.txt: calib\.txt lacks required field.*ndisp"),
+    (lambda text: text.replace("cam1=[3979.911 0 1369.115; 0 3979.911 1019.507; 0 0 1]",
+                               "cam1=[1 2; 3 4]"), r"calib\.txt:2:6: expected a 3 x 3 matrix"),
+    (lambda text: text.replace("cam0=[3979.911", "cam0=[3979.911 1"), r"calib\.txt:1:6: malformed matrix"),
+    (lambda text: text.replace("width=2964", "width 2964"), r"calib\.txt:5:1: expected key=value"),
+    (lambda text: text.replace("baseline=193.001", "baseline=0"),
+     r"calib\.txt: focal length and baseline must be positive"),
+    (lambda text: "", r"calib\.txt: calib\.txt lacks required field\(s\) cam0, cam1, doffs"),
+])
+def test_middlebury_calib_errors_name_the_file(tmp_path, edit, message):
     path = tmp_path / "calib.txt"
-    path.write_text(CALIB.replace("doffs=124.343", "doffs=abc"))
-    with pytest.raises(StereoDataError, match=r"calib\.txt:3:7: expected a number for 'doffs'"):
-        read_middlebury_calib(path)
-    path.write_text(CALIB.replace("ndisp=270\n", ""))
-    with pytest.raises(StereoDataError, match="lacks required field.*ndisp"):
-        read_middlebury_calib(path)
-    path.write_text(
-        CALIB.replace("cam1=[3979.911 0 1369.115; 0 3979.911 1019.507; 0 0 1]", "cam1=[1 2; 3 4]")
-    )
-    with pytest.raises(StereoDataError, match=r"calib\.txt:2:6: expected a 3 x 3 matrix"):
-        read_middlebury_calib(path)
+    path.write_text(edit(CALIB))
+    with pytest.raises(StereoDataError, match="^" + re.escape(f"{tmp_path}/") + message):
+        StereoCalibration.from_middlebury(path)
+
+
+def test_missing_middlebury_calib_is_named(tmp_path):
+    absent = tmp_path / "absent.txt"
+    with pytest.raises(StereoDataError, match="^" + re.escape(f"{absent}: no such Middlebury calib")):
+        StereoCalibration.from_middlebury(absent)
+    with pytest.raises(StereoDataError, match="no such Middlebury calib"):
+        StereoCalibration.from_middlebury(tmp_path)  # a folder is not a calib.txt
 
 
 @pytest.mark.parametrize("progressive", [0, 1])

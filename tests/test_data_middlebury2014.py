@@ -52,7 +52,7 @@ def test_motorcycle_as_middlebury_scene(tmp_path, motorcycle):
     np.testing.assert_array_equal(np.isnan(got), ~np.isfinite(disparity))
     np.testing.assert_array_equal(got[np.isfinite(got)], disparity[np.isfinite(disparity)])
     np.testing.assert_array_equal((sample["left"] * 255).round().byte().permute(1, 2, 0).numpy(), left)
-    assert dataset.calib(0).ndisp == 70 and dataset.calib(0).focal_length == pytest.approx(994.978)
+    assert dataset.calib(0).ndisp == 70 and dataset.calib(0).focal == pytest.approx(994.978)
 
 
 def test_builtin_motorcycle_matches_the_scene_and_its_gt_is_left_view(motorcycle):
@@ -128,6 +128,6 @@ def test_stored_scale_of_middeval3_folders_and_a_missing_root(tmp_path, motorcyc
     assert as_stored.describe_scale() == "as stored (1/2 of full resolution)"
     quarter = Middlebury2014(tmp_path, downscale=4)
     assert quarter[0]["left"].shape == (3, 250, 370)  # shrunk 2x more, not 4x
-    assert quarter.calib(0).focal_length == pytest.approx(994.978 / 2)
+    assert quarter.calib(0).focal == pytest.approx(994.978 / 2)
     with pytest.raises(StereoDataError, match=f"{tmp_path / 'absent'}: no such folder"):
         Middlebury2014(tmp_path / "absent")

@@ -73,5 +73,6 @@ def test_depth_from_disparity_and_points(tmp_path):
 def test_calibration_scaling_and_validation():
     scaled = StereoCalibration(focal=3979.9, baseline=193.0, doffs=124.3).scaled(0.25)
     assert scaled.focal == pytest.approx(994.975) and scaled.doffs == pytest.approx(31.075)
+    assert scaled.baseline == 193.0 and scaled.cx is None and scaled.width is None
     with pytest.raises(ValueError, match="positive"):
         StereoCalibration(focal=0.0, baseline=1.0)

@@ -44,14 +44,10 @@ def add_arguments(parser):
 
 def read_calibration(args):
     """--calib or --focal/--baseline -> StereoCalibration, or None."""
-    from crl.data.middlebury_calib import read_middlebury_calib
     from crl.inference.pointcloud import StereoCalibration
 
     if args.calib:
-        calib = read_middlebury_calib(args.calib)
-        stereo = StereoCalibration(calib.focal_length, calib.baseline, calib.doffs,
-                                   float(calib.cam0[0, 2]), float(calib.cam0[1, 2]))
-        return stereo.scaled(args.calib_scale)
+        return StereoCalibration.from_middlebury(args.calib).scaled(args.calib_scale)
     if args.focal is None and args.baseline is None:
         return None
     if args.focal is None or args.baseline is None:

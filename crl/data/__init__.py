@@ -7,12 +7,12 @@ dicts with `left`, `right` (float32 3 x H x W RGB in [0, 1]), `disparity` (float
 
 from crl.data import flyingthings3d, kitti2015, middlebury2014, motorcycle, synthetic  # noqa: F401 -- register
 from crl.data.augment import Compose, DispNetAugment, RandomCrop
+from crl.data.calibration import StereoCalibration
 from crl.data.errors import StereoDataError
 from crl.data.flyingthings3d import FlyingThings3D
 from crl.data.kitti2015 import KITTI2015
 from crl.data.kitti_png import read_kitti_disparity, write_kitti_disparity
 from crl.data.middlebury2014 import Middlebury2014
-from crl.data.middlebury_calib import MiddleburyCalib, read_middlebury_calib
 from crl.data.motorcycle import Motorcycle, load_motorcycle
 from crl.data.pfm import read_pfm, write_pfm
 from crl.data.registry import dataset_names, make_dataset, register_dataset
@@ -24,16 +24,15 @@ __all__ = [
     "FlyingThings3D",
     "KITTI2015",
     "Middlebury2014",
-    "MiddleburyCalib",
     "Motorcycle",
     "RandomCrop",
+    "StereoCalibration",
     "StereoDataError",
     "SyntheticStereo",
     "dataset_names",
     "load_motorcycle",
     "make_dataset",
     "read_kitti_disparity",
-    "read_middlebury_calib",
     "read_pfm",
     "register_dataset",
     "write_kitti_disparity",

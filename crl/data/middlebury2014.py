@@ -24,10 +24,10 @@ import re
 import numpy as np
 from torch.utils.data import Dataset
 
+from crl.data.calibration import StereoCalibration
 from crl.data.errors import StereoDataError
 from crl.data.images import read_rgb
 from crl.data.kitti_png import read_png_unchanged
-from crl.data.middlebury_calib import MiddleburyCalib, read_middlebury_calib
 from crl.data.pfm import read_pfm
 from crl.data.registry import register_dataset
 from crl.data.resize import downscale_disparity, downscale_image, downscale_mask
@@ -121,12 +121,12 @@ class Middlebury2014(Dataset):
     def __len__(self) -> int:
         return len(self.files)
 
-    def calib(self, index: int) -> MiddleburyCalib | None:
+    def calib(self, index: int) -> StereoCalibration | None:
         """The scene's calib.txt, rescaled to the returned resolution; None when absent."""
         path = self.files[index].extras["calib"]
         if not os.path.isfile(path):
             return None
-        return read_middlebury_calib(path).scaled(1.0 / self.factors[index])
+        return StereoCalibration.from_middlebury(path).scaled(1.0 / self.factors[index])
 
     def __getitem__(self, index: int) -> dict:
         files = self.files[index]

@@ -6,29 +6,13 @@ pixels, B the baseline and doffs the x-difference of the principal points
 """
 
 import os
-from dataclasses import dataclass
 
 import numpy as np
 
+# Defined beside the calib.txt reader in crl.data; re-exported for the callers of these functions.
+from crl.data.calibration import StereoCalibration
 
-@dataclass(frozen=True)
-class StereoCalibration:
-    focal: float     # pixels
-    baseline: float  # in the unit the depth should come out in (Middlebury: mm)
-    doffs: float = 0.0
-    cx: float | None = None  # principal point; image centre when not given
-    cy: float | None = None
-
-    def __post_init__(self):
-        if self.focal <= 0 or self.baseline <= 0:
-            raise ValueError(f"focal length and baseline must be positive, got focal={self.focal}, "
-                             f"baseline={self.baseline}")
-
-    def scaled(self, factor):
-        """The calibration of the same cameras with images resized by `factor`."""
-        cx = None if self.cx is None else self.cx * factor
-        cy = None if self.cy is None else self.cy * factor
-        return StereoCalibration(self.focal * factor, self.baseline, self.doffs * factor, cx, cy)
+__all__ = ["StereoCalibration", "depth_to_points", "disparity_to_depth", "write_ply"]
 
 
 def disparity_to_depth(disparity, calib):
