@@ -19,7 +19,7 @@ def test_prints_the_table_with_totals(capsys):
     assert lines[0].split()[:6] == ["name", "type", "kernel", "str.", "ch", "I/O"]
     conv1 = next(line.split() for line in lines if line.startswith("conv1 "))
     assert conv1[:8] == ["conv1", "Convolution", "5", "1", "13/64", "1", "1",
-                         "left+right+left_s+err+pr_s1"]
+                         "pr_s1+left+right+left_s+err"]
     assert conv1[8] == f"{5 * 5 * 13 * 64 + 64:,}"
     assert conv1[9] == f"{5 * 5 * 13 * 64 * 128 * 256:,}"   # MACs at 128 x 256
     assert not any(line.startswith("relu_") for line in lines)

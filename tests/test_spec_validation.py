@@ -84,7 +84,7 @@ def test_a_net_whose_layers_together_exceed_memory_is_refused(monkeypatch):
 def test_a_huge_num_output_in_a_real_spec_is_refused():
     text = (SPECS / "dispnetc.prototxt").read_text()
     huge = text.replace("num_output: 64 kernel_size: 7", "num_output: 1000000000 kernel_size: 7")
-    with pytest.raises(ProtoTextError, match=r":81:23: layer 'conv1' \(Convolution\): expected "
+    with pytest.raises(ProtoTextError, match=r":83:23: layer 'conv1' \(Convolution\): expected "
                                              r"parameters that fit in memory"):
         build_net(huge, "TEST")
 
@@ -122,7 +122,8 @@ def mutate(text, rng):
 def test_mutated_prototxts_give_clean_errors_or_parse():
     rng = random.Random(0)
     source = (SPECS / "dispresnet.prototxt").read_text()
-    source = source[: source.index("layer", 4000)]  # a few layers keep each parse fast
+    start = source.index("\nname:")  # past the header comments, where edits change nothing
+    source = source[start: source.index("layer", start + 4000)]  # a few layers keep each parse fast
     outcomes = {"parsed": 0, "error": 0}
     for _ in range(300):
         text = mutate(source, rng)

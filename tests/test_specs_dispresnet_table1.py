@@ -4,6 +4,8 @@ TABLE_1 is the paper's table, row by row: name, kernel, stride, channels in/out,
 output downsampling factor, input. Two corrections from SPEC §3: conv3's input is conv2_1
 (the paper prints conv_3_1), and where Table 1 feeds a coarser pr_s2_N into a finer concat
 the net first upsamples it with a learned deconvolution whose top is pr_s2_N_up.
+Table 1 names what each layer reads, not the order of a concat's channels: the spec follows
+the CRL release there (SPEC §3), which RELEASE_ORDER pins.
 """
 
 from pathlib import Path
@@ -52,6 +54,19 @@ TABLE_1 = [
 # prediction upsampling, and (TRAIN) the loss pyramid.
 EXTRA_TYPES = {"DataAugmentation", "Warp", "Eltwise", "AbsVal", "Concat", "ReLU"}
 UPSAMPLED = {f"pr_s2_{n}_up": f"pr_s2_{n}" for n in (16, 8, 4, 2)}
+# The CRL release's concat orders: stage-1 disparity first in the stack; skip, upconvolution,
+# upsampled prediction in the decoder.
+RELEASE_ORDER = {
+    "conv1": "pr_s1+left+right+left_s+err",
+    "iconv4": "conv4_1+upconv4+pr_s2_16_up",
+    "iconv3": "conv3_1+upconv3+pr_s2_8_up",
+    "iconv2": "conv2_1+upconv2+pr_s2_4_up",
+    "res_1": "conv1+upconv1+pr_s2_2_up",
+}
+
+
+def unordered(inputs):
+    return "+".join(sorted(inputs.split("+")))
 
 
 @pytest.fixture(scope="module")
@@ -66,8 +81,13 @@ def test_layer_table_equals_table_1(table):
         row = rows[name]
         feeds = "+".join(UPSAMPLED.get(part, part) for part in row.input.split("+"))
         produced.append((row.name, row.kernel, row.stride, row.channels_in, row.channels_out,
-                         row.in_res, row.out_res, feeds))
-    assert produced == TABLE_1
+                         row.in_res, row.out_res, unordered(feeds)))
+    assert produced == [(*row[:-1], unordered(row[-1])) for row in TABLE_1]
+
+
+def test_concats_are_in_the_release_order(table):
+    rows = {row.name: row for row in table}
+    assert {name: rows[name].input for name in RELEASE_ORDER} == RELEASE_ORDER
 
 
 def test_table_1_rows_are_in_forward_order_and_nothing_else_is_learned(table):

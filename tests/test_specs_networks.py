@@ -151,3 +151,62 @@ def test_every_prediction_is_clamped_to_the_positive_side_as_in_the_releases(nam
     losses = [e for e in net.setup_log if e.type == "L1Loss"]
     assert {e.bottoms[0] for e in losses} == {f"{p}_clamped" for p in before_loss} | in_place
     assert {m.negative_slope for n, m in net.named_children() if n.startswith("clamp_")} == {0.0}
+
+
+# The releases' concat orders (dispflownet-release's DispNetCorr1D, the CRL release), which
+# the paper leaves open: correlation before conv_redir; decoder skip, deconvolution,
+# upsampled prediction; the stage-2 stack led by the stage-1 disparity.
+DISPNETC_CONCATS = {
+    "corr_concat": ["corr", "conv_redir"],
+    "concat5": ["conv5_1", "deconv5", "pr_s1_64_up"],
+    "concat4": ["conv4_1", "deconv4", "pr_s1_32_up"],
+    "concat3": ["conv3_1", "deconv3", "pr_s1_16_up"],
+    "concat2": ["conv2a", "deconv2", "pr_s1_8_up"],
+    "concat1": ["conv1a", "deconv1", "pr_s1_4_up"],
+}
+RELEASE_CONCATS = {
+    "dispnetc": DISPNETC_CONCATS,
+    "dispfulnet": {**DISPNETC_CONCATS, "concat0": ["left", "deconv0", "pr_s1_2_up"]},
+    "dispresnet": {"stack": ["pr_s1", "left", "right", "left_s", "err"],
+                   "concat4": ["conv4_1", "upconv4", "pr_s2_16_up"],
+                   "concat3": ["conv3_1", "upconv3", "pr_s2_8_up"],
+                   "concat2": ["conv2_1", "upconv2", "pr_s2_4_up"],
+                   "concat1": ["conv1", "upconv1", "pr_s2_2_up"]},
+    "dispnets": {"stack": ["pr_s1", "left", "right", "left_s", "err"],
+                 "concat5": ["conv5_1", "deconv5", "pr_s2_64_up"],
+                 "concat4": ["conv4_1", "deconv4", "pr_s2_32_up"],
+                 "concat3": ["conv3_1", "deconv3", "pr_s2_16_up"],
+                 "concat2": ["conv2", "deconv2", "pr_s2_8_up"],
+                 "concat1": ["conv1", "deconv1", "pr_s2_4_up"]},
+}
+
+
+@pytest.mark.parametrize("name", sorted(RELEASE_CONCATS))
+def test_concats_follow_the_releases_order(name):
+    from crl.proto.variants import concat_bottoms
+
+    found = concat_bottoms((PROTOTXT / f"{name}.prototxt").read_text())
+    assert found == RELEASE_CONCATS[name]
+
+
+@pytest.mark.parametrize("narrow", ["dispfulnet_w4", "dispfulnet_w8", "dispresnet_w4", "dispresnet_w8"])
+def test_narrow_specs_are_generated_from_the_current_sources(narrow):
+    from crl.proto.narrow import narrow as narrowed
+
+    text = (PROTOTXT / "narrow" / f"{narrow}.prototxt").read_text()
+    source, _, width = narrow.rpartition("_w")
+    floor = 16 if "--min-channels 16" in text.splitlines()[0] else 1
+    body = narrowed((PROTOTXT / f"{source}.prototxt").read_text(), int(width), min_channels=floor)
+    assert text.split("\n", 2)[2] == body
+
+
+def test_signed_error_variant_is_dispresnet_without_the_absval():
+    from crl.proto.variants import signed_error
+
+    text = (PROTOTXT / "dispresnet_signed_err.prototxt").read_text()
+    assert text.split("\n", 2)[2] == signed_error((PROTOTXT / "dispresnet.prototxt").read_text())
+    signed = build_net(PROTOTXT / "dispresnet_signed_err.prototxt", "TEST", shapes("dispresnet"))
+    types = {e.name: e.type for e in signed.setup_log}
+    assert "abs_err" not in types and types["err"] == "Eltwise"
+    absolute = build_net(PROTOTXT / "dispresnet.prototxt", "TEST", shapes("dispresnet"))
+    assert sorted(signed.state_dict()) == sorted(absolute.state_dict())

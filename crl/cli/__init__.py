@@ -1,11 +1,11 @@
-"""The `crl` command: `crl infer`, `crl demo`, `crl slim`, `crl export`."""
+"""The `crl` command: `crl infer`, `crl demo`, `crl slim`, `crl export`, `crl convert`."""
 
 import argparse
 import sys
 
-from crl.cli import demo, export, infer, slim
+from crl.cli import convert, demo, export, infer, slim
 
-COMMANDS = {"infer": infer, "demo": demo, "slim": slim, "export": export}
+COMMANDS = {"infer": infer, "demo": demo, "slim": slim, "export": export, "convert": convert}
 EPILOG = """examples:
   crl demo
   crl infer --left im0.png --right im1.png

@@ -15,6 +15,7 @@ EPILOG = """examples:
   crl infer --left 'kitti/training/image_2/*_10.png' --right 'kitti/training/image_3/*_10.png' --format png16
   crl infer --left 'MiddEval3/trainingQ/*/im0.png' --right 'MiddEval3/trainingQ/*/im1.png'
   crl infer --left im0.png --right im1.png --calib calib.txt --calib-scale 0.25   # + depth, PLY
+  crl infer --left im0.png --right im1.png --prototxt deploy.prototxt --caffemodel crl.caffemodel
 """
 
 
@@ -22,6 +23,9 @@ def add_arguments(parser):
     parser.add_argument("--left", required=True, help="left image, folder of left images, or glob")
     parser.add_argument("--right", required=True, help="right image(s), matched in sorted order")
     parser.add_argument("--checkpoint", help="model file (default: the shipped model)")
+    parser.add_argument("--prototxt", help="run an authors' Caffe release instead: its deploy "
+                                           "prototxt (or deploy.tpl.prototxt), with --caffemodel")
+    parser.add_argument("--caffemodel", help="the release's weights (with --prototxt)")
     parser.add_argument("--output", default="crl_output", help="output folder (default: crl_output)")
     parser.add_argument("--format", default="pfm,color",
                         help="comma list of pfm, png16, npy, color (default: pfm,color)")
@@ -92,6 +96,20 @@ def read_pair(left_path, right_path, warn=_warn):
     return rgb_to_tensor(left), rgb_to_tensor(right), left
 
 
+def release_predictor(args, device):
+    """--prototxt / --caffemodel: the release net itself, at its own input size (or the
+    image's, for a template), fed BGR 0-255 and its d <= 0 turned positive
+    (crl.convert.release_net)."""
+    from crl.convert.release_net import ReleaseRunner
+
+    if not (args.prototxt and args.caffemodel):
+        raise ValueError("--prototxt and --caffemodel go together")
+    if args.checkpoint or args.pad or args.bf16:
+        raise ValueError("--prototxt / --caffemodel run the release as it is: without --checkpoint, "
+                         "--pad or --bf16")
+    return ReleaseRunner(args.prototxt, args.caffemodel, device=device)
+
+
 def run(args):
     import sys
 
@@ -109,9 +127,12 @@ def run(args):
     calib = read_calibration(args)
     device = resolve_device(args.device, "--device")
     output = prepare_output_folder(args.output)
-    checkpoint = args.checkpoint or default_model_path()
-    predictor = load_predictor(checkpoint, device=device, fit_mode="pad" if args.pad else "resize",
-                               autocast_dtype=torch.bfloat16 if args.bf16 else None)
+    if args.prototxt or args.caffemodel:
+        predictor = release_predictor(args, device)
+    else:
+        checkpoint = args.checkpoint or default_model_path()
+        predictor = load_predictor(checkpoint, device=device, fit_mode="pad" if args.pad else "resize",
+                                   autocast_dtype=torch.bfloat16 if args.bf16 else None)
     progress = tqdm(pairs, unit="pair", disable=args.no_progress or len(pairs) == 1)
     for name, left_path, right_path in progress:
         left, right, left_rgb = read_pair(left_path, right_path,

@@ -12,7 +12,7 @@ from pathlib import Path
 from crl.inference.predictor import read_model_file
 from crl.train.checkpoint import atomic_torch_save
 
-KEEP = ("model", "stage_prefixes", "spec_text", "input_mean", "schedule", "iteration")
+KEEP = ("model", "stage_prefixes", "spec_text", "input_mean", "schedule", "iteration", "layout")
 
 
 def slim_model_file(source, destination, half=False, note=""):

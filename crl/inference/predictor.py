@@ -13,6 +13,7 @@ import torch
 from crl.inference.device import resolve_device
 from crl.inference.fit import check_min_size, fit_pair
 from crl.net.cascade import STAGE1_DISPARITY  # the blob that joins the stages
+from crl.train.checkpoint import check_layout
 
 
 class ModelFileError(ValueError):
@@ -42,8 +43,9 @@ def build_from_specs(spec_texts, phase="TEST"):
     raise ValueError(f"expected the specs of one or two stages, found {len(spec_texts)}")
 
 
-def read_model_file(path):
-    """torch.load a checkpoint and check it carries what inference needs."""
+def read_model_file(path, any_layout=False):
+    """torch.load a checkpoint and check it carries what inference needs, in the specs'
+    concat layout (crl.train.checkpoint.LAYOUT) unless `any_layout`."""
     path = Path(path)
     if not path.is_file():
         raise ModelFileError(f"{path}: no such checkpoint")
@@ -55,6 +57,8 @@ def read_model_file(path):
         if isinstance(payload, dict) else ["model", "spec_text"]
     if missing:
         raise ModelFileError(f"{path}: not a crl checkpoint (missing {missing})")
+    if not any_layout:
+        check_layout(payload, path)
     return payload
 
 

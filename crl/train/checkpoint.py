@@ -12,6 +12,7 @@ initialisation needs (`--weights`):
     spec_text     {stage name: prototxt text} of the nets that were trained
     input_mean    {buffer name: tensor}, the per-channel means stored with the model
     extra         loop state (e.g. the loss history for Caffe's average_loss)
+    layout        the concat layout of the specs the weights were trained with (LAYOUT)
 
 Files are written to a temporary name in the same folder, flushed to disk, then renamed,
 so a run killed mid-write never leaves a truncated checkpoint behind.
@@ -28,6 +29,31 @@ import torch
 CHECKPOINT_PATTERN = re.compile(r"^checkpoint_iter_(\d+)\.pt$")
 LAST_POINTER = "last_checkpoint"
 FINAL_NAME = "model_final.pt"
+
+# The channel order of the specs' concats, which the weights of every layer reading one depend
+# on. 2: the releases' order (docs/prototxt.md); 1 (files without the key): conv_redir before
+# corr, decoder deconvolution + skip + prediction, DispFulNet's level 0 deconv0 + prediction +
+# left, the stage-2 stack left + right + left_s + err + pr_s1. `crl convert --relayout` turns a
+# layout-1 file into a layout-2 one.
+LAYOUT = 2
+
+
+class LayoutError(ValueError):
+    """A model file in another concat layout than the specs; the message names the file and
+    the command that converts it."""
+
+
+def layout_of(payload):
+    return payload.get("layout", 1) if isinstance(payload, dict) else None
+
+
+def check_layout(payload, path):
+    """Raise LayoutError unless `payload` (a checkpoint or model file) is in LAYOUT."""
+    found = layout_of(payload)
+    if found != LAYOUT:
+        raise LayoutError(f"{path}: weights in concat layout {found}, the specs use layout {LAYOUT} "
+                          f"(the releases' concat order); convert the file with "
+                          f"`crl convert --relayout {path} NEW.pt` and use NEW.pt")
 
 
 def checkpoint_name(iteration):
@@ -88,17 +114,22 @@ def save_checkpoint(path, *, model_state, stage_prefixes, optimizer_state, sched
         "spec_text": dict(spec_text),
         "input_mean": input_mean_buffers(model_state),
         "extra": dict(extra or {}),
+        "layout": LAYOUT,
     }
     atomic_torch_save(payload, path)
     return Path(path)
 
 
 def load_checkpoint(path):
+    """The checkpoint at `path`; a LayoutError if its weights are in another concat layout
+    than LAYOUT (`crl convert --relayout` reads any)."""
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"checkpoint {path} does not exist")
     # weights_only=False: the payload carries numpy / python RNG states, not only tensors.
-    return torch.load(path, map_location="cpu", weights_only=False)
+    payload = torch.load(path, map_location="cpu", weights_only=False)
+    check_layout(payload, path)
+    return payload
 
 
 def write_last_pointer(folder, path):

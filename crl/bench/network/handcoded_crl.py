@@ -44,8 +44,8 @@ def lrelu(x):
 
 
 def merge(iconv, upconv, pr_up, x, skip, pr):
-    """One decoder level: iconv(concat(lrelu(upconv(x)), skip, pr_up(pr)))."""
-    return iconv(torch.cat((lrelu(upconv(x)), skip, pr_up(pr)), 1))
+    """One decoder level: iconv(concat(skip, lrelu(upconv(x)), pr_up(pr)))."""
+    return iconv(torch.cat((skip, lrelu(upconv(x)), pr_up(pr)), 1))
 
 
 class MeanSubtraction(nn.Module):
@@ -96,7 +96,7 @@ class HandDispFulNet(nn.Module):
         self.iconv1 = conv(c(32) + c(64) + 1, c(32), 3)
         self.pr_s1_2, self.deconv0 = conv(c(32), 1, 3), deconv(c(32), c(16))
         self.pr_s1_2_up = deconv(1, 1)
-        # DispFulNet's extra full-resolution level: deconv0 + upsampled 1/2 prediction + left.
+        # DispFulNet's extra full-resolution level: left + deconv0 + upsampled 1/2 prediction.
         self.iconv0 = conv(c(16) + 1 + 3, c(32), 3)
         self.pr_s1 = conv(c(32), 1, 3)
 
@@ -105,7 +105,7 @@ class HandDispFulNet(nn.Module):
         conv1a, conv1b = lrelu(self.conv1(left)), lrelu(self.conv1(right))
         conv2a, conv2b = lrelu(self.conv2(conv1a)), lrelu(self.conv2(conv1b))
         corr = crl.ops.correlation1d(conv2a, conv2b, pad=40, kernel_size=1, max_displacement=40)
-        x = torch.cat((lrelu(self.conv_redir(conv2a)), corr), 1)
+        x = torch.cat((corr, lrelu(self.conv_redir(conv2a))), 1)
         conv3_1 = lrelu(self.conv3_1(lrelu(self.conv3(x))))
         conv4_1 = lrelu(self.conv4_1(lrelu(self.conv4(conv3_1))))
         conv5_1 = lrelu(self.conv5_1(lrelu(self.conv5(conv4_1))))
@@ -122,7 +122,7 @@ class HandDispFulNet(nn.Module):
         iconv1 = merge(self.iconv1, self.deconv1, self.pr_s1_4_up, iconv2, conv1a, pr_4)
         pr_2 = self.pr_s1_2(iconv1)
         deconv0 = lrelu(self.deconv0(iconv1))
-        iconv0 = self.iconv0(torch.cat((deconv0, self.pr_s1_2_up(pr_2), left), 1))
+        iconv0 = self.iconv0(torch.cat((left, deconv0, self.pr_s1_2_up(pr_2)), 1))
         return F.relu(self.pr_s1(iconv0))  # clamp_pr_s1
 
 
@@ -159,7 +159,7 @@ class HandDispResNet(nn.Module):
     def forward(self, left, right, pr_s1):
         left, right = self.left_aug(left), self.right_aug(right)
         left_s = crl.ops.warp(right, pr_s1)
-        stack = torch.cat((left, right, left_s, (left - left_s).abs(), pr_s1), 1)
+        stack = torch.cat((pr_s1, left, right, left_s, (left - left_s).abs()), 1)
         conv1 = lrelu(self.conv1(stack))
         conv2_1 = lrelu(self.conv2_1(lrelu(self.conv2(conv1))))
         conv3_1 = lrelu(self.conv3_1(lrelu(self.conv3(conv2_1))))

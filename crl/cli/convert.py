@@ -1,0 +1,59 @@
+"""Convert model files: a layout-1 crl file to the specs' concat layout (--relayout), or an
+authors' Caffe release (the CRL release, DispNetC from dispflownet-release) to a crl model
+file for our specs (--prototxt DEPLOY --caffemodel FILE --output OUT.pt).
+
+A converted release runs with `crl infer --checkpoint OUT.pt` and starts a training
+schedule with `tools/train.sh ... --weights OUT.pt` (the command printed names the specs).
+"""
+
+HELP = "convert model files (concat layout, the authors' Caffe releases)"
+EPILOG = """examples:
+  crl convert --relayout old_model.pt model.pt
+  crl convert --prototxt deploy.prototxt --caffemodel crl.caffemodel --output crl_release.pt
+  crl infer --left im0.png --right im1.png --checkpoint crl_release.pt
+"""
+
+
+def add_arguments(parser):
+    parser.add_argument("--relayout", nargs=2, metavar=("OLD", "NEW"),
+                        help="rewrite a layout-1 crl model file or checkpoint in the specs' layout")
+    parser.add_argument("--prototxt", help="a release's deploy prototxt (or deploy.tpl.prototxt)")
+    parser.add_argument("--caffemodel", help="the release's weights")
+    parser.add_argument("--output", help="the crl model file to write (with --prototxt)")
+
+
+def run(args):
+    from crl.cli.outputs import check_output_file
+
+    release_args = [args.prototxt, args.caffemodel, args.output]
+    if args.relayout and any(release_args):
+        raise ValueError("--relayout converts a crl file; --prototxt / --caffemodel / --output a "
+                         "release: give one or the other")
+    if args.relayout:
+        from crl.convert.relayout import relayout_file
+
+        source, destination = args.relayout
+        check_output_file(destination, "NEW")
+        print(f"wrote {relayout_file(source, destination)} (concat layout 2)")
+        return 0
+    if not all(release_args):
+        raise ValueError("give --relayout OLD NEW, or all of --prototxt, --caffemodel and --output")
+    return convert_release_files(args.prototxt, args.caffemodel, check_output_file(args.output))
+
+
+def convert_release_files(prototxt, caffemodel, output):
+    from crl.convert.release import PROTOTXT, convert_release
+    from crl.train.checkpoint import atomic_torch_save
+
+    payload, release = convert_release(prototxt, caffemodel)
+    atomic_torch_save(payload, output)
+    specs = [name.split(":", 1)[1] for name in payload["spec_text"]]
+    print(f"wrote {output}: {release.title} as {' + '.join(specs)}")
+    files = [PROTOTXT / f"{name}.prototxt" for name in specs]
+    if all(path.is_file() and path.read_text() == text
+           for path, text in zip(files, payload["spec_text"].values())):
+        nets = " ".join(f"--net{i + 1} {path.relative_to(PROTOTXT.parent)}"
+                        for i, path in enumerate(files))
+        segment = "0K" if len(files) == 2 else "1K"
+        print(f"fine-tune with: tools/train.sh {segment} --weights {output} {nets} --data K=DIR")
+    return 0
