@@ -41,7 +41,7 @@ def test_stage_one_overfits_one_small_batch_to_under_a_pixel():
     scenes = make_dataset("synthetic", None, "train", height=64, width=128, max_disparity=24, length=2)
     batch = collate_stereo([scenes[0], scenes[1]])
     solver = SolverConfig(base_lr=1e-3, max_iter=400, type="ADAM", momentum=0.9, delta=1e-4)
-    optimizer = make_optimizer(solver, model.param_groups())
+    optimizer = make_optimizer(solver, model)
     apply_learning_rate(optimizer, solver.base_lr)
     errors = []
     for _ in range(solver.max_iter):

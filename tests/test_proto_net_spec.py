@@ -1,8 +1,12 @@
 """Typed net specs: layers, rules, param specs, legacy syntax, and schema validation errors."""
 
+import re
+from pathlib import Path
+
 import pytest
 
-from crl.proto import ParamSpec, ProtoTextError, parse_net
+from crl.proto import ParamSpec, ProtoTextError, parse_net, prototxt_path
+from crl.train.model import read_spec
 
 NET = """name: "tiny"
 layer { name: "data" type: "Input" top: "left" input_param { shape { dim: 1 dim: 3 dim: 8 dim: 8 } } }
@@ -76,8 +80,47 @@ def test_path_and_text_sources(tmp_path):
     path.write_text(NET)
     assert len(parse_net(path).layers) == 5
     assert len(parse_net(str(path)).layers) == 5
-    with pytest.raises(FileNotFoundError, match="no prototxt file"):
+    assert parse_net(str(path)).filename == str(path)
+    with pytest.raises(FileNotFoundError, match="missing.prototxt: no such prototxt file"):
         parse_net(str(tmp_path / "missing.prototxt"))
+
+
+@pytest.mark.parametrize("source, is_text", [
+    ('name: "tiny"', True),                        # one line, no brace: a leading field
+    ('  name : "a/b.prototxt"', True),             # a slash inside a value is not a folder
+    ('layer { type: "ReLU" }', True),
+    ("# a comment\nname: 'x'", True),
+    ("nets/missing", False),                       # neither .prototxt nor text: a path
+    ("missing.prototxt", False),
+    ("runs/12:00/net.prototxt", False),            # a colon inside a folder name
+])
+def test_one_rule_tells_paths_from_text(tmp_path, monkeypatch, source, is_text):
+    monkeypatch.chdir(tmp_path)
+    if is_text:
+        assert prototxt_path(source) is None
+        assert read_spec(source) == ("net", source, source)
+        return
+    for parse in (prototxt_path, parse_net, read_spec):
+        with pytest.raises(FileNotFoundError, match=f"^{re.escape(source)}: no such prototxt file$"):
+            parse(source)
+
+
+def test_an_existing_file_is_a_path_whatever_its_name(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "name:v2").write_text(NET)  # would read as text, but the file exists
+    assert prototxt_path("name:v2") == Path("name:v2")
+    assert read_spec("name:v2") == ("name:v2", NET, "name:v2")
+    assert len(parse_net(Path("name:v2")).layers) == 5
+
+
+@pytest.mark.parametrize("source, error, message", [
+    ("", ValueError, "found an empty string"),
+    (".", FileNotFoundError, r"^\.: a folder, not a prototxt file$"),
+    (3, TypeError, "found int"),
+])
+def test_sources_that_are_neither_path_nor_text(source, error, message):
+    with pytest.raises(error, match=message):
+        parse_net(source)
 
 
 @pytest.mark.parametrize("text, location, expected", [

@@ -5,11 +5,12 @@ import math
 import pytest
 import torch
 
+from crl.net.caffe_net import ParamEntry, group_params
 from crl.proto.text_format import parse_text
 from crl.train.caffe_adam import CaffeAdam
 from crl.train.caffe_sgd import CaffeSGD
 from crl.train.lr_policy import apply_learning_rate, learning_rate
-from crl.train.optim import caffe_param_groups, make_optimizer
+from crl.train.optim import make_optimizer
 from crl.train.solver_config import SolverConfig, SolverConfigError, solver_from_message
 
 DISPNET_LIKE = """
@@ -132,22 +133,29 @@ def test_caffe_sgd_keeps_lr_inside_momentum():
     assert param.item() == pytest.approx(0.75 - 0.248750)
 
 
+class Multiplied:
+    """A net's parameters with their Caffe multipliers, grouped as every net groups them."""
+
+    def __init__(self, **entries):  # name=(param, lr_mult, decay_mult)
+        self.entries = [ParamEntry(name, *value) for name, value in entries.items()]
+
+    def param_groups(self, base_lr, weight_decay):
+        return group_params(self.entries, base_lr, weight_decay)
+
+
 def test_lr_mult_and_decay_mult_groups():
     config = solver(DISPNET_LIKE)
     weight = torch.nn.Parameter(torch.ones(2))
     bias = torch.nn.Parameter(torch.ones(2))
     frozen = torch.nn.Parameter(torch.ones(2), requires_grad=False)
-    groups = caffe_param_groups([
-        {"params": [weight], "lr_mult": 1.0, "decay_mult": 1.0},
-        {"params": [bias], "lr_mult": 2.0, "decay_mult": 0.0, "lr": 123.0},  # lr recomputed
-        {"params": [frozen], "lr_mult": 1.0, "decay_mult": 1.0},
-    ], config)
-    assert len(groups) == 2  # the frozen group is dropped
+    optimizer = make_optimizer(config, Multiplied(weight=(weight, 1.0, 1.0), bias=(bias, 2.0, 0.0),
+                                                  frozen=(frozen, 1.0, 1.0)))
+    groups = optimizer.param_groups
+    assert [g["param_names"] for g in groups] == [["weight"], ["bias"]]  # the frozen one is left out
+    # Caffe's local rate and decay, from DISPNET_LIKE's base_lr 1e-4 and weight_decay 4e-4.
     assert groups[0]["lr"] == pytest.approx(1e-4) and groups[0]["weight_decay"] == pytest.approx(4e-4)
     assert groups[1]["lr"] == pytest.approx(2e-4) and groups[1]["weight_decay"] == 0.0
-
-    optimizer = make_optimizer(config, [{"params": [weight], "lr_mult": 1.0, "decay_mult": 1.0},
-                                         {"params": [bias], "lr_mult": 2.0, "decay_mult": 0.0}])
+    assert all(g["regularization_type"] == "L2" for g in groups)
     apply_learning_rate(optimizer, learning_rate(config, 100))
     assert [g["lr"] for g in optimizer.param_groups] == pytest.approx([5e-5, 1e-4])
 
@@ -157,12 +165,18 @@ def test_decay_mult_zero_means_no_decay_and_lr_mult_zero_means_no_update():
     decayed = torch.nn.Parameter(torch.ones(1))
     undecayed = torch.nn.Parameter(torch.ones(1))
     still = torch.nn.Parameter(torch.ones(1))
-    optimizer = make_optimizer(config, [{"params": [decayed]},
-                                         {"params": [undecayed], "decay_mult": 0.0},
-                                         {"params": [still], "lr_mult": 0.0}])
+    optimizer = make_optimizer(config, Multiplied(decayed=(decayed, 1.0, 1.0),
+                                                  undecayed=(undecayed, 1.0, 0.0),
+                                                  still=(still, 0.0, 1.0)))
     for p in (decayed, undecayed, still):
         p.grad = torch.zeros(1)
     optimizer.step()
     assert decayed.item() == pytest.approx(1 - 0.1 * 0.5)
     assert undecayed.item() == 1.0
     assert still.item() == 1.0
+
+
+def test_a_net_with_nothing_to_learn_is_refused():
+    frozen = torch.nn.Parameter(torch.ones(1), requires_grad=False)
+    with pytest.raises(ValueError, match="no trainable parameters"):
+        make_optimizer(solver(DISPNET_LIKE), Multiplied(frozen=(frozen, 1.0, 1.0)))

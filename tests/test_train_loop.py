@@ -12,6 +12,7 @@ import torch
 from torch import nn
 
 from crl.data import RandomCrop, make_dataset
+from crl.net.caffe_net import ParamEntry, group_params
 from crl.train import checkpoint as ckpt
 from crl.train.batches import training_batches
 from crl.train.model import SegmentModel
@@ -41,8 +42,9 @@ class StandInStage(nn.Module):
         return {self.pr: out, self.loss_top: masked_l1(out, disp_gt)}
 
     def param_groups(self, base_lr, weight_decay):
-        return [{"params": [self.conv.weight], "lr_mult": 1.0, "decay_mult": 1.0},
-                {"params": [self.conv.bias], "lr_mult": 2.0, "decay_mult": 0.0}]
+        entries = [ParamEntry("conv.weight", self.conv.weight, 1.0, 1.0),
+                   ParamEntry("conv.bias", self.conv.bias, 2.0, 0.0)]
+        return group_params(entries, base_lr, weight_decay)
 
 
 class StandInNet(nn.Module):

@@ -9,7 +9,7 @@
 """
 
 from crl.layers import LAYERS, build_layer, checks
-from crl.net.caffe_net import CaffeNet, ParamEntry, SetupEntry, Step
+from crl.net.caffe_net import CaffeNet, ParamEntry, SetupEntry
 from crl.proto import NetSpec, ParamSpec, parse_net
 
 
@@ -95,7 +95,7 @@ class _Builder:
             self.available[top] = None
         detach = tuple(not flag for flag in layer.propagate_down)
         detach = detach if any(detach) else None
-        self.net._steps.append(Step(built.module, tuple(layer.bottoms), tuple(layer.tops), detach))
+        self.net.add_step(built.module, layer.bottoms, layer.tops, detach)
         self.net.setup_log.append(SetupEntry(
             layer.name, layer.type, list(layer.bottoms), list(layer.tops), bottom_shapes,
             [tuple(s) for s in built.top_shapes], params, built.macs, layer))

@@ -105,6 +105,7 @@ class CaffeNet(nn.Module):
         self.disparity_blob: Optional[str] = None
         self.param_entries: list = []
         self._steps: list = []
+        self._plan: Optional[tuple] = None  # _graph_plan's cache; add_step clears it
 
     def forward(self, blobs=None, **inputs) -> dict:
         """Run the net on input blobs given by name (N x C x H x W tensors).
@@ -143,11 +144,17 @@ class CaffeNet(nn.Module):
                     values.pop(name, None)
         return {name: values[name] for name in [*self.output_names, *(blobs or ())]}
 
+    def add_step(self, module: nn.Module, bottoms, tops, detach: Optional[tuple] = None) -> None:
+        """Append a layer to the forward pass (the builder's job, in file order): `module`
+        reads the blobs `bottoms` and binds `tops`; `detach` as in Step."""
+        self._steps.append(Step(module, tuple(bottoms), tuple(tops), detach))
+        self._plan = None
+
     def _graph_plan(self) -> tuple:
         """(per step, the blobs it is the last step to read; every blob the forward binds),
         cached until a step is added: forward runs every iteration, the graph does not change."""
-        plan = getattr(self, "_plan", None)
-        if plan is None or len(plan[0]) != len(self._steps):
+        plan = self._plan
+        if plan is None:
             last = {}
             for index, step in enumerate(self._steps):
                 for name in step.bottoms:

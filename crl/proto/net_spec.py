@@ -7,7 +7,6 @@ Caffe semantics kept here (caffe/src/caffe/net.cpp, caffe/util/upgrade_proto.cpp
 Known parameter blocks are validated against `caffe_schema`; errors name file:line:col.
 """
 
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Optional, Union
@@ -16,7 +15,7 @@ from crl.proto import caffe_schema
 from crl.proto.errors import ProtoTextError
 from crl.proto.message import Message
 from crl.proto.schema import ParamBlock, validate
-from crl.proto.text_format import parse_file, parse_text
+from crl.proto.text_format import parse_file, parse_text, prototxt_path
 
 
 @dataclass(frozen=True)
@@ -172,16 +171,8 @@ def _net_inputs(msg: Message) -> dict:
 def _load(source) -> Message:
     if isinstance(source, Message):
         return source
-    if isinstance(source, Path):
-        return parse_file(source)
-    if not isinstance(source, str):
-        raise TypeError(f"net: expected a path, prototxt text or Message, found {type(source).__name__}")
-    looks_like_text = "{" in source or "\n" in source or ":" in source.split(os.sep)[-1]
-    if looks_like_text and not os.path.exists(source):
-        return parse_text(source)
-    if not os.path.exists(source):
-        raise FileNotFoundError(f"net: no prototxt file at {source!r}")
-    return parse_file(source)
+    path = prototxt_path(source)
+    return parse_text(source) if path is None else parse_file(path)
 
 
 # Fields of Caffe's SolverParameter that no NetParameter has: a file holding them is a solver.
@@ -201,7 +192,8 @@ def _refuse_solver(msg: Message) -> None:
 def parse_net(source: Union[str, Path, Message]) -> NetSpec:
     """A NetSpec from a prototxt path, prototxt text, or an already parsed Message.
 
-    A string is read as a path unless it contains prototxt syntax (a brace, colon or newline).
+    A string is told from a path by `prototxt_path`'s rule; a path with no file raises
+    FileNotFoundError.
     Raises ProtoTextError (file:line:col) for malformed text and for unknown or mistyped fields
     in known blocks.
     """

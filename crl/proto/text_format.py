@@ -8,6 +8,8 @@ Adjacent quoted strings concatenate ("a" "b" is "ab"), as in protobuf.
 """
 
 import math
+import os
+import re
 from pathlib import Path
 
 from crl.proto.errors import ProtoTextError
@@ -17,6 +19,9 @@ from crl.proto.tokenizer import EOF, IDENT, NUMBER, PUNCT, STRING, Token, tokeni
 _CLOSERS = {"{": "}", "<": ">"}
 _BOOLEANS = {"true": True, "True": True, "t": True, "false": False, "False": False, "f": False}
 _FLOAT_WORDS = {"inf": math.inf, "infinity": math.inf, "nan": math.nan}
+# Every prototxt field is `name: value` or `name { ... }`, so text without a newline or a
+# brace starts with a field name and a colon.
+_LEADING_FIELD = re.compile(r"\s*[A-Za-z_][A-Za-z0-9_]*\s*:")
 
 
 class _Parser:
@@ -142,3 +147,26 @@ def parse_file(path) -> Message:
     """Parse the prototxt file at `path` (errors name the path as given)."""
     path = Path(path)
     return parse_text(path.read_text(encoding="utf-8"), str(path))
+
+
+def prototxt_path(source):
+    """The file a prototxt source names, or None when the source is prototxt text itself.
+
+    The one rule, for every API that takes "a path or text": a Path is a path; a str is a path
+    when it names an existing file, else prototxt text when it holds a newline or a brace or
+    starts with `field:` (`name: "x"`), else a path. A path with no file behind it raises
+    FileNotFoundError naming it (not a parse error), and so does a folder.
+    """
+    if isinstance(source, str):
+        if not source.strip():
+            raise ValueError("expected a prototxt path or prototxt text, found an empty string")
+        if not os.path.isfile(source) and ("\n" in source or "{" in source
+                                           or _LEADING_FIELD.match(source)):
+            return None
+    elif not isinstance(source, os.PathLike):
+        raise TypeError(f"expected a prototxt path or text, found {type(source).__name__}")
+    path = Path(source)
+    if not path.is_file():
+        what = "a folder, not a prototxt file" if path.is_dir() else "no such prototxt file"
+        raise FileNotFoundError(f"{path}: {what}")
+    return path

@@ -19,7 +19,7 @@ from crl.train.regularize import regularized_grad
 
 class CaffeAdam(torch.optim.Optimizer):
     """Caffe's Adam. Groups may carry lr_mult / decay_mult (informational: `lr` and
-    `weight_decay` are expected to be already multiplied, see crl.train.optim).
+    `weight_decay` are expected to be already multiplied, see crl.net.caffe_net.group_params).
 
     Args:
         params: parameters or param-group dicts.

@@ -14,7 +14,7 @@ from crl.train.regularize import regularized_grad
 
 class CaffeSGD(torch.optim.Optimizer):
     """Caffe's SGD with momentum; `lr` and `weight_decay` per group are already multiplied
-    by lr_mult / decay_mult (see crl.train.optim)."""
+    by lr_mult / decay_mult (see crl.net.caffe_net.group_params)."""
 
     def __init__(self, params, lr=0.01, momentum=0.0, weight_decay=0.0, regularization_type="L2"):
         if lr < 0:

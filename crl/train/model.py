@@ -7,26 +7,23 @@ re-estimate the mean. The loss is the Caffe net loss (sum of loss_weight x loss 
 the stages that learn.
 """
 
-from pathlib import Path
-
 from torch import nn
 
 from crl.net.caffe_net import weighted_loss
 from crl.net.cascade import STAGE1_DISPARITY
+from crl.proto.text_format import prototxt_path
 
 STAGE2_PREDICTION = "pr_s2"
 
 
 def read_spec(spec):
-    """A prototxt path or text -> (name, text, source), `source` being what to build from
-    (the path when there is one, so that spec errors name the file)."""
-    text = str(spec)
-    if "\n" not in text and (text.endswith(".prototxt") or Path(text).is_file()):
-        path = Path(text)
-        if not path.is_file():
-            raise FileNotFoundError(f"net spec {path} does not exist")
-        return path.stem, path.read_text(), str(path)
-    return "net", text, text
+    """A prototxt path or text (told apart by crl.proto's `prototxt_path`) -> (name, text,
+    source), `source` being what to build from (the path when there is one, so that spec
+    errors name the file)."""
+    path = prototxt_path(spec)
+    if path is None:
+        return "net", spec, spec
+    return path.stem, path.read_text(encoding="utf-8"), str(path)
 
 
 class SegmentModel(nn.Module):
@@ -137,11 +134,12 @@ class SegmentModel(nn.Module):
         unknown = left.new_full((left.shape[0], 1, *left.shape[-2:]), float("nan"))
         return self.prediction(self(left, right, unknown))
 
-    def param_groups(self):
-        """Param groups (lr_mult / decay_mult carried) of the learning stages."""
+    def param_groups(self, base_lr, weight_decay):
+        """Optimizer groups (crl.net.caffe_net.group_params: lr_mult / decay_mult applied) of
+        the learning stages."""
         groups = []
         for stage in self.learning_stages():
-            groups.extend(stage.param_groups(1.0, 1.0))
+            groups.extend(stage.param_groups(base_lr, weight_decay))
         return groups
 
     def load_stage_weights(self, stage_states):

@@ -1,48 +1,29 @@
-"""SolverConfig + a net's parameter groups -> the Caffe optimizer for them."""
+"""SolverConfig + a net -> the Caffe optimizer over the net's parameter groups."""
 
 from crl.train.caffe_adam import CaffeAdam
 from crl.train.caffe_sgd import CaffeSGD
 from crl.train.lr_policy import apply_learning_rate, learning_rate
 
 
-def caffe_param_groups(groups, config):
-    """Normalise param groups to Caffe's local rate and decay.
+def make_optimizer(config, model):
+    """The optimizer `config.type` names, with the learning rate of iteration 0 applied.
 
-    `groups` are dicts with `params` and optionally `lr_mult` / `decay_mult` (as
-    CaffeNet.param_groups returns them). Each result carries lr = base_lr x lr_mult and
-    weight_decay = solver weight_decay x decay_mult (Caffe's local_rate / local_decay), so
-    the rates are right whatever the caller put in `lr` / `weight_decay`. Groups with no
-    parameter that requires grad (a frozen stage) are dropped.
+    `model.param_groups(base_lr, weight_decay)` (CaffeNet, Cascade, SegmentModel; all of them
+    crl.net.caffe_net.group_params) owns Caffe's multipliers: each group carries `lr_mult` and
+    `decay_mult`, lr = base_lr x lr_mult and weight_decay = solver weight_decay x decay_mult
+    (Caffe's local_rate / local_decay), and leaves out what does not learn (lr_mult 0, a
+    frozen stage).
     """
-    result = []
-    for group in groups:
-        params = [p for p in group["params"] if p.requires_grad]
-        if not params:
-            continue
-        lr_mult = float(group.get("lr_mult", 1.0))
-        decay_mult = float(group.get("decay_mult", 1.0))
-        result.append({
-            "params": params,
-            "lr_mult": lr_mult,
-            "decay_mult": decay_mult,
-            "lr": config.base_lr * lr_mult,
-            "weight_decay": config.weight_decay * decay_mult,
-            "regularization_type": config.regularization_type,
-        })
-    if not result:
+    groups = model.param_groups(config.base_lr, config.weight_decay)
+    if not groups:
         raise ValueError("no trainable parameters: every parameter group is frozen or empty")
-    return result
-
-
-def make_optimizer(config, groups):
-    """The optimizer `config.type` names, over `groups` (see caffe_param_groups), with the
-    learning rate of iteration 0 already applied."""
-    groups = caffe_param_groups(groups, config)
+    # group_params gave every group its lr and weight_decay; only the regularisation is solver-wide.
+    common = dict(lr=config.base_lr, regularization_type=config.regularization_type)
     if config.type == "ADAM":
-        optimizer = CaffeAdam(groups, lr=config.base_lr, betas=(config.momentum, config.momentum2),
-                              delta=config.delta)
+        optimizer = CaffeAdam(groups, betas=(config.momentum, config.momentum2),
+                              delta=config.delta, **common)
     elif config.type == "SGD":
-        optimizer = CaffeSGD(groups, lr=config.base_lr, momentum=config.momentum)
+        optimizer = CaffeSGD(groups, momentum=config.momentum, **common)
     else:
         raise ValueError(f"{config.source}: solver type must be SGD or ADAM, got {config.type!r}")
     apply_learning_rate(optimizer, learning_rate(config, 0))

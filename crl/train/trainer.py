@@ -84,7 +84,7 @@ class Trainer:
         self.autocast_dtype = autocast_dtype
         self.make_batches, self.run_log, self.run_info = make_batches, run_log, run_info
         self.context, self.validator = context, validator
-        self.optimizer = make_optimizer(solver, model.param_groups())
+        self.optimizer = make_optimizer(solver, model)
         self.network = model
         if context.enabled:
             device_ids = [context.device.index] if context.device.type == "cuda" else None
