@@ -15,6 +15,14 @@ def cascade_checkpoint(tmp_path_factory):
     return write_checkpoint(tmp_path_factory.mktemp("ckpt") / "crl.pt")
 
 
+def built_test_net(checkpoint):
+    """The checkpoint's cascade built straight from its specs and weights, not by Predictor."""
+    payload = torch.load(checkpoint, weights_only=False)
+    network = build_cascade(list(payload["spec_text"].values()), phase="TEST").eval()
+    network.load_state_dict(payload["model"])
+    return network
+
+
 def test_cascade_predicts_both_stages_at_input_size(cascade_checkpoint):
     predictor = load_predictor(cascade_checkpoint)
     left, right = torch.rand(3, 70, 130), torch.rand(3, 70, 130)
@@ -23,13 +31,29 @@ def test_cascade_predicts_both_stages_at_input_size(cascade_checkpoint):
     for disparity in prediction.stages.values():
         assert disparity.shape == (1, 70, 130) and torch.isfinite(disparity).all()
     assert prediction.disparity is prediction.stages["pr_s2"]
-    torch.testing.assert_close(predictor(left, right), prediction.disparity)
+
+
+def test_padded_prediction_is_the_test_net_on_the_border_repeated_pair(cascade_checkpoint):
+    """fit_mode "pad": the TEST net on the pair with its last row and column repeated out to
+    the next multiples of 64, each stage's map cropped back and clamped at 0. The padding is
+    made here by clamped indices, sharing nothing with InputFit."""
+    network = built_test_net(cascade_checkpoint)
+    generator = torch.Generator().manual_seed(1)
+    left, right = torch.rand(2, 3, 70, 130, generator=generator)
+    rows, cols = torch.arange(128).clamp(max=69), torch.arange(192).clamp(max=129)
+    with torch.no_grad():
+        outputs = network(left=left[:, rows][:, :, cols][None], right=right[:, rows][:, :, cols][None])
+    prediction = load_predictor(cascade_checkpoint, fit_mode="pad").predict(left, right)
+    assert set(prediction.stages) == {"pr_s1", "pr_s2"}
+    for blob in ("pr_s1", "pr_s2"):
+        assert outputs[blob].shape == (1, 1, 128, 192)
+        expected = outputs[blob][0, :, :70, :130].clamp_min(0)
+        assert 0 < (expected > 0).float().mean() < 1  # some pixels clamped, not all: no trivial map
+        torch.testing.assert_close(prediction.stages[blob], expected, rtol=1e-4, atol=1e-4)
 
 
 def test_prediction_equals_the_test_net_at_net_size(cascade_checkpoint):
-    payload = torch.load(cascade_checkpoint, weights_only=False)
-    network = build_cascade(list(payload["spec_text"].values()), phase="TEST").eval()
-    network.load_state_dict(payload["model"])
+    network = built_test_net(cascade_checkpoint)
     left, right = torch.rand(1, 3, 64, 128), torch.rand(1, 3, 64, 128)
     with torch.no_grad():
         expected = network(left=left, right=right)["pr_s2"]
