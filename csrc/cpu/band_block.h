@@ -1,12 +1,23 @@
-// The register-blocked inner kernel of the Correlation1D loops: a block of NA accumulator
-// rows, each NV vectors long, summing products of shifted row segments,
+// The two register-blocked inner kernels of the Correlation1D CPU loops
+// (cpu/correlation1d_terms.h). Each keeps a block of accumulators in vector registers for a
+// whole sum and touches memory only to load its operands and, once at the end, to write the
+// block to its destination; the caller loops over the blocks. The block size is a Tiling of
+// correlation1d_terms.h (NA or MR rows, NV vectors a row), chosen per instruction set so that
+// the accumulators and one row of operands fit in the vector registers without spilling.
+//
+// band_block: NA accumulator rows, each NV vectors long, summing products of shifted row
+// segments,
 //
 //   acc[a * acc_stride + v] += sum_{b < nb} s0[s_off[b] + v] * t0[t_off_a[a] + t_off_b[b] + v]
 //
 // for v < NV * lanes. The s-row is loaded once per b and reused by all NA rows, so the loop
-// issues (NA + 1) NV loads per NA NV fused multiply-adds. Vectors are GCC/Clang vector
-// extensions of `Bytes` bytes: the same source compiles to zmm, ymm or xmm code depending on
-// the target attribute of the function it is inlined into (csrc/cpu/isa.h).
+// issues (NA + 1) NV loads per NA NV fused multiply-adds.
+//
+// outer_block: MR rows of NV vectors, a rank-1 update per b (below).
+//
+// Vectors are GCC/Clang vector extensions of `Bytes` bytes: the same source compiles to zmm,
+// ymm or xmm code depending on the target attribute of the function it is inlined into
+// (csrc/cpu/isa.h).
 #pragma once
 
 #include <cstdint>
@@ -75,10 +86,6 @@ CRL_INLINE void band_block_n(int64_t count, T* acc, int64_t acc_stride, const T*
                                        nb);
   }
 }
-
-}  // namespace crl
-
-namespace crl {
 
 // The outer-product (GEMM) inner kernel of the unit-stride Correlation1D forward and backward:
 // MR rows of NV vectors,

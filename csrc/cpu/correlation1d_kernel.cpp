@@ -5,6 +5,14 @@
 // Tasks are image rows, handed out one at a time (cpu/parallel_dynamic.h), so batch 1 uses
 // every core. The backward gathers per input row (grad_left by output column, grad_right by
 // right column): no atomics, and the result does not depend on the thread count.
+//
+// One forward task is an output row: for each of its kernel_size window rows it copies that
+// row of both inputs into row buffers, then adds the terms of each window column into one
+// accumulator row, transposed and scaled into the output at the end. One backward task is an
+// input row: it copies that row of both inputs once, then for every output row whose window
+// holds it copies the grad_output row and adds its terms into two gradient row buffers, which
+// are scaled into grad_left and grad_right at the end. Unit strides (CRL's and DispNetC's)
+// take the matrix-product terms (forward_gemm_terms, grad_gemm_terms), others the band terms.
 #include <ATen/ATen.h>
 #include <ATen/Dispatch.h>
 #include <ATen/OpMathType.h>

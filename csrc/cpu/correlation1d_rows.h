@@ -1,10 +1,26 @@
-// Correlation1D CPU kernel, part 1: the row plan (where each term of the layer's sum lives)
-// and the copies between tensors and the per-row buffers. Used by correlation1d_kernel.cpp.
+// Correlation1D CPU kernel, part 1 of 2: the row plan and the row buffers; the sums
+// themselves are in cpu/correlation1d_terms.h, the loop over rows in correlation1d_kernel.cpp.
 //
-// Each task of the kernel handles one image row. It copies the row of both inputs into
-// zero-guarded "row buffers", all C channels, laid out [phase][c][m] with the padded column
-// u = m * stride_1 + phase (+ a margin): every window read of the layer becomes a read of a
-// contiguous run of m, with no bounds checks, and reads outside the image hit zeros.
+// What it computes: make_row_plan turns the layer's geometry (csrc/correlation1d.h) into a
+// RowPlan: for every window column i and offset d, where the left and the right read of the
+// layer's sum lie in the row buffers, and the size of every buffer a task needs. The copies
+// move one image row (all C channels) into a row buffer, one grad_output row into the
+// backward's layouts, and a gradient row buffer back into its tensor, scaled.
+//
+// Row buffers: each task of the kernel handles one image row and copies that row of both
+// inputs into zero-guarded row buffers laid out [phase][c][m], with padded column
+// u = m * stride_1 + phase (+ a margin). Every window read of the layer is then a contiguous
+// run of m, with no bounds checks, and reads outside the image hit zeros (Caffe's zero
+// padding along x). With stride_1 = 1 there is one phase: C rows of the padded image row.
+//
+// Blocking: the tilings of correlation1d_terms.h always read and write whole register
+// blocks, so the plan sizes the buffers for the widest block (kMaxBlock columns, kMaxRows
+// rows) instead of handling ragged edges in the inner loops: out_len rounds W_out up to
+// kMaxBlock, each row has kMaxBlock columns of guard (plus the spread of the offsets) on
+// both sides, and a buffer has kMaxRows spare zero rows for a block of channels past the
+// last one. The only loops blocked in this file are the transposes of store_transposed:
+// 8 x 8 AVX blocks for float (cpu/transpose.h), else 16 x 16 blocks, so that both the reads
+// and the writes stay within a few cache lines.
 #pragma once
 
 #include <algorithm>

@@ -1,6 +1,37 @@
-// Correlation1D CPU kernel, part 2: the per-row sums over the row buffers of
-// correlation1d_rows.h, each an always-inline template over a register tiling so that
-// correlation1d_kernel.cpp can instantiate it once per instruction set.
+// Correlation1D CPU kernel, part 2 of 2: the per-row sums over the row buffers of
+// cpu/correlation1d_rows.h, each for one window column i of one window row (the caller,
+// correlation1d_kernel.cpp, loops over both and over the image rows). With L, R the left and
+// right row buffers, G the grad_output row, qL_i, qR_{i,d} the columns RowPlan gives:
+//
+//   forward_terms        acc[d][x] += sum_c L[c][x + qL_i] R[c][x + qR_{i,d}]
+//   forward_gemm_terms   the same for stride_1 = stride_2 = 1, as a banded matrix product
+//   grad_left_terms      gL[c][x + qL_i] += sum_d G[d][x] R[c][x + qR_{i,d}]
+//   grad_right_terms     gR[c][m] += sum_d G[d][m - qR_{i,d}] L[c][m - qR_{i,d} + qL_i]
+//   grad_gemm_terms      both gradients for unit strides, as banded matrix products
+//
+// Each is an always-inline template over a register tiling (Tiling, Tilings below), so that
+// correlation1d_kernel.cpp instantiates it once per instruction set (cpu/isa.h).
+//
+// How they block. Two register-blocked inner kernels (cpu/band_block.h) do the arithmetic:
+// - band_block (any strides): a block of accumulator rows x a run of columns; per summed
+//   index it loads the shared row segment once and reuses it for every row of the block, but
+//   each multiply-add still needs a shifted, unaligned load of its own, so it is load-bound.
+//   The forward blocks offsets d (rows) x columns x and sums over channels; the gradients
+//   block channels (rows) x columns and sum over offsets.
+// - outer_block (unit strides): a block of rows x columns, per summed index MR broadcast
+//   scalars times NV vectors, bound by the multiply-adds. It computes whole rectangles of
+//   which only the band of offsets is wanted (72-84% at CRL's settings; forward_gemm_terms
+//   and Tilings say which), which pays because with unit strides the band is a plain
+//   diagonal band. The forward tiles output columns x right columns and sums over channels;
+//   the gradients tile channels x columns and sum along the band through the skewed grad
+//   layouts gt and h of RowPlan.
+// Loop order, outermost first, and why:
+// - the forwards: channels in chunks of kChannelChunk, then columns, then offsets, so that
+//   one chunk's rows of both buffers stay in L1 while the blocks sweep over them;
+// - the gradients: columns, then channels, so the block of grad_output columns that every
+//   channel block reads stays in L1;
+// - grad_right_terms: per phase, the offsets whose right read has that phase, in chunks of
+//   16 neighbouring ones, so the range of columns m one chunk accumulates stays near W_out.
 #pragma once
 
 #include <algorithm>
@@ -134,7 +165,7 @@ CRL_INLINE void forward_gemm_terms(const RowPlan& p, int64_t i, const T* lb, con
     const bool store = first && c0 == 0;
     for (int64_t x0 = 0; x0 < g.out_width; x0 += kRows) {
       for (int64_t chunk = 0; chunk < chunks; ++chunk) {
-          const int64_t d_first = chunk * kCols;  // offset of rectangle column 0 in row 0
+        const int64_t d_first = chunk * kCols;  // offset of rectangle column 0 in row 0
         T* dst = acc + x0 * p.fwd_stride + p.fwd_guard + d_first;
         const T* a0 = lc + x0;
         const T* b0 = rc + x0 + d_first;
