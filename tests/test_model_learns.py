@@ -5,9 +5,9 @@
    initialisation) that no amount of training fixes.
 2. Sanity pairs for the shipped model: identical views are at disparity 0; a view and its
    copy shifted by k pixels are at disparity k. The bounds are what the shipped model meets
-   (docs/model.md: 1.7 px for identical views, within 1.2 px of k), looser than the 1 px
-   it should reach; a model that does not match (the earlier shipped one predicted about
-   10 px for identical views) fails them.
+   (docs/model.md: 1.4 px for identical views, within 0.7 px of k), with some margin; the
+   identical-views bound is looser than the 1 px it should reach. A model that does not
+   match (a 1/8-width one predicted about 10 px for identical views) fails them.
 """
 
 from pathlib import Path
@@ -67,7 +67,7 @@ def view():
 
 def test_identical_views_are_at_disparity_zero(predictor, view):
     disparity = predictor.predict(view, view).disparity
-    assert float(disparity.abs().mean()) < 2.5
+    assert float(disparity.abs().mean()) < 2.0
 
 
 @pytest.mark.parametrize("shift", [8, 24, 40])
@@ -76,5 +76,5 @@ def test_a_view_and_its_shifted_copy_are_at_the_shift(predictor, view, shift):
     left, right = view[:, :, :-shift], view[:, :, shift:]
     disparity = predictor.predict(left, right).disparity[0]
     inner = disparity[:, shift + 8:-8]  # the left border sees no match in the right view
-    assert abs(float(inner.median()) - shift) < 2.0
-    assert abs(float(inner.mean()) - shift) < 2.0
+    assert abs(float(inner.median()) - shift) < 1.0
+    assert abs(float(inner.mean()) - shift) < 1.0
