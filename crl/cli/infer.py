@@ -15,6 +15,7 @@ EPILOG = """examples:
   crl infer --left 'kitti/training/image_2/*_10.png' --right 'kitti/training/image_3/*_10.png' --format png16
   crl infer --left 'MiddEval3/trainingQ/*/im0.png' --right 'MiddEval3/trainingQ/*/im1.png'
   crl infer --left im0.png --right im1.png --calib calib.txt --calib-scale 0.25   # + depth, PLY
+  crl infer --left 'kitti/image_2/*_10.png' --right 'kitti/image_3/*_10.png' --compile --bf16
   crl infer --left im0.png --right im1.png --prototxt deploy.prototxt --caffemodel crl.caffemodel
 """
 
@@ -36,6 +37,13 @@ def add_arguments(parser):
                         help="convolutions in bfloat16 (autocast): faster on CPUs with bfloat16 "
                              "instructions for wide nets, a small difference from float32 "
                              "(docs/benchmarks.md)")
+    parser.add_argument("--compile", action="store_true",
+                        help="run the net through torch.compile (inductor, frozen weights): "
+                             "faster passes after a first one that compiles, which takes a "
+                             "minute or more per net input size (docs/inference.md)")
+    parser.add_argument("--max-megapixels", type=float, metavar="MP",
+                        help="run pairs larger than MP net-input megapixels in overlapping "
+                             "full-width bands, to bound the memory of a pass (docs/inference.md)")
     calib = parser.add_argument_group("calibration (writes depth and a PLY point cloud)")
     calib.add_argument("--calib", help="Middlebury calib.txt")
     calib.add_argument("--calib-scale", type=float, default=1.0,
@@ -132,7 +140,8 @@ def run(args):
     else:
         checkpoint = args.checkpoint or default_model_path()
         predictor = load_predictor(checkpoint, device=device, fit_mode="pad" if args.pad else "resize",
-                                   autocast_dtype=torch.bfloat16 if args.bf16 else None)
+                                   autocast_dtype=torch.bfloat16 if args.bf16 else None,
+                                   compile=args.compile, max_megapixels=args.max_megapixels)
     progress = tqdm(pairs, unit="pair", disable=args.no_progress or len(pairs) == 1)
     for name, left_path, right_path in progress:
         left, right, left_rgb = read_pair(left_path, right_path,

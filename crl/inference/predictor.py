@@ -10,6 +10,8 @@ from pathlib import Path
 
 import torch
 
+from crl.inference.bands import run_in_bands, window_rows
+from crl.inference.compiled import compile_forward, forward_blobs
 from crl.inference.device import resolve_device
 from crl.inference.fit import check_min_size, fit_pair
 from crl.net.cascade import STAGE1_DISPARITY  # the blob that joins the stages
@@ -77,19 +79,32 @@ class Predictor:
             convolutions run under torch.autocast in that type (the custom ops stay float32).
             It pays off where the CPU has bfloat16 instructions and the net is wide
             (docs/benchmarks.md has the measurements).
+        compile: run the net through torch.compile (TorchInductor, frozen weights;
+            crl/inference/compiled.py). Each new net input size compiles on its first call
+            (tens of seconds or more); the eager net stays the reference.
+        max_megapixels: None (the whole pair in one pass) or the most net-input pixels of
+            one pass, in millions: a larger pair runs in overlapping full-width bands
+            (crl/inference/bands.py), for pairs whose whole pass would not fit in memory.
 
     Both views must be at least 64 pixels a side (crl.inference.fit.MIN_SIDE). Disparities
     come out clamped to >= 0, as the Caffe releases clamp their final outputs.
     """
 
     def __init__(self, network, device="cpu", fit_mode="resize",
-                 memory_format=torch.channels_last, autocast_dtype=None):
+                 memory_format=torch.channels_last, autocast_dtype=None, compile=False,
+                 max_megapixels=None):
         self.device = resolve_device(device)
         self.memory_format = memory_format
         self.autocast_dtype = autocast_dtype
         self.network = network.to(self.device, memory_format=memory_format).eval()
         self.fit_mode = fit_mode
         self.stage_blobs = self._stage_blobs()
+        forward = forward_blobs(self.network, self.stage_blobs, self.device.type, autocast_dtype)
+        self._forward = compile_forward(forward) if compile else forward
+        if max_megapixels is not None and not max_megapixels > 0:
+            raise ValueError(f"max_megapixels: expected a positive number of megapixels, found "
+                             f"{max_megapixels}")
+        self.max_pixels = None if max_megapixels is None else max_megapixels * 1e6
 
     def _stage_blobs(self):
         stages = getattr(self.network, "stages", None)
@@ -99,7 +114,8 @@ class Predictor:
 
     @classmethod
     def from_checkpoint(cls, path, device="cpu", fit_mode="resize",
-                        memory_format=torch.channels_last, autocast_dtype=None):
+                        memory_format=torch.channels_last, autocast_dtype=None, compile=False,
+                        max_megapixels=None):
         payload = read_model_file(path)
         network = build_from_specs(list(payload["spec_text"].values()))
         state = {name: tensor.float() if tensor.is_floating_point() else tensor
@@ -110,7 +126,7 @@ class Predictor:
             raise ModelFileError(f"{path}: weights do not fit the spec stored with them: {error}") \
                 from error
         return cls(network, device=device, fit_mode=fit_mode, memory_format=memory_format,
-                   autocast_dtype=autocast_dtype)
+                   autocast_dtype=autocast_dtype, compile=compile, max_megapixels=max_megapixels)
 
     @torch.no_grad()
     def predict(self, left, right):
@@ -119,11 +135,14 @@ class Predictor:
         batched = left.dim() == 4
         check_min_size(left.shape[-2], left.shape[-1], "image pair")
         net_left, net_right, fit = fit_pair(left.float(), right.float(), self.fit_mode)
-        with torch.autocast(self.device.type, dtype=self.autocast_dtype,
-                            enabled=self.autocast_dtype is not None):
-            outputs = self.network(
-                left=net_left.to(self.device, memory_format=self.memory_format),
-                right=net_right.to(self.device, memory_format=self.memory_format))
+        net_left, net_right = (view.to(self.device, memory_format=self.memory_format)
+                               for view in (net_left, net_right))
+        height, width = net_left.shape[-2:]
+        if self.max_pixels is not None and height * width > self.max_pixels:
+            outputs = run_in_bands(self._forward, net_left, net_right,
+                                   window_rows(self.max_pixels, width))
+        else:
+            outputs = self._forward(net_left, net_right)
         stages = {}
         for blob in self.stage_blobs:
             # A net without a final clamp can predict slightly negative values; d >= 0 always.
@@ -136,7 +155,9 @@ class Predictor:
         return self.predict(left, right).disparity
 
 
-def load_predictor(path, device="cpu", fit_mode="resize", autocast_dtype=None):
+def load_predictor(path, device="cpu", fit_mode="resize", autocast_dtype=None, compile=False,
+                   max_megapixels=None):
     """A checkpoint file -> Predictor (used by tools/evaluate.py and the crl command)."""
     return Predictor.from_checkpoint(path, device=device, fit_mode=fit_mode,
-                                     autocast_dtype=autocast_dtype)
+                                     autocast_dtype=autocast_dtype, compile=compile,
+                                     max_megapixels=max_megapixels)

@@ -1,0 +1,78 @@
+"""The net's forward pass as one function of (left, right), eager or through torch.compile.
+
+Eager is the reference. `compile=True` hands the same function to TorchInductor (its C++ /
+OpenMP backend on CPUs) with freezing, which is where an inference pass on a CPU gains:
+
+- Freezing makes the weights constants of the graph, so what eager redoes on every call is
+  done once at compile time: under bfloat16 autocast the fp32 -> bf16 weight casts (eager
+  casts all 78.8 M weights of the full-width cascade on each pass) and the reorder of each
+  weight into oneDNN's blocked layout.
+- Inductor's oneDNN passes (they run on frozen graphs only) fuse each leaky ReLU into its
+  convolution as a post-op, so the activation does not make a second trip through memory;
+  concats and the remaining pointwise ops become generated loops, and buffers are planned.
+
+Shapes are static (`dynamic=False`): a net input size (after the fit to multiples of 64)
+compiles on its first call, which takes tens of seconds to minutes on two cores (most of
+it g++ on the generated kernels; docs/inference.md), and later calls at that size reuse it.
+Each size holds its own frozen copy of the weights. torch keeps at most
+`torch._dynamo.config.recompile_limit` sizes per function (8 by default); beyond that it
+warns and runs the further sizes eagerly.
+
+The custom ops run as themselves inside the compiled graph (their `register_fake` rules give
+inductor the shapes; under autocast they keep their float32 rule, crl/ops/_autocast.py).
+"""
+
+from collections.abc import Callable, Sequence
+from typing import Optional
+
+import torch
+import torch.nn as nn
+
+from crl.net.caffe_net import CaffeNet
+
+Forward = Callable[[torch.Tensor, torch.Tensor], dict]
+
+
+def forward_blobs(network: nn.Module, blobs: Sequence[str], device_type: str,
+                  autocast_dtype: Optional[torch.dtype] = None) -> Forward:
+    """(left, right) N x 3 x H x W -> {blob: tensor} for `blobs`, the net run under
+    autocast to `autocast_dtype` when one is given. Returning only `blobs` lets a compiled
+    graph drop the other outputs (the coarse TEST-phase predictions) as it goes."""
+    names = tuple(blobs)
+    for module in network.modules():
+        if isinstance(module, CaffeNet):
+            # A CaffeNet plans which blobs to free on its first forward and caches the plan.
+            # Traced on a compiled first call, building that cache would become a guard
+            # ("plan is None") that fails on the second call and compiles the net again.
+            module._graph_plan()
+
+    def forward(left: torch.Tensor, right: torch.Tensor) -> dict:
+        with torch.autocast(device_type, dtype=autocast_dtype,
+                            enabled=autocast_dtype is not None):
+            outputs = network(left=left, right=right)
+        return {name: outputs[name] for name in names}
+
+    return forward
+
+
+def compile_forward(forward: Forward, fullgraph: bool = False) -> Forward:
+    """torch.compile(forward) for inference: inductor, static shapes, frozen weights.
+
+    Freezing applies to calls made with gradients off (Predictor.predict runs under
+    no_grad); the weights are read when a size is compiled, so changing them afterwards does
+    not reach the compiled graph. `fullgraph=True` turns a graph break into an error (the
+    tests use it to show that the shipped specs compile whole).
+    """
+    from torch._inductor import config as inductor_config  # loads inductor: only when asked
+
+    compiled = torch.compile(forward, backend="inductor", dynamic=False, fullgraph=fullgraph)
+
+    def run(left: torch.Tensor, right: torch.Tensor) -> dict:
+        # Dynamo reads the freezing flag while it traces (parameters become constants of the
+        # graph rather than inputs), not only inductor while it compiles, so the flag is set
+        # around the call, which is where tracing happens; torch.compile(options=...) would
+        # reach inductor alone and leave nothing to freeze.
+        with inductor_config.patch(freezing=True):
+            return compiled(left, right)
+
+    return run
