@@ -88,7 +88,9 @@ def test_crl_infer_with_a_release_writes_its_disparity(tmp_path, capsys, dispnet
 
 @pytest.mark.parametrize("extra, message", [
     (["--caffemodel", "x.caffemodel"], "--prototxt and --caffemodel go together"),
-    (["--prototxt", "PROTOTXT", "--caffemodel", "CAFFEMODEL", "--pad"], "without --checkpoint, --pad or --bf16"),
+    (["--prototxt", "PROTOTXT", "--caffemodel", "CAFFEMODEL", "--pad"], "as it is: without --pad"),
+    (["--prototxt", "PROTOTXT", "--caffemodel", "CAFFEMODEL", "--compile", "--max-megapixels", "2"],
+     "as it is: without --compile, --max-megapixels"),
     (["--prototxt", "NOT_RELEASE", "--caffemodel", "CAFFEMODEL"], "not a release net crl can convert"),
     (["--prototxt", "PROTOTXT", "--caffemodel", "GARBAGE"], "garbage.caffemodel: not a valid caffemodel"),
 ])

@@ -112,9 +112,12 @@ def release_predictor(args, device):
 
     if not (args.prototxt and args.caffemodel):
         raise ValueError("--prototxt and --caffemodel go together")
-    if args.checkpoint or args.pad or args.bf16:
-        raise ValueError("--prototxt / --caffemodel run the release as it is: without --checkpoint, "
-                         "--pad or --bf16")
+    options = {"--checkpoint": args.checkpoint, "--pad": args.pad, "--bf16": args.bf16,
+               "--compile": args.compile, "--max-megapixels": args.max_megapixels}
+    given = [flag for flag, value in options.items() if value]
+    if given:
+        raise ValueError(f"--prototxt / --caffemodel run the release as it is: without "
+                         f"{', '.join(given)} (convert it with crl convert to use those)")
     return ReleaseRunner(args.prototxt, args.caffemodel, device=device)
 
 
