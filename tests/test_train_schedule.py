@@ -202,6 +202,20 @@ def test_each_stage_from_the_first_weights_file_that_holds_it(specs, tmp_path):
     assert all(torch.equal(stage1[k], first[k]) for k in stage1)
 
 
+def test_train_py_refuses_an_old_layout_weights_file_in_one_line(specs, tmp_path):
+    train_segment(segment_options(specs, tmp_path / "a", iters=1))
+    payload = ckpt.load_checkpoint(tmp_path / "a" / ckpt.FINAL_NAME)
+    payload.pop("layout")  # a file written before concats followed the releases
+    old = tmp_path / "old.pt"
+    torch.save(payload, old)
+    command = [sys.executable, str(ROOT / "tools/train.py"), "--segment", "1S", "--net1", specs[0],
+               "--solver", str(ROOT / "prototxt/solver_synthetic.prototxt"), "--out",
+               str(tmp_path / "b"), "--weights", str(old), "--crop", "64x128", "--no-progress"]
+    result = subprocess.run(command, capture_output=True, text=True, timeout=300)
+    assert result.returncode == 2, result.stderr[-2000:]
+    assert "crl convert --relayout" in result.stderr and "Traceback" not in result.stderr
+
+
 def test_train_py_reports_bad_crop(specs, tmp_path):
     command = [sys.executable, str(ROOT / "tools/train.py"), "--segment", "1S", "--net1", specs[0],
                "--solver", str(ROOT / "prototxt/solver_synthetic.prototxt"), "--out", str(tmp_path),

@@ -17,6 +17,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from crl.train.checkpoint import LayoutError  # noqa: E402
 from crl.train.segment import SegmentOptions, train_segment  # noqa: E402
 from crl.train.run_lock import RunLockedError  # noqa: E402
 from crl.train.trainer import NonFiniteLossError, TrainingInterrupted  # noqa: E402
@@ -141,7 +142,7 @@ def main(argv=None):
     die_with_parent()
     try:
         final = train_segment(options)
-    except (NonFiniteLossError, RunLockedError) as error:
+    except (NonFiniteLossError, RunLockedError, LayoutError) as error:
         print(f"tools/train.py: {error}", file=sys.stderr)
         return 2
     except TrainingInterrupted as error:
