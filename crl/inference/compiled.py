@@ -28,8 +28,6 @@ from typing import Optional
 import torch
 import torch.nn as nn
 
-from crl.net.caffe_net import CaffeNet
-
 Forward = Callable[[torch.Tensor, torch.Tensor], dict]
 
 
@@ -39,12 +37,6 @@ def forward_blobs(network: nn.Module, blobs: Sequence[str], device_type: str,
     autocast to `autocast_dtype` when one is given. Returning only `blobs` lets a compiled
     graph drop the other outputs (the coarse TEST-phase predictions) as it goes."""
     names = tuple(blobs)
-    for module in network.modules():
-        if isinstance(module, CaffeNet):
-            # A CaffeNet plans which blobs to free on its first forward and caches the plan.
-            # Traced on a compiled first call, building that cache would become a guard
-            # ("plan is None") that fails on the second call and compiles the net again.
-            module._graph_plan()
 
     def forward(left: torch.Tensor, right: torch.Tensor) -> dict:
         with torch.autocast(device_type, dtype=autocast_dtype,

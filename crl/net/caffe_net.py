@@ -105,7 +105,7 @@ class CaffeNet(nn.Module):
         self.disparity_blob: Optional[str] = None
         self.param_entries: list = []
         self._steps: list = []
-        self._plan: Optional[tuple] = None  # _graph_plan's cache; add_step clears it
+        self._plan: tuple = self._graph_plan()  # rebuilt by add_step
 
     def forward(self, blobs=None, **inputs) -> dict:
         """Run the net on input blobs given by name (N x C x H x W tensors).
@@ -118,10 +118,10 @@ class CaffeNet(nn.Module):
         if unknown or missing:
             raise TypeError(f"{self.name or 'net'} ({self.phase}): expected inputs "
                             f"{self.input_names}, missing {missing}, unexpected {unknown}")
-        last_reads, blob_names = self._graph_plan()
+        last_reads, top_names = self._plan
         keep = set(self.output_names)
         for name in blobs or ():
-            if name not in blob_names:
+            if name not in top_names and name not in self.input_names:
                 raise KeyError(f"blobs: no blob named {name!r} in {self.name or 'net'} "
                                f"({self.phase}); blobs are {sorted(self.blob_shapes)}")
             keep.add(name)
@@ -148,23 +148,21 @@ class CaffeNet(nn.Module):
         """Append a layer to the forward pass (the builder's job, in file order): `module`
         reads the blobs `bottoms` and binds `tops`; `detach` as in Step."""
         self._steps.append(Step(module, tuple(bottoms), tuple(tops), detach))
-        self._plan = None
+        self._plan = self._graph_plan()
 
     def _graph_plan(self) -> tuple:
-        """(per step, the blobs it is the last step to read; every blob the forward binds),
-        cached until a step is added: forward runs every iteration, the graph does not change."""
-        plan = self._plan
-        if plan is None:
-            last = {}
-            for index, step in enumerate(self._steps):
-                for name in step.bottoms:
-                    last[name] = index
-            last_reads = [[] for _ in self._steps]
-            for name, index in last.items():
-                last_reads[index].append(name)
-            names = {*self.input_names, *(top for step in self._steps for top in step.tops)}
-            plan = self._plan = (last_reads, names)
-        return plan
+        """(per step, the blobs it is the last step to read; every blob a step binds).
+        Built when the net is built, not on the first forward: forward runs every iteration
+        while the graph does not change, and a plan filled lazily inside a torch.compile
+        trace would become a guard that fails on the next call and compiles the net again."""
+        last = {}
+        for index, step in enumerate(self._steps):
+            for name in step.bottoms:
+                last[name] = index
+        last_reads = [[] for _ in self._steps]
+        for name, index in last.items():
+            last_reads[index].append(name)
+        return last_reads, {top for step in self._steps for top in step.tops}
 
     def total_loss(self, outputs: dict) -> torch.Tensor:
         """sum of loss_weight x loss top over this net's loss tops."""
