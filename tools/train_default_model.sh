@@ -9,26 +9,37 @@
 #
 #   tools/train_default_model.sh [OUT]             (default OUT: runs/default_model)
 #   tools/train_default_model.sh --continue [OUT]  (default OUT: runs/default_model_continued)
+#   tools/train_default_model.sh --widen [OUT]     (default OUT: runs/default_model_wide)
 #
 # --continue trains the shipped file further instead of from scratch: stage 1 for 9000 more
 # iterations (solver_default_model_continue.prototxt), then stage 2 for 2000 from the new
 # stage 1 and the shipped stage 2, and writes the result over crl/models/default.pt.
+# --widen copies the shipped stage 1 into the 1/2-width spec (crl convert --widen: the same
+# outputs, twice the channels), trains it for 3200 iterations
+# (solver_default_model_wide.prototxt), then the shipped 1/4-width stage 2 for 800 against
+# it, and writes the result over crl/models/default.pt.
 #
 # The synthetic scenes (5000 train, 16 validation, 320 x 640, disparities up to 96 px) are
 # rendered once into OUT/synthetic in the FlyingThings3D layout (about 5 minutes) and read
 # back by the FlyingThings3D loader: rendering on the fly would cost more than the training
 # step itself on 2 cores.
 # --workers 0: a loader process beside the two OpenMP threads oversubscribes 2 cores.
-# --bf16: the forward's convolutions in bfloat16, 1.5x faster here at this width.
+# --bf16 (the forward's convolutions in bfloat16) only on CPUs with native bfloat16
+# (AVX-512 BF16 or AMX): 1.5x faster there at this width, but emulated and about 10x slower
+# on AVX2-only CPUs.
 set -euo pipefail
 # Idle OpenMP threads sleep instead of spinning: on a busy 2-core machine spinning threads
 # steal the cores their peers need.
 export OMP_WAIT_POLICY="${OMP_WAIT_POLICY:-PASSIVE}"
 ROOT="$(cd "$(dirname "$0")/.." && pwd)"
 PYTHON="${PYTHON:-$ROOT/.venv/bin/python}"
-CONTINUE=0
-if [ "${1:-}" = "--continue" ]; then CONTINUE=1; shift; fi
-if [ "$CONTINUE" = 1 ]; then OUT="${1:-runs/default_model_continued}"; else OUT="${1:-runs/default_model}"; fi
+MODE=scratch
+case "${1:-}" in --continue) MODE=continue; shift ;; --widen) MODE=widen; shift ;; esac
+case "$MODE" in
+  continue) OUT="${1:-runs/default_model_continued}" ;;
+  widen) OUT="${1:-runs/default_model_wide}" ;;
+  *) OUT="${1:-runs/default_model}" ;;
+esac
 SHIPPED="$ROOT/crl/models/default.pt"
 DATA="$OUT/synthetic"
 STAGE1_SOLVER="$ROOT/prototxt/solver_default_model.prototxt"
@@ -45,12 +56,26 @@ write_scenes() {  # split count
 write_scenes train 5000
 write_scenes test 16
 
-COMMON=(--net1 "$ROOT/prototxt/narrow/dispfulnet_w4.prototxt"
-        --net2 "$ROOT/prototxt/narrow/dispresnet_w4.prototxt"
+NARROW="$ROOT/prototxt/narrow"
+NET1="$NARROW/dispfulnet_w4.prototxt"
+if [ "$MODE" = widen ]; then NET1="$NARROW/dispfulnet_w2.prototxt"; fi
+COMMON=(--net1 "$NET1" --net2 "$NARROW/dispresnet_w4.prototxt"
         --data "F=$DATA" --crop 256x512 --out "$OUT")
-TRAIN_PY=(--bf16 --augment dispnet --workers 0 --val-every 1000
+TRAIN_PY=(--augment dispnet --workers 0 --val-every 1000
           --val-samples 16 --val-real motorcycle --no-progress)
-if [ "$CONTINUE" = 1 ]; then
+if grep -q -w -E "avx512_bf16|amx_bf16" /proc/cpuinfo 2>/dev/null; then TRAIN_PY+=(--bf16); fi
+if [ "$MODE" = widen ]; then
+  WIDENED="$OUT/widened.pt"
+  [ -f "$WIDENED" ] || "$PYTHON" -m crl.cli convert --widen "$SHIPPED" "$WIDENED" --net1 "$NET1"
+  "$ROOT/tools/train.sh" 1F "${COMMON[@]}" --solver "$ROOT/prototxt/solver_default_model_wide.prototxt" \
+      --weights "$WIDENED" -- "${TRAIN_PY[@]}" --val-every 400
+  "$ROOT/tools/train.sh" 2F "${COMMON[@]}" --solver "$ROOT/prototxt/solver_default_model_wide_stage2.prototxt" \
+      --weights "$OUT/1_1F/model_final.pt" --weights "$SHIPPED" -- "${TRAIN_PY[@]}" --val-every 200
+  "$PYTHON" -m crl.cli slim "$OUT/1_2F/model_final.pt" "$SHIPPED" --half \
+      --note "tools/train_default_model.sh, --continue, then --widen: stage 1 at 1/2 width 1F 3200 + 2F 800 more iterations"
+  exit 0
+fi
+if [ "$MODE" = continue ]; then
   # Full-strength augmentation from the start (the shipped net has seen the ramp). Stage 2
   # gets two files: each stage comes from the first that holds it.
   "$ROOT/tools/train.sh" 1F "${COMMON[@]}" --solver "$ROOT/prototxt/solver_default_model_continue.prototxt" \
