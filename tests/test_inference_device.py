@@ -51,3 +51,13 @@ def test_a_usable_cuda_device_passes(monkeypatch):
 @pytest.mark.skipif(torch.backends.cuda.is_built(), reason="a CUDA build of torch")
 def test_a_cpu_build_has_no_cuda_kernels():
     assert not devices._has_cuda_kernels()
+
+
+def test_bf16_on_a_cpu_without_bfloat16_instructions_is_warned_about(monkeypatch):
+    from crl.inference.device import bf16_emulation_warning
+
+    monkeypatch.setattr(torch.ops.mkldnn, "_is_mkldnn_bf16_supported", lambda: False)
+    assert "emulated" in bf16_emulation_warning("cpu")
+    assert bf16_emulation_warning("cuda") == ""
+    monkeypatch.setattr(torch.ops.mkldnn, "_is_mkldnn_bf16_supported", lambda: True)
+    assert bf16_emulation_warning(torch.device("cpu")) == ""

@@ -114,7 +114,8 @@ def build_parser():
                    help="keep weights and batches NCHW (default: channels_last, faster here)")
     p.add_argument("--bf16", action="store_true",
                    help="run the forward's convolutions in bfloat16 (torch.autocast; weights and "
-                        "optimizer stay float32): a full-width stage-1 step 2.8x faster here")
+                        "optimizer stay float32): a full-width stage-1 step 2.8x faster on CPUs with "
+                        "bfloat16 instructions (AVX-512 BF16, AMX), slower where they are emulated")
     return p
 
 

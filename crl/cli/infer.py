@@ -129,7 +129,7 @@ def run(args):
 
     from crl.cli.outputs import prepare_output_folder
     from crl.inference import load_predictor
-    from crl.inference.device import resolve_device
+    from crl.inference.device import bf16_emulation_warning, resolve_device
     from crl.inference.writers import parse_formats, write_disparity
     from crl.models import default_model_path
 
@@ -142,6 +142,8 @@ def run(args):
         predictor = release_predictor(args, device)
     else:
         checkpoint = args.checkpoint or default_model_path()
+        if args.bf16 and bf16_emulation_warning(device):
+            print(bf16_emulation_warning(device), file=sys.stderr)
         predictor = load_predictor(checkpoint, device=device, fit_mode="pad" if args.pad else "resize",
                                    autocast_dtype=torch.bfloat16 if args.bf16 else None,
                                    compile=args.compile, max_megapixels=args.max_megapixels)
