@@ -26,7 +26,7 @@ from crl.train.segment import build_segment_model, set_seeds
 from crl.train.solver_config import SolverConfig
 
 ROOT = Path(__file__).resolve().parents[1]
-SHIPPED_SPEC = ROOT / "prototxt/narrow/dispfulnet_w4.prototxt"
+QUARTER_WIDTH_STAGE1 = ROOT / "prototxt/narrow/dispfulnet_w4.prototxt"
 
 
 def end_point_error(prediction, ground_truth):
@@ -37,7 +37,7 @@ def end_point_error(prediction, ground_truth):
 def test_stage_one_overfits_one_small_batch_to_under_a_pixel():
     set_seeds(0)
     (segment,) = parse_schedule("1S")
-    model = build_segment_model(segment, SHIPPED_SPEC)
+    model = build_segment_model(segment, QUARTER_WIDTH_STAGE1)
     scenes = make_dataset("synthetic", None, "train", height=64, width=128, max_disparity=24, length=2)
     batch = collate_stereo([scenes[0], scenes[1]])
     solver = SolverConfig(base_lr=1e-3, max_iter=400, type="ADAM", momentum=0.9, delta=1e-4)

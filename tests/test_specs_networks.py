@@ -189,7 +189,8 @@ def test_concats_follow_the_releases_order(name):
     assert found == RELEASE_CONCATS[name]
 
 
-@pytest.mark.parametrize("narrow", ["dispfulnet_w4", "dispfulnet_w8", "dispresnet_w4", "dispresnet_w8"])
+@pytest.mark.parametrize("narrow", ["dispfulnet_w2", "dispfulnet_w4", "dispfulnet_w8", "dispresnet_w2",
+                                    "dispresnet_w4", "dispresnet_w8"])
 def test_narrow_specs_are_generated_from_the_current_sources(narrow):
     from crl.proto.narrow import narrow as narrowed
 

@@ -1,11 +1,14 @@
 #!/usr/bin/env bash
 # Trains the default model that crl ships (crl/models/default.pt): CRL (DispFulNet ->
-# DispResNet) at 1/4 width with at least 16 channels a layer, on synthetic scenes, with the
+# DispResNet), narrowed with at least 16 channels a layer, on synthetic scenes, with the
 # paper's schedule 1F-2F: stage 1 alone, then stage 2 with stage 1 frozen. (A further 0F
 # segment, the whole cascade fine-tuned at batch 2, left the synthetic validation as it was
-# and made Motorcycle worse; docs/model.md.) Sized for 2 CPU cores with AVX-512 BF16
-# (about 100 minutes). Rerunning the same command continues where a killed run stopped;
-# finished segments are skipped.
+# and made Motorcycle worse; docs/model.md.) The shipped file is three runs, each from the
+# last one's file: the plain command (1/4 width, about 100 minutes on 2 cores with AVX-512
+# BF16), then --continue (about 90), then --widen (stage 1 at 1/2 width; about 110 in float32
+# on 2 AVX2 cores). Run them in that order: --continue and --widen read crl/models/default.pt
+# as the mode before left it (1/4 width). Rerunning the same command continues where a
+# killed run stopped; finished segments are skipped.
 #
 #   tools/train_default_model.sh [OUT]             (default OUT: runs/default_model)
 #   tools/train_default_model.sh --continue [OUT]  (default OUT: runs/default_model_continued)
