@@ -142,8 +142,9 @@ def run(args):
         predictor = release_predictor(args, device)
     else:
         checkpoint = args.checkpoint or default_model_path()
-        if args.bf16 and bf16_emulation_warning(device):
-            print(bf16_emulation_warning(device), file=sys.stderr)
+        warning = bf16_emulation_warning(device) if args.bf16 else ""
+        if warning:
+            print(warning, file=sys.stderr)
         predictor = load_predictor(checkpoint, device=device, fit_mode="pad" if args.pad else "resize",
                                    autocast_dtype=torch.bfloat16 if args.bf16 else None,
                                    compile=args.compile, max_megapixels=args.max_megapixels)

@@ -21,8 +21,7 @@ import torch
 from crl.convert.relayout import KEEP
 from crl.train.checkpoint import LAYOUT, atomic_torch_save
 
-LEARNABLE = ("Convolution", "Deconvolution")
-# (type, which axis of the weight is the output channel axis)
+# The learnable layers, and which axis of their weight is the output channel axis.
 OUTPUT_AXIS = {"Convolution": 0, "Deconvolution": 1}
 AVERAGES_CHANNELS = ("Correlation1D",)
 
@@ -121,7 +120,7 @@ def widen_stage(narrow_net, wide_net, state, prefix, noise, generator, stage_nam
                                              narrow_net.blob_shapes[blob][1])
         return maps[blob]
 
-    for narrow_entry, wide_entry in zip(narrow_net.setup_log, wide_net.setup_log):
+    for wide_entry in wide_net.setup_log:
         kind, tops, bottoms = wide_entry.type, wide_entry.tops, wide_entry.bottoms
         if kind == "Concat":
             maps[tops[0]] = ChannelMap.concatenation([map_of(b) for b in bottoms])
@@ -131,7 +130,7 @@ def widen_stage(narrow_net, wide_net, state, prefix, noise, generator, stage_nam
                 if not map_of(bottom).is_uniform():
                     raise ValueError(f"{stage_name}: '{wide_entry.name}' ({kind}) averages over "
                                      f"channels of '{bottom}', which the widening copies unevenly")
-        if kind in LEARNABLE:
+        if kind in OUTPUT_AXIS:
             widened.update(_widen_learnable(wide_entry, narrow_net, wide_net, state, prefix,
                                             map_of, maps, noise, generator, stage_name))
             continue

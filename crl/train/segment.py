@@ -205,8 +205,9 @@ def _train(options, segment, context):
         run_log = RunLog(out, total=solver.max_iter, start=start, tensorboard=options.tensorboard,
                          progress=options.progress, resume=resume_path is not None)
     validator = make_validator(options, val_data, context.device)
-    if options.bf16 and context.is_main and bf16_emulation_warning(context.device):
-        print(bf16_emulation_warning(context.device), flush=True)
+    warning = bf16_emulation_warning(context.device) if options.bf16 and context.is_main else ""
+    if warning:
+        print(warning, flush=True)
     trainer = Trainer(model, solver, make_batches, run_log=run_log, run_info=run_info,
                       context=context, validator=validator, memory_format=memory_format,
                       autocast_dtype=torch.bfloat16 if options.bf16 else None,
