@@ -23,7 +23,7 @@ def test_samples_follow_the_contract_and_are_deterministic(dataset):
     sample = dataset[1]
     assert sample["left"].shape == (3, HEIGHT, WIDTH) and sample["left"].dtype == torch.float32
     assert sample["disparity"].shape == (1, HEIGHT, WIDTH) and torch.isfinite(sample["disparity"]).all()
-    assert 0 < float(sample["disparity"].min()) and float(sample["disparity"].max()) <= MAX_DISPARITY
+    assert 0 <= float(sample["disparity"].min()) and float(sample["disparity"].max()) <= MAX_DISPARITY
     assert 0 <= float(sample["left"].min()) and float(sample["left"].max()) <= 1
     assert torch.equal(sample["noc_mask"], ~sample["occ_mask"])
     again = SyntheticStereo(length=4, seed=7, height=HEIGHT, width=WIDTH, max_disparity=MAX_DISPARITY)[1]
@@ -33,6 +33,23 @@ def test_samples_follow_the_contract_and_are_deterministic(dataset):
         length=4, seed=7, split="val", height=HEIGHT, width=WIDTH, max_disparity=MAX_DISPARITY
     )
     assert not torch.equal(sample["left"], other_split[1]["left"])
+
+
+def test_far_backgrounds_give_zero_disparity_regions_in_the_asked_fraction():
+    def minimum_disparities(far_background):
+        scenes = SyntheticStereo(
+            length=24, seed=3, height=48, width=96, max_disparity=30.0, far_background=far_background
+        )
+        return np.array([scenes.rendering(i).disparity.min() for i in range(len(scenes))])
+
+    everywhere = minimum_disparities(1.0)
+    assert everywhere.max() <= 2.0 and everywhere.min() < 0.25
+    never = minimum_disparities(0.0)
+    assert never.min() >= 0.5
+    some = minimum_disparities(0.25)
+    assert 2 <= int((some <= 2.0).sum()) <= 14  # about 6 of 24, and some scenes far from it
+    with pytest.raises(ValueError, match="far_background"):
+        SyntheticStereo(length=1, far_background=1.5)
 
 
 def test_right_view_warped_by_gt_reproduces_left_view_where_visible(dataset):
@@ -98,3 +115,12 @@ def test_registry_builds_a_synthetic_dataset():
     assert len(built) == 2 and built[0]["left"].shape == (3, 64, 128)
     with pytest.raises(KeyError, match="known datasets: flyingthings3d, kitti2015"):
         make_dataset("sintel")
+
+
+def test_write_synthetic_cli_refuses_a_far_background_fraction_out_of_range(tmp_path, capsys):
+    from crl.data.write_synthetic import main
+
+    with pytest.raises(SystemExit):
+        main(["--root", str(tmp_path), "--count", "1", "--far-background", "1.5"])
+    assert "--far-background must be in [0, 1]" in capsys.readouterr().err
+    assert not any(tmp_path.iterdir())

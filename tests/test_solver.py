@@ -1,6 +1,7 @@
 """Caffe solver semantics: prototxt fields, lr policies, Adam / SGD steps, lr_mult / decay_mult."""
 
 import math
+from pathlib import Path
 
 import pytest
 import torch
@@ -11,7 +12,7 @@ from crl.train.caffe_adam import CaffeAdam
 from crl.train.caffe_sgd import CaffeSGD
 from crl.train.lr_policy import apply_learning_rate, learning_rate
 from crl.train.optim import make_optimizer
-from crl.train.solver_config import SolverConfig, SolverConfigError, solver_from_message
+from crl.train.solver_config import SolverConfig, SolverConfigError, load_solver, solver_from_message
 
 DISPNET_LIKE = """
 net: "train.prototxt"
@@ -180,3 +181,14 @@ def test_a_net_with_nothing_to_learn_is_refused():
     frozen = torch.nn.Parameter(torch.ones(1), requires_grad=False)
     with pytest.raises(ValueError, match="no trainable parameters"):
         make_optimizer(solver(DISPNET_LIKE), Multiplied(frozen=(frozen, 1.0, 1.0)))
+
+
+@pytest.mark.parametrize(
+    "path", sorted((Path(__file__).resolve().parents[1] / "prototxt").glob("solver_*.prototxt")), ids=lambda p: p.name
+)
+def test_every_shipped_solver_loads_and_validates(path):
+    config = load_solver(str(path))
+    config.validate()
+    assert config.max_iter > 0 and config.base_lr > 0
+    assert list(config.stepvalue) == sorted(config.stepvalue)
+    assert all(step < config.max_iter for step in config.stepvalue)

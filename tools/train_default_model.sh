@@ -6,13 +6,15 @@
 # and made Motorcycle worse; docs/model.md.) The shipped file is three runs, each from the
 # last one's file: the plain command (1/4 width, about 100 minutes on 2 cores with AVX-512
 # BF16), then --continue (about 90), then --widen (stage 1 at 1/2 width; about 110 in float32
-# on 2 AVX2 cores). Run them in that order: --continue and --widen read crl/models/default.pt
-# as the mode before left it (1/4 width). Rerunning the same command continues where a
-# killed run stopped; finished segments are skipped.
+# on 2 AVX2 cores), then --refine (about 95 on 2 AVX2 cores). Run them in that order: each
+# of --continue, --widen and --refine reads crl/models/default.pt as the mode before left it.
+# Rerunning the same command continues where a killed run stopped; finished segments are
+# skipped.
 #
 #   tools/train_default_model.sh [OUT]             (default OUT: runs/default_model)
 #   tools/train_default_model.sh --continue [OUT]  (default OUT: runs/default_model_continued)
 #   tools/train_default_model.sh --widen [OUT]     (default OUT: runs/default_model_wide)
+#   tools/train_default_model.sh --refine [OUT]    (default OUT: runs/default_model_refined)
 #
 # --continue trains the shipped file further instead of from scratch: stage 1 for 9000 more
 # iterations (solver_default_model_continue.prototxt), then stage 2 for 2000 from the new
@@ -21,6 +23,9 @@
 # outputs, twice the channels), trains it for 3200 iterations
 # (solver_default_model_wide.prototxt), then the shipped 1/4-width stage 2 for 800 against
 # it, and writes the result over crl/models/default.pt.
+# --refine trains the widened file on at lower rates, on scenes of which a quarter have a far
+# background (0 to 2 px: sky, a distant wall), which the first three modes' scenes lack:
+# stage 1 for 2400 iterations (solver_default_model_refine.prototxt), stage 2 for 800.
 #
 # The synthetic scenes (5000 train, 16 validation, 320 x 640, disparities up to 96 px) are
 # rendered once into OUT/synthetic in the FlyingThings3D layout (about 5 minutes) and read
@@ -37,10 +42,13 @@ export OMP_WAIT_POLICY="${OMP_WAIT_POLICY:-PASSIVE}"
 ROOT="$(cd "$(dirname "$0")/.." && pwd)"
 PYTHON="${PYTHON:-$ROOT/.venv/bin/python}"
 MODE=scratch
-case "${1:-}" in --continue) MODE=continue; shift ;; --widen) MODE=widen; shift ;; esac
+case "${1:-}" in
+  --continue) MODE=continue; shift ;; --widen) MODE=widen; shift ;; --refine) MODE=refine; shift ;;
+esac
 case "$MODE" in
   continue) OUT="${1:-runs/default_model_continued}" ;;
   widen) OUT="${1:-runs/default_model_wide}" ;;
+  refine) OUT="${1:-runs/default_model_refined}" ;;
   *) OUT="${1:-runs/default_model}" ;;
 esac
 SHIPPED="$ROOT/crl/models/default.pt"
@@ -49,11 +57,13 @@ STAGE1_SOLVER="$ROOT/prototxt/solver_default_model.prototxt"
 STAGE2_SOLVER="$ROOT/prototxt/solver_default_model_stage2.prototxt"
 
 export PYTHONPATH="$ROOT${PYTHONPATH:+:$PYTHONPATH}"
+FAR_BACKGROUND=0  # the scenes the first three modes were trained on
+if [ "$MODE" = refine ]; then FAR_BACKGROUND=0.25; fi
 write_scenes() {  # split count
   local marker="$DATA/.complete_$1"
   [ -f "$marker" ] && return
   "$PYTHON" -m crl.data.write_synthetic --root "$DATA" --split "$1" --count "$2" --seed 0 \
-      --height 320 --width 640 --max-disparity 96
+      --height 320 --width 640 --max-disparity 96 --far-background "$FAR_BACKGROUND"
   touch "$marker"
 }
 write_scenes train 5000
@@ -61,12 +71,21 @@ write_scenes test 16
 
 NARROW="$ROOT/prototxt/narrow"
 NET1="$NARROW/dispfulnet_w4.prototxt"
-if [ "$MODE" = widen ]; then NET1="$NARROW/dispfulnet_w2.prototxt"; fi
+case "$MODE" in widen|refine) NET1="$NARROW/dispfulnet_w2.prototxt" ;; esac
 COMMON=(--net1 "$NET1" --net2 "$NARROW/dispresnet_w4.prototxt"
         --data "F=$DATA" --crop 256x512 --out "$OUT")
 TRAIN_PY=(--augment dispnet --workers 0 --val-every 1000
           --val-samples 16 --val-real motorcycle --no-progress)
 if grep -q -w -E "avx512_bf16|amx_bf16" /proc/cpuinfo 2>/dev/null; then TRAIN_PY+=(--bf16); fi
+if [ "$MODE" = refine ]; then
+  "$ROOT/tools/train.sh" 1F "${COMMON[@]}" --solver "$ROOT/prototxt/solver_default_model_refine.prototxt" \
+      --weights "$SHIPPED" -- "${TRAIN_PY[@]}" --val-every 400
+  "$ROOT/tools/train.sh" 2F "${COMMON[@]}" --solver "$ROOT/prototxt/solver_default_model_wide_stage2.prototxt" \
+      --weights "$OUT/1_1F/model_final.pt" --weights "$SHIPPED" -- "${TRAIN_PY[@]}" --val-every 200
+  "$PYTHON" -m crl.cli slim "$OUT/1_2F/model_final.pt" "$SHIPPED" --half \
+      --note "tools/train_default_model.sh, --continue, --widen, then --refine: 1F 2400 + 2F 800 more iterations, a quarter of the scenes with far backgrounds"
+  exit 0
+fi
 if [ "$MODE" = widen ]; then
   WIDENED="$OUT/widened.pt"
   [ -f "$WIDENED" ] || "$PYTHON" -m crl.cli convert --widen "$SHIPPED" "$WIDENED" --net1 "$NET1"

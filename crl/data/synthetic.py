@@ -28,6 +28,7 @@ class SyntheticStereo(Dataset):
         height, width: view size (default 384 x 768, DispNet's training crop).
         max_disparity: largest disparity in pixels.
         num_objects: inclusive range of the number of foreground objects.
+        far_background: fraction of scenes whose background is far (disparity 0 to 2 px).
 
     Items: the contract dict plus `noc_mask` (visible in the right view) and `occ_mask`.
     """
@@ -41,9 +42,12 @@ class SyntheticStereo(Dataset):
         width=768,
         max_disparity=128.0,
         num_objects=(4, 12),
+        far_background=0.25,
     ):
         if split not in _SPLIT_CODES:
             raise ValueError(f"SyntheticStereo: split must be one of {sorted(_SPLIT_CODES)}, got {split!r}")
+        if not 0.0 <= far_background <= 1.0:
+            raise ValueError(f"SyntheticStereo: far_background must be in [0, 1], got {far_background}")
         if length < 0 or height < 8 or width < 8 or max_disparity <= 1:
             raise ValueError(
                 f"SyntheticStereo: need length >= 0, height/width >= 8 and max_disparity > 1, got "
@@ -52,6 +56,7 @@ class SyntheticStereo(Dataset):
         self.length, self.seed, self.split = int(length), int(seed), split
         self.height, self.width, self.max_disparity = int(height), int(width), float(max_disparity)
         self.num_objects = tuple(num_objects)
+        self.far_background = float(far_background)
 
     def __len__(self) -> int:
         return self.length
@@ -64,7 +69,9 @@ class SyntheticStereo(Dataset):
         if not 0 <= index < self.length:
             raise IndexError(f"SyntheticStereo: index {index} out of range for length {self.length}")
         rng = np.random.default_rng([self.seed, _SPLIT_CODES[self.split], index])
-        layers = random_scene(rng, self.height, self.width, self.max_disparity, self.num_objects)
+        layers = random_scene(
+            rng, self.height, self.width, self.max_disparity, self.num_objects, self.far_background
+        )
         result = render(layers, self.height, self.width)
         result.left = quantise(result.left)
         result.right = quantise(result.right)

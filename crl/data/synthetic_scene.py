@@ -110,11 +110,17 @@ def _plane_gradients(rng, box, d0, cx, cy, low, high):
     return 0.0, 0.0
 
 
-def _background(rng, height, width, max_disparity) -> Layer:
-    d0 = rng.uniform(1.0, 0.35 * max_disparity)
+def _background(rng, height, width, max_disparity, far: bool) -> Layer:
     margin = int(np.ceil(max_disparity)) + 2  # the right view sees up to max_disparity past the edge
     box = (0, 0, width + margin, height)
-    gx, gy = _plane_gradients(rng, box, d0, width / 2, height / 2, 0.5, 0.5 * max_disparity)
+    if far:
+        # Sky, distant hills, a far wall: real scenes have whole regions at (nearly) zero
+        # disparity, which a net that never saw them reads as a few pixels.
+        d0 = rng.uniform(0.0, 1.0)
+        gx, gy = _plane_gradients(rng, box, d0, width / 2, height / 2, 0.0, 2.0)
+    else:
+        d0 = rng.uniform(1.0, 0.35 * max_disparity)
+        gx, gy = _plane_gradients(rng, box, d0, width / 2, height / 2, 0.5, 0.5 * max_disparity)
     texture = random_texture(rng, height, width + margin)
     return Layer("plane", d0, gx, gy, *box, texture=texture, cx=width / 2, cy=height / 2)
 
@@ -169,9 +175,13 @@ def random_scene(
     width: int,
     max_disparity: float,
     num_objects: tuple[int, int] = (4, 12),
+    far_background: float = 0.25,
 ) -> list[Layer]:
-    """A background plane and a random number (within `num_objects`, inclusive) of objects."""
-    background = _background(rng, height, width, max_disparity)
+    """A background plane and a random number (within `num_objects`, inclusive) of objects.
+
+    With probability `far_background` the background is far: disparity within [0, 2] px.
+    """
+    background = _background(rng, height, width, max_disparity, far=rng.random() < far_background)
     floor = float(background.disparity(np.array([0.0, width]), np.array([0.0, height])).min())
     count = int(rng.integers(num_objects[0], num_objects[1] + 1))
     objects = [_object(rng, height, width, max_disparity, floor) for _ in range(count)]

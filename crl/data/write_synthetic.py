@@ -77,8 +77,17 @@ def main(argv=None) -> None:
     parser.add_argument("--height", type=int, default=384)
     parser.add_argument("--width", type=int, default=768)
     parser.add_argument("--max-disparity", type=float, default=128.0)
+    parser.add_argument(
+        "--far-background", type=float, default=0.25,
+        help="fraction of scenes whose background is far, at 0 to 2 px disparity (default 0.25)",
+    )
     args = parser.parse_args(argv)
-    dataset = SyntheticStereo(args.count, args.seed, args.split, args.height, args.width, args.max_disparity)
+    if not 0.0 <= args.far_background <= 1.0:
+        parser.error(f"--far-background must be in [0, 1], got {args.far_background}")
+    dataset = SyntheticStereo(
+        args.count, args.seed, args.split, args.height, args.width, args.max_disparity,
+        far_background=args.far_background,
+    )
     write_sceneflow(dataset, args.root, progress=True)
 
 
