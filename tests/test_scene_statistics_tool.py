@@ -1,0 +1,41 @@
+"""tools/scene_statistics.py: the pooled figures on scenes with known answers, and the CLI."""
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+spec = importlib.util.spec_from_file_location("scene_statistics_tool", ROOT / "tools" / "scene_statistics.py")
+tool = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(tool)
+
+
+def test_figures_of_a_flat_view_beside_a_two_level_disparity():
+    view = np.full((10, 20, 3), 0.5)
+    view[:, 10:] = 0.9  # one vertical grey-level edge: every other pixel is untextured
+    disparity = np.full((10, 20), 1.0)
+    disparity[:, 15:] = 30.0  # one depth step per row
+    disparity[0, 0] = np.nan  # no ground truth there
+    row = tool.statistics([view], [disparity])
+    assert row["pixels"] == 200
+    assert row["weak texture"] == pytest.approx(1 - 9 / (9 * 19))  # 9 of the 9 x 19 gradients are on the edge
+    assert row["depth edges"] == pytest.approx(10 / (10 * 19 - 1))  # one step a row; one pair lacks ground truth
+    assert row["d < 2 px"] == pytest.approx((14 + 9 * 15) / 199)
+    assert row["d p50"] == 1.0 and row["d p99"] == 30.0
+
+
+def test_far_backgrounds_move_the_low_percentile_to_zero(capsys):
+    assert tool.main(["--count", "3", "--far-background", "0", "1"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[2].startswith("| Motorcycle")
+    never, always = (float(line.split("|")[3]) for line in lines[3:5])
+    assert never >= 0.5 and always < 2.0
+
+
+@pytest.mark.parametrize("arguments", [["--count", "0"], ["--far-background", "2"]])
+def test_bad_arguments_are_refused(arguments, capsys):
+    with pytest.raises(SystemExit):
+        tool.main(arguments)
+    assert "must be" in capsys.readouterr().err

@@ -1,0 +1,97 @@
+#!/usr/bin/env python
+"""How the synthetic training scenes compare with a real pair: disparity distribution,
+texture, depth edges. Prints one row for the bundled Motorcycle pair (quarter scale) and one
+for each --far-background fraction of synthetic scenes.
+
+    python tools/scene_statistics.py --count 200 --far-background 0 0.25
+
+Weak texture is a grey-level gradient under 2/255 per pixel (where matching has nothing to
+hold on to); depth edges are the share of horizontal neighbours with ground truth whose
+disparities differ by over 1 px.
+"""
+
+import argparse
+import sys
+
+import numpy as np
+
+COLUMNS = ("pixels", "d p1", "d p50", "d p99", "d < 2 px", "weak texture", "depth edges")
+
+
+def statistics(views: list[np.ndarray], disparities: list[np.ndarray]) -> dict:
+    """Pooled figures over (H, W, 3) float views in [0, 1] and (H, W) disparities (NaN or
+    non-finite where there is no ground truth)."""
+    values, weak, gradients, edges, pairs, pixels = [], 0, 0, 0, 0, 0
+    for view, disparity in zip(views, disparities):
+        grey = view.mean(axis=2)
+        gradient = np.hypot(np.diff(grey, axis=1)[:-1, :], np.diff(grey, axis=0)[:, :-1])
+        weak += int((gradient < 2.0 / 255.0).sum())
+        gradients += gradient.size
+        valid = np.isfinite(disparity)
+        step = np.abs(np.diff(disparity, axis=1))
+        both = valid[:, 1:] & valid[:, :-1]
+        edges += int((step[both] > 1.0).sum())
+        pairs += int(both.sum())
+        values.append(disparity[valid])
+        pixels += grey.size
+    values = np.concatenate(values)
+    return {
+        "pixels": pixels,
+        "d p1": float(np.percentile(values, 1)),
+        "d p50": float(np.percentile(values, 50)),
+        "d p99": float(np.percentile(values, 99)),
+        "d < 2 px": float((values < 2.0).mean()),
+        "weak texture": weak / gradients,
+        "depth edges": edges / pairs,
+    }
+
+
+def motorcycle_row() -> dict:
+    from crl.data import load_motorcycle
+
+    sample = load_motorcycle()
+    view = sample["left"].permute(1, 2, 0).numpy()
+    disparity = sample["disparity"][0].numpy().copy()
+    disparity[~(disparity > 0)] = np.nan  # 0 marks pixels without ground truth
+    return statistics([view], [disparity])
+
+
+def synthetic_row(count: int, far_background: float) -> dict:
+    from crl.data import SyntheticStereo
+
+    scenes = SyntheticStereo(
+        count, seed=0, split="train", height=320, width=640, max_disparity=96, far_background=far_background
+    )
+    renderings = [scenes.rendering(i) for i in range(count)]
+    return statistics([r.left for r in renderings], [r.disparity for r in renderings])
+
+
+def format_row(name: str, row: dict) -> str:
+    cells = [f"{row['pixels']:,}"]
+    cells += [f"{row[key]:.2f}" for key in ("d p1", "d p50", "d p99")]
+    cells += [f"{100 * row[key]:.1f}%" for key in ("d < 2 px", "weak texture", "depth edges")]
+    return "| " + " | ".join([name, *cells]) + " |"
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--count", type=int, default=200, help="synthetic scenes per row (default 200)")
+    parser.add_argument(
+        "--far-background", type=float, nargs="+", default=[0.0, 0.25],
+        help="synthetic rows, one per fraction of far backgrounds (default: 0 0.25)",
+    )
+    args = parser.parse_args(argv)
+    if args.count < 1:
+        parser.error(f"--count must be at least 1, got {args.count}")
+    if any(not 0.0 <= f <= 1.0 for f in args.far_background):
+        parser.error(f"--far-background fractions must be in [0, 1], got {args.far_background}")
+    print("| scenes | " + " | ".join(COLUMNS) + " |")
+    print("|---" + "|---:" * len(COLUMNS) + "|")
+    print(format_row("Motorcycle (quarter scale)", motorcycle_row()))
+    for fraction in args.far_background:
+        print(format_row(f"synthetic, {args.count} scenes, far background {fraction:g}", synthetic_row(args.count, fraction)))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
