@@ -52,6 +52,15 @@ def test_far_backgrounds_give_zero_disparity_regions_in_the_asked_fraction():
         SyntheticStereo(length=1, far_background=1.5)
 
 
+def test_no_far_backgrounds_gives_the_scenes_of_the_generator_without_them():
+    # Disparity sums of scenes (0, 0, i) at 48 x 96, max 30 px, from the generator before far
+    # backgrounds existed: the shipped model's first runs were trained on those scenes.
+    recorded = (32837.573, 25572.640, 49624.609)
+    scenes = SyntheticStereo(length=3, seed=0, height=48, width=96, max_disparity=30.0, far_background=0.0)
+    sums = [float(scenes.rendering(i).disparity.astype(np.float64).sum()) for i in range(3)]
+    assert sums == pytest.approx(recorded, rel=1e-4)
+
+
 def test_right_view_warped_by_gt_reproduces_left_view_where_visible(dataset):
     for index in range(len(dataset)):
         sample = dataset[index]

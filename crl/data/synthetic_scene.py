@@ -181,7 +181,9 @@ def random_scene(
 
     With probability `far_background` the background is far: disparity within [0, 2] px.
     """
-    background = _background(rng, height, width, max_disparity, far=rng.random() < far_background)
+    # No draw at all without far backgrounds: those scenes stay the ones of earlier releases.
+    far = far_background > 0 and rng.random() < far_background
+    background = _background(rng, height, width, max_disparity, far)
     floor = float(background.disparity(np.array([0.0, width]), np.array([0.0, height])).min())
     count = int(rng.integers(num_objects[0], num_objects[1] + 1))
     objects = [_object(rng, height, width, max_disparity, floor) for _ in range(count)]
