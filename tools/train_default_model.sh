@@ -77,24 +77,24 @@ COMMON=(--net1 "$NET1" --net2 "$NARROW/dispresnet_w4.prototxt"
 TRAIN_PY=(--augment dispnet --workers 0 --val-every 1000
           --val-samples 16 --val-real motorcycle --no-progress)
 if grep -q -w -E "avx512_bf16|amx_bf16" /proc/cpuinfo 2>/dev/null; then TRAIN_PY+=(--bf16); fi
-if [ "$MODE" = refine ]; then
-  "$ROOT/tools/train.sh" 1F "${COMMON[@]}" --solver "$ROOT/prototxt/solver_default_model_refine.prototxt" \
-      --weights "$SHIPPED" -- "${TRAIN_PY[@]}" --val-every 400
+# 1F of the 1/2-width stage 1 from START with SOLVER, then 2F of the shipped 1/4-width
+# stage 2 against it, then the result over the shipped file.
+train_half_width() {  # START SOLVER NOTE
+  "$ROOT/tools/train.sh" 1F "${COMMON[@]}" --solver "$2" --weights "$1" -- "${TRAIN_PY[@]}" --val-every 400
   "$ROOT/tools/train.sh" 2F "${COMMON[@]}" --solver "$ROOT/prototxt/solver_default_model_wide_stage2.prototxt" \
       --weights "$OUT/1_1F/model_final.pt" --weights "$SHIPPED" -- "${TRAIN_PY[@]}" --val-every 200
-  "$PYTHON" -m crl.cli slim "$OUT/1_2F/model_final.pt" "$SHIPPED" --half \
-      --note "tools/train_default_model.sh, --continue, --widen, then --refine: 1F 3600 + 2F 800 more iterations, a quarter of the scenes with far backgrounds"
+  "$PYTHON" -m crl.cli slim "$OUT/1_2F/model_final.pt" "$SHIPPED" --half --note "$3"
+}
+if [ "$MODE" = refine ]; then
+  train_half_width "$SHIPPED" "$ROOT/prototxt/solver_default_model_refine.prototxt" \
+      "tools/train_default_model.sh, --continue, --widen, then --refine: 1F 3600 + 2F 800 more iterations, a quarter of the scenes with far backgrounds"
   exit 0
 fi
 if [ "$MODE" = widen ]; then
   WIDENED="$OUT/widened.pt"
   [ -f "$WIDENED" ] || "$PYTHON" -m crl.cli convert --widen "$SHIPPED" "$WIDENED" --net1 "$NET1"
-  "$ROOT/tools/train.sh" 1F "${COMMON[@]}" --solver "$ROOT/prototxt/solver_default_model_wide.prototxt" \
-      --weights "$WIDENED" -- "${TRAIN_PY[@]}" --val-every 400
-  "$ROOT/tools/train.sh" 2F "${COMMON[@]}" --solver "$ROOT/prototxt/solver_default_model_wide_stage2.prototxt" \
-      --weights "$OUT/1_1F/model_final.pt" --weights "$SHIPPED" -- "${TRAIN_PY[@]}" --val-every 200
-  "$PYTHON" -m crl.cli slim "$OUT/1_2F/model_final.pt" "$SHIPPED" --half \
-      --note "tools/train_default_model.sh, --continue, then --widen: stage 1 at 1/2 width 1F 3200 + 2F 800 more iterations"
+  train_half_width "$WIDENED" "$ROOT/prototxt/solver_default_model_wide.prototxt" \
+      "tools/train_default_model.sh, --continue, then --widen: stage 1 at 1/2 width 1F 3200 + 2F 800 more iterations"
   exit 0
 fi
 if [ "$MODE" = continue ]; then

@@ -1,0 +1,53 @@
+"""tools/train_default_model.sh: which scenes, solvers and starting weights each mode uses,
+read from a dry run with train.sh and Python replaced by stubs that print their arguments."""
+
+import os
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def dry_run(tmp_path, *arguments):
+    shutil.copytree(ROOT / "tools", tmp_path / "tools", ignore=shutil.ignore_patterns("*.py", "__pycache__"))
+    stub = "#!/bin/sh\necho {} \"$@\"\n"
+    (tmp_path / "tools" / "train.sh").write_text(stub.format("train.sh"))
+    (tmp_path / "python").write_text(stub.format("python"))
+    for path in (tmp_path / "tools" / "train.sh", tmp_path / "python"):
+        path.chmod(0o755)
+    out = tmp_path / "out"
+    (out / "synthetic").mkdir(parents=True)
+    env = dict(os.environ, PYTHON=str(tmp_path / "python"))
+    result = subprocess.run(
+        ["bash", str(tmp_path / "tools" / "train_default_model.sh"), *arguments, str(out)],
+        capture_output=True, text=True, env=env, check=True,
+    )
+    return [line.replace(str(tmp_path) + "/", "") for line in result.stdout.splitlines()]
+
+
+def test_refine_renders_far_backgrounds_and_starts_from_the_shipped_file(tmp_path):
+    lines = dry_run(tmp_path, "--refine")
+    renders = [line for line in lines if "write_synthetic" in line]
+    assert len(renders) == 2 and all(line.endswith("--far-background 0.25") for line in renders)
+    stage1, stage2 = (line for line in lines if line.startswith("train.sh"))
+    assert stage1.startswith("train.sh 1F") and "dispfulnet_w2.prototxt" in stage1
+    assert "solver_default_model_refine.prototxt --weights crl/models/default.pt" in stage1
+    assert "--weights out/1_1F/model_final.pt --weights crl/models/default.pt" in stage2
+    assert lines[-1].startswith("python -m crl.cli slim out/1_2F/model_final.pt crl/models/default.pt --half")
+
+
+@pytest.mark.parametrize("arguments", [[], ["--continue"], ["--widen"]])
+def test_the_earlier_modes_keep_the_scenes_without_far_backgrounds(tmp_path, arguments):
+    lines = dry_run(tmp_path, *arguments)
+    renders = [line for line in lines if "write_synthetic" in line]
+    assert len(renders) == 2 and all(line.endswith("--far-background 0") for line in renders)
+
+
+def test_widen_copies_the_shipped_stage_one_before_training_it(tmp_path):
+    lines = dry_run(tmp_path, "--widen")
+    widen = next(i for i, line in enumerate(lines) if "convert --widen" in line)
+    stage1 = next(i for i, line in enumerate(lines) if line.startswith("train.sh 1F"))
+    assert widen < stage1 and "--weights out/widened.pt" in lines[stage1]
