@@ -23,7 +23,9 @@ def visible_error(sample, disparity=None):
 
 @pytest.fixture(scope="module")
 def samples():
-    dataset = SyntheticStereo(length=3, seed=11, height=96, width=192, max_disparity=40)
+    # No far backgrounds: the zoom check compares mean disparities of a crop, which a
+    # background at 0-2 px would leave to where the crop falls.
+    dataset = SyntheticStereo(length=3, seed=11, height=96, width=192, max_disparity=40, far_background=0.0)
     return [dataset[i] for i in range(len(dataset))]
 
 

@@ -65,7 +65,9 @@ layer { name: "loss_s2_1" type: "L1Loss" bottom: "pr_s2" bottom: "disp_gt" top: 
         include { phase: TRAIN } l1_loss_param { normalize_by_num_entries: true } }
 """
 
-SYNTHETIC = {"length": 4, "height": 96, "width": 160, "max_disparity": 24}
+# No far backgrounds: the overfitting check halves a loss from where these scenes start; a
+# scene at 0-2 px starts near zero.
+SYNTHETIC = {"length": 4, "height": 96, "width": 160, "max_disparity": 24, "far_background": 0.0}
 
 
 @pytest.fixture()
