@@ -35,7 +35,7 @@ def test_refine_renders_far_backgrounds_and_starts_from_the_shipped_file(tmp_pat
     stage1, stage2 = (line for line in lines if line.startswith("train.sh"))
     assert stage1.startswith("train.sh 1F") and "dispfulnet_w2.prototxt" in stage1
     assert "solver_default_model_refine.prototxt --weights crl/models/default.pt" in stage1
-    assert "--weights out/1_1F/model_final.pt --weights crl/models/default.pt" in stage2
+    assert "--iters 400 --weights out/1_1F/model_final.pt --weights crl/models/default.pt" in stage2
     assert lines[-1].startswith("python -m crl.cli slim out/1_2F/model_final.pt crl/models/default.pt --half")
 
 
@@ -51,3 +51,5 @@ def test_widen_copies_the_shipped_stage_one_before_training_it(tmp_path):
     widen = next(i for i, line in enumerate(lines) if "convert --widen" in line)
     stage1 = next(i for i, line in enumerate(lines) if line.startswith("train.sh 1F"))
     assert widen < stage1 and "--weights out/widened.pt" in lines[stage1]
+    stage2 = next(line for line in lines if line.startswith("train.sh 2F"))
+    assert "--iters" not in stage2  # the solver's 800

@@ -6,7 +6,7 @@
 # and made Motorcycle worse; docs/model.md.) The shipped file is three runs, each from the
 # last one's file: the plain command (1/4 width, about 100 minutes on 2 cores with AVX-512
 # BF16), then --continue (about 90), then --widen (stage 1 at 1/2 width; about 110 in float32
-# on 2 AVX2 cores), then --refine (about 125 on 2 AVX2 cores). Run them in that order: each
+# on 2 AVX2 cores), then --refine (about 110 on 2 AVX2 cores). Run them in that order: each
 # of --continue, --widen and --refine reads crl/models/default.pt as the mode before left it.
 # Rerunning the same command continues where a killed run stopped; finished segments are
 # skipped.
@@ -25,7 +25,8 @@
 # it, and writes the result over crl/models/default.pt.
 # --refine trains the widened file on at lower rates, on scenes of which a quarter have a far
 # background (0 to 2 px: sky, a distant wall), which the first three modes' scenes lack:
-# stage 1 for 3600 iterations (solver_default_model_refine.prototxt), stage 2 for 800.
+# stage 1 for 3600 iterations (solver_default_model_refine.prototxt), stage 2 for 400 (at
+# 5e-5 throughout: the stage-2 solver halves its rate at 600).
 #
 # The synthetic scenes (5000 train, 16 validation, 320 x 640, disparities up to 96 px) are
 # rendered once into OUT/synthetic in the FlyingThings3D layout (about 5 minutes) and read
@@ -78,16 +79,17 @@ TRAIN_PY=(--augment dispnet --workers 0 --val-every 1000
           --val-samples 16 --val-real motorcycle --no-progress)
 if grep -q -w -E "avx512_bf16|amx_bf16" /proc/cpuinfo 2>/dev/null; then TRAIN_PY+=(--bf16); fi
 # 1F of the 1/2-width stage 1 from START with SOLVER, then 2F of the shipped 1/4-width
-# stage 2 against it, then the result over the shipped file.
-train_half_width() {  # START SOLVER NOTE
+# stage 2 against it (for STAGE2_ITERS iterations if given, else the solver's 800), then the
+# result over the shipped file.
+train_half_width() {  # START SOLVER NOTE [STAGE2_ITERS]
   "$ROOT/tools/train.sh" 1F "${COMMON[@]}" --solver "$2" --weights "$1" -- "${TRAIN_PY[@]}" --val-every 400
   "$ROOT/tools/train.sh" 2F "${COMMON[@]}" --solver "$ROOT/prototxt/solver_default_model_wide_stage2.prototxt" \
-      --weights "$OUT/1_1F/model_final.pt" --weights "$SHIPPED" -- "${TRAIN_PY[@]}" --val-every 200
+      ${4:+--iters "$4"} --weights "$OUT/1_1F/model_final.pt" --weights "$SHIPPED" -- "${TRAIN_PY[@]}" --val-every 200
   "$PYTHON" -m crl.cli slim "$OUT/1_2F/model_final.pt" "$SHIPPED" --half --note "$3"
 }
 if [ "$MODE" = refine ]; then
   train_half_width "$SHIPPED" "$ROOT/prototxt/solver_default_model_refine.prototxt" \
-      "tools/train_default_model.sh, --continue, --widen, then --refine: 1F 3600 + 2F 800 more iterations, a quarter of the scenes with far backgrounds"
+      "tools/train_default_model.sh, --continue, --widen, then --refine: 1F 3600 + 2F 400 more iterations, a quarter of the scenes with far backgrounds" 400
   exit 0
 fi
 if [ "$MODE" = widen ]; then
