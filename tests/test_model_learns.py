@@ -4,10 +4,10 @@
    pixel on two scenes has a bug (ground-truth pyramid, sign, scale, normalisation,
    initialisation) that no amount of training fixes.
 2. Sanity pairs for the shipped model: identical views are at disparity 0; a view and its
-   copy shifted by k pixels are at disparity k. The bounds are what the shipped model meets
-   (docs/model.md: 1.4 px for identical views, within 0.7 px of k), with some margin; the
-   identical-views bound is looser than the 1 px it should reach. A model that does not
-   match (a 1/8-width one predicted about 10 px for identical views) fails them.
+   copy shifted by k pixels are at disparity k, each within 1 px (docs/model.md: the shipped
+   model gives 0.27 px for identical views and comes within 0.8 px of k). A model that does
+   not match (a 1/8-width one predicted about 10 px for identical views), or one that never
+   saw zero disparity (1.7 px), fails them.
 """
 
 from pathlib import Path
@@ -67,7 +67,7 @@ def view():
 
 def test_identical_views_are_at_disparity_zero(predictor, view):
     disparity = predictor.predict(view, view).disparity
-    assert float(disparity.abs().mean()) < 2.0
+    assert float(disparity.abs().mean()) < 1.0
 
 
 @pytest.mark.parametrize("shift", [8, 24, 40])
