@@ -6,8 +6,9 @@
 # and made Motorcycle worse; docs/model.md.) The shipped file is three runs, each from the
 # last one's file: the plain command (1/4 width, about 100 minutes on 2 cores with AVX-512
 # BF16), then --continue (about 90), then --widen (stage 1 at 1/2 width; about 110 in float32
-# on 2 AVX2 cores), then --refine (about 110 on 2 AVX2 cores). Run them in that order: each
-# of --continue, --widen and --refine reads crl/models/default.pt as the mode before left it.
+# on 2 AVX2 cores), then --refine (about 110 on 2 AVX2 cores), then --detail (about 95 on 2
+# AVX2 cores). Run them in that order: each of --continue, --widen, --refine and --detail
+# reads crl/models/default.pt as the mode before left it.
 # Rerunning the same command continues where a killed run stopped; finished segments are
 # skipped.
 #
@@ -15,6 +16,7 @@
 #   tools/train_default_model.sh --continue [OUT]  (default OUT: runs/default_model_continued)
 #   tools/train_default_model.sh --widen [OUT]     (default OUT: runs/default_model_wide)
 #   tools/train_default_model.sh --refine [OUT]    (default OUT: runs/default_model_refined)
+#   tools/train_default_model.sh --detail [OUT]    (default OUT: runs/default_model_detailed)
 #
 # --continue trains the shipped file further instead of from scratch: stage 1 for 9000 more
 # iterations (solver_default_model_continue.prototxt), then stage 2 for 2000 from the new
@@ -27,6 +29,10 @@
 # background (0 to 2 px: sky, a distant wall), which the first three modes' scenes lack:
 # stage 1 for 3600 iterations (solver_default_model_refine.prototxt), stage 2 for 400 (at
 # 5e-5 throughout: the stage-2 solver halves its rate at 600).
+# --detail trains the refined file on, on scenes nearer Motorcycle's statistics
+# (docs/data.md): 12 to 30 objects (more depth edges, nearer surfaces) and fine grain on
+# 60% of the surfaces (less weak texture), a quarter with far backgrounds; stage 1 for 2400
+# iterations (solver_default_model_detail.prototxt), stage 2 for 800.
 #
 # The synthetic scenes (5000 train, 16 validation, 320 x 640, disparities up to 96 px) are
 # rendered once into OUT/synthetic in the FlyingThings3D layout (about 5 minutes) and read
@@ -45,11 +51,13 @@ PYTHON="${PYTHON:-$ROOT/.venv/bin/python}"
 MODE=scratch
 case "${1:-}" in
   --continue) MODE=continue; shift ;; --widen) MODE=widen; shift ;; --refine) MODE=refine; shift ;;
+  --detail) MODE=detail; shift ;;
 esac
 case "$MODE" in
   continue) OUT="${1:-runs/default_model_continued}" ;;
   widen) OUT="${1:-runs/default_model_wide}" ;;
   refine) OUT="${1:-runs/default_model_refined}" ;;
+  detail) OUT="${1:-runs/default_model_detailed}" ;;
   *) OUT="${1:-runs/default_model}" ;;
 esac
 SHIPPED="$ROOT/crl/models/default.pt"
@@ -58,13 +66,16 @@ STAGE1_SOLVER="$ROOT/prototxt/solver_default_model.prototxt"
 STAGE2_SOLVER="$ROOT/prototxt/solver_default_model_stage2.prototxt"
 
 export PYTHONPATH="$ROOT${PYTHONPATH:+:$PYTHONPATH}"
-FAR_BACKGROUND=0  # the scenes the first three modes were trained on
-if [ "$MODE" = refine ]; then FAR_BACKGROUND=0.25; fi
+SCENES=(--far-background 0)  # the scenes the first three modes were trained on
+case "$MODE" in
+  refine) SCENES=(--far-background 0.25) ;;
+  detail) SCENES=(--far-background 0.25 --objects 12 30 --grain 0.6) ;;
+esac
 write_scenes() {  # split count
   local marker="$DATA/.complete_$1"
   [ -f "$marker" ] && return
   "$PYTHON" -m crl.data.write_synthetic --root "$DATA" --split "$1" --count "$2" --seed 0 \
-      --height 320 --width 640 --max-disparity 96 --far-background "$FAR_BACKGROUND"
+      --height 320 --width 640 --max-disparity 96 "${SCENES[@]}"
   touch "$marker"
 }
 write_scenes train 5000
@@ -72,7 +83,7 @@ write_scenes test 16
 
 NARROW="$ROOT/prototxt/narrow"
 NET1="$NARROW/dispfulnet_w4.prototxt"
-case "$MODE" in widen|refine) NET1="$NARROW/dispfulnet_w2.prototxt" ;; esac
+case "$MODE" in widen|refine|detail) NET1="$NARROW/dispfulnet_w2.prototxt" ;; esac
 COMMON=(--net1 "$NET1" --net2 "$NARROW/dispresnet_w4.prototxt"
         --data "F=$DATA" --crop 256x512 --out "$OUT")
 TRAIN_PY=(--augment dispnet --workers 0 --val-every 1000
@@ -87,6 +98,11 @@ train_half_width() {  # START SOLVER NOTE [STAGE2_ITERS]
       ${4:+--iters "$4"} --weights "$OUT/1_1F/model_final.pt" --weights "$SHIPPED" -- "${TRAIN_PY[@]}" --val-every 200
   "$PYTHON" -m crl.cli slim "$OUT/1_2F/model_final.pt" "$SHIPPED" --half --note "$3"
 }
+if [ "$MODE" = detail ]; then
+  train_half_width "$SHIPPED" "$ROOT/prototxt/solver_default_model_detail.prototxt" \
+      "tools/train_default_model.sh, --continue, --widen, --refine, then --detail: 1F 2400 + 2F 800 more iterations on scenes with more objects and surface grain"
+  exit 0
+fi
 if [ "$MODE" = refine ]; then
   train_half_width "$SHIPPED" "$ROOT/prototxt/solver_default_model_refine.prototxt" \
       "tools/train_default_model.sh, --continue, --widen, then --refine: 1F 3600 + 2F 400 more iterations, a quarter of the scenes with far backgrounds" 400

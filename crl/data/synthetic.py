@@ -29,6 +29,7 @@ class SyntheticStereo(Dataset):
         max_disparity: largest disparity in pixels.
         num_objects: inclusive range of the number of foreground objects.
         far_background: fraction of scenes whose background is far (disparity 0 to 2 px).
+        grain: fraction of surfaces whose texture carries fine, pixel-scale grain.
 
     Items: the contract dict plus `noc_mask` (visible in the right view) and `occ_mask`.
     """
@@ -43,11 +44,16 @@ class SyntheticStereo(Dataset):
         max_disparity=128.0,
         num_objects=(4, 12),
         far_background=0.25,
+        grain=0.0,
     ):
         if split not in _SPLIT_CODES:
             raise ValueError(f"SyntheticStereo: split must be one of {sorted(_SPLIT_CODES)}, got {split!r}")
         if not 0.0 <= far_background <= 1.0:
             raise ValueError(f"SyntheticStereo: far_background must be in [0, 1], got {far_background}")
+        if not 0.0 <= grain <= 1.0:
+            raise ValueError(f"SyntheticStereo: grain must be in [0, 1], got {grain}")
+        if len(num_objects) != 2 or not 0 <= num_objects[0] <= num_objects[1]:
+            raise ValueError(f"SyntheticStereo: num_objects must be (low, high) with 0 <= low <= high, got {num_objects}")
         if length < 0 or height < 8 or width < 8 or max_disparity <= 1:
             raise ValueError(
                 f"SyntheticStereo: need length >= 0, height/width >= 8 and max_disparity > 1, got "
@@ -57,6 +63,7 @@ class SyntheticStereo(Dataset):
         self.height, self.width, self.max_disparity = int(height), int(width), float(max_disparity)
         self.num_objects = tuple(num_objects)
         self.far_background = float(far_background)
+        self.grain = float(grain)
 
     def __len__(self) -> int:
         return self.length
@@ -70,7 +77,7 @@ class SyntheticStereo(Dataset):
             raise IndexError(f"SyntheticStereo: index {index} out of range for length {self.length}")
         rng = np.random.default_rng([self.seed, _SPLIT_CODES[self.split], index])
         layers = random_scene(
-            rng, self.height, self.width, self.max_disparity, self.num_objects, self.far_background
+            rng, self.height, self.width, self.max_disparity, self.num_objects, self.far_background, self.grain
         )
         result = render(layers, self.height, self.width)
         result.left = quantise(result.left)

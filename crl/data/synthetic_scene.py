@@ -110,7 +110,7 @@ def _plane_gradients(rng, box, d0, cx, cy, low, high):
     return 0.0, 0.0
 
 
-def _background(rng, height, width, max_disparity, far: bool) -> Layer:
+def _background(rng, height, width, max_disparity, far: bool, grain: float) -> Layer:
     margin = int(np.ceil(max_disparity)) + 2  # the right view sees up to max_disparity past the edge
     box = (0, 0, width + margin, height)
     if far:
@@ -121,11 +121,11 @@ def _background(rng, height, width, max_disparity, far: bool) -> Layer:
     else:
         d0 = rng.uniform(1.0, 0.35 * max_disparity)
         gx, gy = _plane_gradients(rng, box, d0, width / 2, height / 2, 0.5, 0.5 * max_disparity)
-    texture = random_texture(rng, height, width + margin)
+    texture = random_texture(rng, height, width + margin, grain)
     return Layer("plane", d0, gx, gy, *box, texture=texture, cx=width / 2, cy=height / 2)
 
 
-def _object(rng, height, width, max_disparity, floor) -> Layer | None:
+def _object(rng, height, width, max_disparity, floor, grain: float) -> Layer | None:
     shape = SHAPES[int(rng.integers(len(SHAPES)))]
     radius = float(np.exp(rng.uniform(np.log(0.03), np.log(0.3))) * width)
     aspect = (
@@ -148,7 +148,7 @@ def _object(rng, height, width, max_disparity, floor) -> Layer | None:
     if x1 - x0 < 2 or y1 - y0 < 2:
         return None
     gx, gy = _plane_gradients(rng, (x0, y0, x1, y1), d0, cx, cy, 0.5, max_disparity)
-    texture = random_texture(rng, y1 - y0, x1 - x0)
+    texture = random_texture(rng, y1 - y0, x1 - x0, grain)
     return Layer(
         shape,
         d0,
@@ -176,15 +176,17 @@ def random_scene(
     max_disparity: float,
     num_objects: tuple[int, int] = (4, 12),
     far_background: float = 0.25,
+    grain: float = 0.0,
 ) -> list[Layer]:
     """A background plane and a random number (within `num_objects`, inclusive) of objects.
 
     With probability `far_background` the background is far: disparity within [0, 2] px.
+    Each surface's texture gets fine grain with probability `grain`.
     """
     # No draw at all without far backgrounds: those scenes stay the ones of earlier releases.
     far = far_background > 0 and rng.random() < far_background
-    background = _background(rng, height, width, max_disparity, far)
+    background = _background(rng, height, width, max_disparity, far, grain)
     floor = float(background.disparity(np.array([0.0, width]), np.array([0.0, height])).min())
     count = int(rng.integers(num_objects[0], num_objects[1] + 1))
-    objects = [_object(rng, height, width, max_disparity, floor) for _ in range(count)]
+    objects = [_object(rng, height, width, max_disparity, floor, grain) for _ in range(count)]
     return [background] + [layer for layer in objects if layer is not None]

@@ -139,7 +139,23 @@ _KINDS = (fractal_noise, photo_patch, stripes, checkers, flat, mixture)
 _WEIGHTS = np.array([0.3, 0.3, 0.12, 0.05, 0.1, 0.13])
 
 
-def random_texture(rng: np.random.Generator, height: int, width: int) -> np.ndarray:
-    """One texture of a randomly chosen kind, float32 H x W x 3 in [0, 1]."""
+def surface_grain(rng: np.random.Generator, height: int, width: int) -> np.ndarray:
+    """Fine grey grain of a random strength (0.01 to 0.06), zero-mean, H x W x 1.
+
+    Real surfaces carry detail down to the pixel (paper, fabric, rough paint) where the
+    generator's smooth noise and zoomed photos leave gradients under 2 grey levels; added
+    to a texture, it moves with the surface, so it is something to match on.
+    """
+    strength = np.float32(rng.uniform(0.01, 0.06))
+    return strength * rng.standard_normal((height, width, 1), dtype=np.float32)
+
+
+def random_texture(rng: np.random.Generator, height: int, width: int, grain: float = 0.0) -> np.ndarray:
+    """One texture of a randomly chosen kind, float32 H x W x 3 in [0, 1]; with probability
+    `grain`, with surface grain on top."""
     kind = _KINDS[int(rng.choice(len(_KINDS), p=_WEIGHTS / _WEIGHTS.sum()))]
-    return np.ascontiguousarray(kind(rng, height, width), dtype=np.float32)
+    texture = kind(rng, height, width)
+    # No draw at all without grain: those textures stay the ones of earlier releases.
+    if grain > 0 and rng.random() < grain:
+        texture = np.clip(texture + surface_grain(rng, height, width), 0.0, 1.0)
+    return np.ascontiguousarray(texture, dtype=np.float32)
