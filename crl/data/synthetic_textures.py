@@ -140,14 +140,18 @@ _WEIGHTS = np.array([0.3, 0.3, 0.12, 0.05, 0.1, 0.13])
 
 
 def surface_grain(rng: np.random.Generator, height: int, width: int) -> np.ndarray:
-    """Fine grey grain of a random strength (0.01 to 0.06), zero-mean, H x W x 1.
+    """Fine grey grain of a random strength (0.02 to 0.10), zero-mean, H x W x 1.
 
     Real surfaces carry detail down to the pixel (paper, fabric, rough paint) where the
     generator's smooth noise and zoomed photos leave gradients under 2 grey levels; added
-    to a texture, it moves with the surface, so it is something to match on.
+    to a texture, it moves with the surface, so it is something to match on. White noise
+    blurred to about 1.5 px: the right view samples the texture between texels, and
+    per-texel noise would come out smoothed there and crisp in the left view.
     """
-    strength = np.float32(rng.uniform(0.01, 0.06))
-    return strength * rng.standard_normal((height, width, 1), dtype=np.float32)
+    strength = np.float32(rng.uniform(0.02, 0.10))
+    noise = rng.standard_normal((height, width), dtype=np.float32)
+    noise = cv2.GaussianBlur(noise, (0, 0), sigmaX=0.75)
+    return (strength / max(float(noise.std()), 1e-6)) * noise[:, :, None]
 
 
 def random_texture(rng: np.random.Generator, height: int, width: int, grain: float = 0.0) -> np.ndarray:
