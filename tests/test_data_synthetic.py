@@ -133,3 +133,80 @@ def test_write_synthetic_cli_refuses_a_far_background_fraction_out_of_range(tmp_
         main(["--root", str(tmp_path), "--count", "1", "--far-background", "1.5"])
     assert "--far-background must be in [0, 1]" in capsys.readouterr().err
     assert not any(tmp_path.iterdir())
+
+
+def _weak_texture_share(scenes) -> float:
+    """Share of left-view pixels whose grey-level gradient is under 2 grey levels."""
+    weak = []
+    for index in range(len(scenes)):
+        grey = scenes.rendering(index).left.mean(axis=2)
+        gradient = np.hypot(np.diff(grey, axis=1)[:-1, :], np.diff(grey, axis=0)[:, :-1])
+        weak.append((gradient < 2.0 / 255.0).mean())
+    return float(np.mean(weak))
+
+
+def test_surface_grain_leaves_less_weak_texture_and_both_views_still_match():
+    def scenes(grain):
+        return SyntheticStereo(length=8, seed=5, height=HEIGHT, width=WIDTH, max_disparity=MAX_DISPARITY, grain=grain)
+
+    assert _weak_texture_share(scenes(1.0)) < 0.6 * _weak_texture_share(scenes(0.0))
+    grained = scenes(1.0)
+    for index in range(3):
+        sample = grained[index]
+        visible = sample["noc_mask"][0]
+
+        def median_error(offset):
+            warped = warp_right_to_left(sample["right"], sample["disparity"] + offset)
+            return float((warped - sample["left"]).abs().amax(0)[visible].median())
+
+        # The grain moves with its surface: the true disparity matches it, one pixel off does not.
+        assert median_error(0.0) < 0.03 and median_error(0.0) < 0.5 * median_error(1.0)
+    with pytest.raises(ValueError, match="grain"):
+        SyntheticStereo(length=1, grain=-0.1)
+
+
+def test_objects_range_bounds_the_layers_of_every_scene():
+    from crl.data.synthetic_scene import random_scene
+
+    for index in range(6):
+        rng = np.random.default_rng([1, index])
+        layers = random_scene(rng, 48, 96, 30.0, num_objects=(2, 3), far_background=0.0)
+        assert layers[0].shape == "plane" and 1 <= len(layers) - 1 <= 3  # objects wholly outside are dropped
+    many = SyntheticStereo(length=6, seed=2, height=48, width=96, max_disparity=30.0, num_objects=(20, 30))
+    few = SyntheticStereo(length=6, seed=2, height=48, width=96, max_disparity=30.0, num_objects=(0, 0))
+    assert all(float(np.ptp(few.rendering(i).disparity)) < 30.0 for i in range(6))  # one slanted plane
+    assert np.median([many.rendering(i).disparity for i in range(6)]) > np.median(
+        [few.rendering(i).disparity for i in range(6)]
+    )
+    with pytest.raises(ValueError, match="num_objects"):
+        SyntheticStereo(length=1, num_objects=(5, 2))
+
+
+@pytest.mark.parametrize(
+    "arguments, message",
+    [
+        (["--grain", "1.5"], "--grain must be in [0, 1]"),
+        (["--objects", "5", "2"], "--objects needs 0 <= LOW <= HIGH"),
+    ],
+)
+def test_write_synthetic_cli_refuses_bad_grain_and_objects(tmp_path, capsys, arguments, message):
+    from crl.data.write_synthetic import main
+
+    with pytest.raises(SystemExit):
+        main(["--root", str(tmp_path), "--count", "1", *arguments])
+    assert message in capsys.readouterr().err
+    assert not any(tmp_path.iterdir())
+
+
+def test_write_synthetic_cli_writes_scenes_with_grain_and_objects(tmp_path):
+    from crl.data.write_synthetic import main
+
+    main(["--root", str(tmp_path), "--count", "2", "--height", "48", "--width", "96", "--max-disparity", "30",
+          "--objects", "6", "8", "--grain", "1", "--far-background", "0"])
+    written = FlyingThings3D(str(tmp_path), split="train")
+    expected = SyntheticStereo(length=2, seed=0, height=48, width=96, max_disparity=30.0,
+                               num_objects=(6, 8), far_background=0.0, grain=1.0)
+    assert len(written) == 2
+    for index in range(2):
+        assert torch.equal(written[index]["left"], expected[index]["left"])
+        assert torch.equal(written[index]["disparity"], expected[index]["disparity"])
