@@ -34,8 +34,20 @@ def test_far_backgrounds_move_the_low_percentile_to_zero(capsys):
     assert never >= 0.5 and always < 2.0
 
 
-@pytest.mark.parametrize("arguments", [["--count", "0"], ["--far-background", "2"]])
+def test_grain_lowers_the_weak_texture_share(capsys):
+    assert tool.main(["--count", "4", "--far-background", "0", "--objects", "12", "30"]) == 0
+    assert tool.main(["--count", "4", "--far-background", "0", "--objects", "12", "30", "--grain", "1"]) == 0
+    lines = [line for line in capsys.readouterr().out.splitlines() if line.startswith("| synthetic")]
+    plain, grained = (float(line.split("|")[7].strip().rstrip("%")) for line in lines)
+    assert "12-30 objects, grain 1" in lines[1] and grained < 0.6 * plain
+
+
+@pytest.mark.parametrize(
+    "arguments",
+    [["--count", "0"], ["--far-background", "2"], ["--grain", "-1"], ["--objects", "3", "1"]],
+)
 def test_bad_arguments_are_refused(arguments, capsys):
     with pytest.raises(SystemExit):
         tool.main(arguments)
-    assert "must be" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "must be" in err or "needs" in err
