@@ -141,7 +141,9 @@ def test_ctrl_c_of_train_sh_reaches_the_segment_and_says_how_to_resume(tmp_path)
     process, lines = start_train_sh(tmp_path / "run")
     time.sleep(1)  # a person's Ctrl-C comes in the middle of training, not at its first line
     process.send_signal(signal.SIGINT)
-    rest, _ = process.communicate(timeout=60)
+    # Generous: on cores shared with a training run and the rest of the suite, the stop has
+    # taken over a minute.
+    rest, _ = process.communicate(timeout=240)
     assert process.returncode == 130
     assert "stopped at iteration" in rest and "rerun" in rest, rest
     assert "Traceback" not in rest
