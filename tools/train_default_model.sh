@@ -6,9 +6,10 @@
 # and made Motorcycle worse; docs/model.md.) The shipped file is three runs, each from the
 # last one's file: the plain command (1/4 width, about 100 minutes on 2 cores with AVX-512
 # BF16), then --continue (about 90), then --widen (stage 1 at 1/2 width; about 110 in float32
-# on 2 AVX2 cores), then --refine (about 110 on 2 AVX2 cores), then --detail (about 95 on 2
-# AVX2 cores). Run them in that order: each of --continue, --widen, --refine and --detail
-# reads crl/models/default.pt as the mode before left it.
+# on 2 AVX2 cores), then --refine (about 110 on 2 AVX2 cores). Run them in that order: each
+# of --continue, --widen and --refine reads crl/models/default.pt as the mode before left it.
+# --detail (about 105 minutes on 2 AVX2 cores) trains the shipped file on further; its result
+# was better on synthetic scenes and worse on Motorcycle, and was not shipped (docs/model.md).
 # Rerunning the same command continues where a killed run stopped; finished segments are
 # skipped.
 #
