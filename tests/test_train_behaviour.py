@@ -118,9 +118,13 @@ SMOKE = ["1S", "--net1", str(ROOT / "prototxt/narrow/dispfulnet_w8.prototxt"), "
 
 def start_train_sh(out):
     env = {**os.environ, "PYTHON": sys.executable, "OMP_NUM_THREADS": "1"}
+    # A suite started in the background (`nohup ... &`) inherits SIGINT ignored, and bash
+    # cannot trap a signal that was ignored when it started: give train.sh the default, as a
+    # terminal would.
     process = subprocess.Popen(["bash", str(ROOT / "tools/train.sh"), *SMOKE[:1], "--out", str(out),
                                 *SMOKE[1:]], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                               text=True, env=env, start_new_session=True)
+                               text=True, env=env, start_new_session=True,
+                               preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     lines = []
     deadline = time.time() + 120
     while time.time() < deadline:
@@ -141,9 +145,7 @@ def test_ctrl_c_of_train_sh_reaches_the_segment_and_says_how_to_resume(tmp_path)
     process, lines = start_train_sh(tmp_path / "run")
     time.sleep(1)  # a person's Ctrl-C comes in the middle of training, not at its first line
     process.send_signal(signal.SIGINT)
-    # Generous: on cores shared with a training run and the rest of the suite, the stop has
-    # taken over a minute.
-    rest, _ = process.communicate(timeout=240)
+    rest, _ = process.communicate(timeout=60)
     assert process.returncode == 130
     assert "stopped at iteration" in rest and "rerun" in rest, rest
     assert "Traceback" not in rest
