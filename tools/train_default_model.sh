@@ -3,13 +3,14 @@
 # DispResNet), narrowed with at least 16 channels a layer, on synthetic scenes, with the
 # paper's schedule 1F-2F: stage 1 alone, then stage 2 with stage 1 frozen. (A further 0F
 # segment, the whole cascade fine-tuned at batch 2, left the synthetic validation as it was
-# and made Motorcycle worse; docs/model.md.) The shipped file is three runs, each from the
+# and made Motorcycle worse; docs/model.md.) The shipped file is four runs, each from the
 # last one's file: the plain command (1/4 width, about 100 minutes on 2 cores with AVX-512
 # BF16), then --continue (about 90), then --widen (stage 1 at 1/2 width; about 110 in float32
-# on 2 AVX2 cores), then --refine (about 110 on 2 AVX2 cores). Run them in that order: each
-# of --continue, --widen and --refine reads crl/models/default.pt as the mode before left it.
-# --detail (about 105 minutes on 2 AVX2 cores) trains the shipped file on further; its result
-# was better on synthetic scenes and worse on Motorcycle, and was not shipped (docs/model.md).
+# on 2 AVX2 cores), then --refine (about 135 on 2 AVX2 cores, partly beside other jobs). Run
+# them in that order: each of --continue, --widen and --refine reads crl/models/default.pt as
+# the mode before left it. --detail (about 105 minutes on 2 AVX2 cores) trains the shipped
+# file on further and, like the others, writes its result over it; that result was better on
+# synthetic scenes and worse on Motorcycle, and is not the shipped file (docs/model.md).
 # Rerunning the same command continues where a killed run stopped; finished segments are
 # skipped.
 #
