@@ -55,7 +55,7 @@ def test_widen_copies_the_shipped_stage_one_before_training_it(tmp_path):
     assert "--iters" not in stage2  # the solver's 800
 
 
-def test_detail_renders_crowded_grained_scenes_and_trains_the_shipped_file_on(tmp_path):
+def test_detail_renders_crowded_grained_scenes_and_leaves_the_shipped_file_alone(tmp_path):
     lines = dry_run(tmp_path, "--detail")
     renders = [line for line in lines if "write_synthetic" in line]
     assert len(renders) == 2
@@ -64,4 +64,16 @@ def test_detail_renders_crowded_grained_scenes_and_trains_the_shipped_file_on(tm
     assert stage1.startswith("train.sh 1F") and "dispfulnet_w2.prototxt" in stage1
     assert "solver_default_model_detail.prototxt --weights crl/models/default.pt" in stage1
     assert "--iters" not in stage2 and "--weights out/1_1F/model_final.pt --weights crl/models/default.pt" in stage2
-    assert lines[-1].startswith("python -m crl.cli slim out/1_2F/model_final.pt crl/models/default.pt --half")
+    assert lines[-1].startswith("python -m crl.cli slim out/1_2F/model_final.pt out/model.pt --half")
+
+
+def test_ground_renders_ground_planes_and_writes_its_result_to_out(tmp_path):
+    lines = dry_run(tmp_path, "--ground")
+    renders = [line for line in lines if "write_synthetic" in line]
+    assert len(renders) == 2 and all(line.endswith("--far-background 0.25 --ground 0.5") for line in renders)
+    stage1, stage2 = (line for line in lines if line.startswith("train.sh"))
+    assert stage1.startswith("train.sh 1F") and "dispfulnet_w2.prototxt" in stage1
+    assert "solver_default_model_ground.prototxt --weights crl/models/default.pt" in stage1
+    assert "--iters 400 --weights out/1_1F/model_final.pt --weights crl/models/default.pt" in stage2
+    assert lines[-1].startswith("python -m crl.cli slim out/1_2F/model_final.pt out/model.pt --half")
+    assert not any("crl/models/default.pt --half" in line for line in lines)

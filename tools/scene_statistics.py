@@ -5,6 +5,7 @@ for each --far-background fraction of synthetic scenes.
 
     python tools/scene_statistics.py --count 200 --far-background 0 0.25
     python tools/scene_statistics.py --count 200 --far-background 0.25 --objects 12 30 --grain 0.6
+    python tools/scene_statistics.py --count 200 --far-background 0.25 --ground 0.5
 
 Weak texture is a grey-level gradient under 2/255 per pixel (where matching has nothing to
 hold on to); depth edges are the share of horizontal neighbours with ground truth whose
@@ -57,12 +58,12 @@ def motorcycle_row() -> dict:
     return statistics([view], [disparity])
 
 
-def synthetic_row(count: int, far_background: float, objects=(4, 12), grain: float = 0.0) -> dict:
+def synthetic_row(count: int, far_background: float, objects=(4, 12), grain: float = 0.0, ground: float = 0.0) -> dict:
     from crl.data import SyntheticStereo
 
     scenes = SyntheticStereo(
         count, seed=0, split="train", height=320, width=640, max_disparity=96,
-        num_objects=tuple(objects), far_background=far_background, grain=grain,
+        num_objects=tuple(objects), far_background=far_background, grain=grain, ground=ground,
     )
     renderings = [scenes.rendering(i) for i in range(count)]
     return statistics([r.left for r in renderings], [r.disparity for r in renderings])
@@ -76,32 +77,33 @@ def format_row(name: str, row: dict) -> str:
 
 
 def main(argv=None) -> int:
+    from crl.data.scene_options import add_scene_arguments, check_scene_options
+
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--count", type=int, default=200, help="synthetic scenes per row (default 200)")
     parser.add_argument(
         "--far-background", type=float, nargs="+", default=[0.0, 0.25],
         help="synthetic rows, one per fraction of far backgrounds (default: 0 0.25)",
     )
-    parser.add_argument(
-        "--objects", type=int, nargs=2, default=(4, 12), metavar=("LOW", "HIGH"),
-        help="objects per synthetic scene, inclusive (default 4 12)",
-    )
-    parser.add_argument("--grain", type=float, default=0.0, help="fraction of surfaces with grain (default 0)")
+    add_scene_arguments(parser)
     args = parser.parse_args(argv)
-    if not 0 <= args.objects[0] <= args.objects[1]:
-        parser.error(f"--objects needs 0 <= LOW <= HIGH, got {args.objects[0]} {args.objects[1]}")
-    if not 0.0 <= args.grain <= 1.0:
-        parser.error(f"--grain must be in [0, 1], got {args.grain}")
     if args.count < 1:
         parser.error(f"--count must be at least 1, got {args.count}")
-    if any(not 0.0 <= f <= 1.0 for f in args.far_background):
-        parser.error(f"--far-background fractions must be in [0, 1], got {args.far_background}")
+    try:
+        for fraction in args.far_background:
+            check_scene_options(
+                num_objects=args.objects, flags=True, far_background=fraction, grain=args.grain, ground=args.ground
+            )
+    except ValueError as error:
+        parser.error(str(error))
     print("| scenes | " + " | ".join(COLUMNS) + " |")
     print("|---" + "|---:" * len(COLUMNS) + "|")
     print(format_row("Motorcycle (quarter scale)", motorcycle_row()))
     scenes = f"{args.objects[0]}-{args.objects[1]} objects, grain {args.grain:g}"
+    if args.ground:
+        scenes += f", ground {args.ground:g}"
     for fraction in args.far_background:
-        row = synthetic_row(args.count, fraction, args.objects, args.grain)
+        row = synthetic_row(args.count, fraction, args.objects, args.grain, args.ground)
         print(format_row(f"synthetic, {args.count} scenes, {scenes}, far background {fraction:g}", row))
     return 0
 

@@ -8,9 +8,9 @@
 # BF16), then --continue (about 90), then --widen (stage 1 at 1/2 width; about 110 in float32
 # on 2 AVX2 cores), then --refine (about 135 on 2 AVX2 cores, partly beside other jobs). Run
 # them in that order: each of --continue, --widen and --refine reads crl/models/default.pt as
-# the mode before left it. --detail (about 105 minutes on 2 AVX2 cores) trains the shipped
-# file on further and, like the others, writes its result over it; that result was better on
-# synthetic scenes and worse on Motorcycle, and is not the shipped file (docs/model.md).
+# the mode before left it. --detail (about 105 minutes on 2 AVX2 cores) and --ground (about
+# 90) are experiments: each trains the shipped file on further and writes its result to
+# OUT/model.pt, leaving the shipped file as it is (docs/model.md says what each measured).
 # Rerunning the same command continues where a killed run stopped; finished segments are
 # skipped.
 #
@@ -19,6 +19,7 @@
 #   tools/train_default_model.sh --widen [OUT]     (default OUT: runs/default_model_wide)
 #   tools/train_default_model.sh --refine [OUT]    (default OUT: runs/default_model_refined)
 #   tools/train_default_model.sh --detail [OUT]    (default OUT: runs/default_model_detailed)
+#   tools/train_default_model.sh --ground [OUT]    (default OUT: runs/default_model_ground)
 #
 # --continue trains the shipped file further instead of from scratch: stage 1 for 9000 more
 # iterations (solver_default_model_continue.prototxt), then stage 2 for 2000 from the new
@@ -35,6 +36,10 @@
 # (docs/data.md): 12 to 30 objects (more depth edges, nearer surfaces) and fine grain on
 # 60% of the surfaces (less weak texture), a quarter with far backgrounds; stage 1 for 2400
 # iterations (solver_default_model_detail.prototxt), stage 2 for 800.
+# --ground trains the shipped file on, on scenes of which half stand on a ground plane (a
+# floor or road whose disparity grows steeply downwards, which the other modes' scenes lack)
+# and a quarter have far backgrounds: stage 1 for 2000 iterations
+# (solver_default_model_ground.prototxt), stage 2 for 400.
 #
 # The synthetic scenes (5000 train, 16 validation, 320 x 640, disparities up to 96 px) are
 # rendered once into OUT/synthetic in the FlyingThings3D layout (about 5 minutes) and read
@@ -53,13 +58,14 @@ PYTHON="${PYTHON:-$ROOT/.venv/bin/python}"
 MODE=scratch
 case "${1:-}" in
   --continue) MODE=continue; shift ;; --widen) MODE=widen; shift ;; --refine) MODE=refine; shift ;;
-  --detail) MODE=detail; shift ;;
+  --detail) MODE=detail; shift ;; --ground) MODE=ground; shift ;;
 esac
 case "$MODE" in
   continue) OUT="${1:-runs/default_model_continued}" ;;
   widen) OUT="${1:-runs/default_model_wide}" ;;
   refine) OUT="${1:-runs/default_model_refined}" ;;
   detail) OUT="${1:-runs/default_model_detailed}" ;;
+  ground) OUT="${1:-runs/default_model_ground}" ;;
   *) OUT="${1:-runs/default_model}" ;;
 esac
 SHIPPED="$ROOT/crl/models/default.pt"
@@ -72,6 +78,7 @@ SCENES=(--far-background 0)  # the scenes the first three modes were trained on
 case "$MODE" in
   refine) SCENES=(--far-background 0.25) ;;
   detail) SCENES=(--far-background 0.25 --objects 12 30 --grain 0.6) ;;
+  ground) SCENES=(--far-background 0.25 --ground 0.5) ;;
 esac
 write_scenes() {  # split count
   local marker="$DATA/.complete_$1"
@@ -85,7 +92,7 @@ write_scenes test 16
 
 NARROW="$ROOT/prototxt/narrow"
 NET1="$NARROW/dispfulnet_w4.prototxt"
-case "$MODE" in widen|refine|detail) NET1="$NARROW/dispfulnet_w2.prototxt" ;; esac
+case "$MODE" in widen|refine|detail|ground) NET1="$NARROW/dispfulnet_w2.prototxt" ;; esac
 COMMON=(--net1 "$NET1" --net2 "$NARROW/dispresnet_w4.prototxt"
         --data "F=$DATA" --crop 256x512 --out "$OUT")
 TRAIN_PY=(--augment dispnet --workers 0 --val-every 1000
@@ -93,28 +100,37 @@ TRAIN_PY=(--augment dispnet --workers 0 --val-every 1000
 if grep -q -w -E "avx512_bf16|amx_bf16" /proc/cpuinfo 2>/dev/null; then TRAIN_PY+=(--bf16); fi
 # 1F of the 1/2-width stage 1 from START with SOLVER, then 2F of the shipped 1/4-width
 # stage 2 against it (for STAGE2_ITERS iterations if given, else the solver's 800), then the
-# result over the shipped file.
-train_half_width() {  # START SOLVER NOTE [STAGE2_ITERS]
+# result slimmed to RESULT.
+train_half_width() {  # START SOLVER NOTE RESULT [STAGE2_ITERS]
   "$ROOT/tools/train.sh" 1F "${COMMON[@]}" --solver "$2" --weights "$1" -- "${TRAIN_PY[@]}" --val-every 400
   "$ROOT/tools/train.sh" 2F "${COMMON[@]}" --solver "$ROOT/prototxt/solver_default_model_wide_stage2.prototxt" \
-      ${4:+--iters "$4"} --weights "$OUT/1_1F/model_final.pt" --weights "$SHIPPED" -- "${TRAIN_PY[@]}" --val-every 200
-  "$PYTHON" -m crl.cli slim "$OUT/1_2F/model_final.pt" "$SHIPPED" --half --note "$3"
+      ${5:+--iters "$5"} --weights "$OUT/1_1F/model_final.pt" --weights "$SHIPPED" -- "${TRAIN_PY[@]}" --val-every 200
+  "$PYTHON" -m crl.cli slim "$OUT/1_2F/model_final.pt" "$4" --half --note "$3"
 }
 if [ "$MODE" = detail ]; then
   train_half_width "$SHIPPED" "$ROOT/prototxt/solver_default_model_detail.prototxt" \
-      "tools/train_default_model.sh, --continue, --widen, --refine, then --detail: 1F 2400 + 2F 800 more iterations on scenes with more objects and surface grain"
+      "tools/train_default_model.sh, --continue, --widen, --refine, then --detail: 1F 2400 + 2F 800 more iterations on scenes with more objects and surface grain" \
+      "$OUT/model.pt"
+  exit 0
+fi
+if [ "$MODE" = ground ]; then
+  train_half_width "$SHIPPED" "$ROOT/prototxt/solver_default_model_ground.prototxt" \
+      "tools/train_default_model.sh, --continue, --widen, --refine, then --ground: 1F 2000 + 2F 400 more iterations, half the scenes on a ground plane" \
+      "$OUT/model.pt" 400
   exit 0
 fi
 if [ "$MODE" = refine ]; then
   train_half_width "$SHIPPED" "$ROOT/prototxt/solver_default_model_refine.prototxt" \
-      "tools/train_default_model.sh, --continue, --widen, then --refine: 1F 3600 + 2F 400 more iterations, a quarter of the scenes with far backgrounds" 400
+      "tools/train_default_model.sh, --continue, --widen, then --refine: 1F 3600 + 2F 400 more iterations, a quarter of the scenes with far backgrounds" \
+      "$SHIPPED" 400
   exit 0
 fi
 if [ "$MODE" = widen ]; then
   WIDENED="$OUT/widened.pt"
   [ -f "$WIDENED" ] || "$PYTHON" -m crl.cli convert --widen "$SHIPPED" "$WIDENED" --net1 "$NET1"
   train_half_width "$WIDENED" "$ROOT/prototxt/solver_default_model_wide.prototxt" \
-      "tools/train_default_model.sh, --continue, then --widen: stage 1 at 1/2 width 1F 3200 + 2F 800 more iterations"
+      "tools/train_default_model.sh, --continue, then --widen: stage 1 at 1/2 width 1F 3200 + 2F 800 more iterations" \
+      "$SHIPPED"
   exit 0
 fi
 if [ "$MODE" = continue ]; then

@@ -13,6 +13,7 @@ from torch.utils.data import Dataset
 
 from crl.data.registry import register_dataset
 from crl.data.sample import build_sample, mask_to_tensor
+from crl.data.scene_options import check_scene_options
 from crl.data.synthetic_render import Rendering, render
 from crl.data.synthetic_scene import random_scene
 
@@ -30,6 +31,7 @@ class SyntheticStereo(Dataset):
         num_objects: inclusive range of the number of foreground objects.
         far_background: fraction of scenes whose background is far (disparity 0 to 2 px).
         grain: fraction of surfaces whose texture carries fine, pixel-scale grain.
+        ground: fraction of scenes with a ground plane (a floor or road) from a horizon row down.
 
     Items: the contract dict plus `noc_mask` (visible in the right view) and `occ_mask`.
     """
@@ -45,15 +47,14 @@ class SyntheticStereo(Dataset):
         num_objects=(4, 12),
         far_background=0.25,
         grain=0.0,
+        ground=0.0,
     ):
         if split not in _SPLIT_CODES:
             raise ValueError(f"SyntheticStereo: split must be one of {sorted(_SPLIT_CODES)}, got {split!r}")
-        if not 0.0 <= far_background <= 1.0:
-            raise ValueError(f"SyntheticStereo: far_background must be in [0, 1], got {far_background}")
-        if not 0.0 <= grain <= 1.0:
-            raise ValueError(f"SyntheticStereo: grain must be in [0, 1], got {grain}")
-        if len(num_objects) != 2 or not 0 <= num_objects[0] <= num_objects[1]:
-            raise ValueError(f"SyntheticStereo: num_objects must be (low, high) with 0 <= low <= high, got {num_objects}")
+        try:
+            check_scene_options(num_objects=num_objects, far_background=far_background, grain=grain, ground=ground)
+        except ValueError as error:
+            raise ValueError(f"SyntheticStereo: {error}") from None
         if length < 0 or height < 8 or width < 8 or max_disparity <= 1:
             raise ValueError(
                 f"SyntheticStereo: need length >= 0, height/width >= 8 and max_disparity > 1, got "
@@ -64,6 +65,7 @@ class SyntheticStereo(Dataset):
         self.num_objects = tuple(num_objects)
         self.far_background = float(far_background)
         self.grain = float(grain)
+        self.ground = float(ground)
 
     def __len__(self) -> int:
         return self.length
@@ -77,7 +79,8 @@ class SyntheticStereo(Dataset):
             raise IndexError(f"SyntheticStereo: index {index} out of range for length {self.length}")
         rng = np.random.default_rng([self.seed, _SPLIT_CODES[self.split], index])
         layers = random_scene(
-            rng, self.height, self.width, self.max_disparity, self.num_objects, self.far_background, self.grain
+            rng, self.height, self.width, self.max_disparity, self.num_objects, self.far_background, self.grain,
+            self.ground,
         )
         result = render(layers, self.height, self.width)
         result.left = quantise(result.left)

@@ -1,6 +1,6 @@
 """Random scene descriptions for the synthetic generator: planar textured layers.
 
-A scene is a background plane plus objects. Each layer is a planar surface seen in
+A scene is a background plane, optionally a ground plane, plus objects. Each layer is a planar surface seen in
 the left view: a shape (analytic, so membership can be evaluated at any real
 coordinate), a disparity plane d(x, y) = d0 + gx (x - cx) + gy (y - cy) in left-view
 pixels, and a texture attached to the surface. Because everything is analytic, the
@@ -125,6 +125,28 @@ def _background(rng, height, width, max_disparity, far: bool, grain: float) -> L
     return Layer("plane", d0, gx, gy, *box, texture=texture, cx=width / 2, cy=height / 2)
 
 
+def _ground(rng, height, width, max_disparity, background: Layer, grain: float) -> Layer:
+    """A floor or road: a plane from a horizon row to the bottom edge, nearer row by row.
+
+    Real scenes stand on one (Middlebury's floors, KITTI's road): a surface whose disparity
+    grows steeply downwards, which slanted objects of at most `_MAX_SLOPE` never show.
+    """
+    margin = int(np.ceil(max_disparity)) + 2
+    horizon = int(rng.uniform(0.25, 0.75) * height)
+    cx = width / 2
+    at_horizon = float(background.disparity(np.array([cx]), np.array([float(horizon)]))[0])
+    d0 = at_horizon + float(rng.uniform(0.0, 0.1)) * max_disparity
+    bottom = float(rng.uniform(d0 + 0.1 * max_disparity, max_disparity))
+    gy = max(bottom - d0, 0.0) / max(height - horizon, 1)
+    # A slight roll of the camera tilts the horizon; none where it would leave [0, max].
+    gx = float(rng.uniform(-0.02, 0.02))
+    corners = d0 + gx * (np.array([0.0, width + margin]) - cx)
+    if corners.min() < 0.0 or corners.max() + bottom - d0 > max_disparity:
+        gx = 0.0
+    texture = random_texture(rng, height - horizon, width + margin, grain)
+    return Layer("plane", d0, gx, gy, 0, horizon, width + margin, height, texture=texture, cx=cx, cy=horizon)
+
+
 def _object(rng, height, width, max_disparity, floor, grain: float) -> Layer | None:
     shape = SHAPES[int(rng.integers(len(SHAPES)))]
     radius = float(np.exp(rng.uniform(np.log(0.03), np.log(0.3))) * width)
@@ -177,16 +199,21 @@ def random_scene(
     num_objects: tuple[int, int] = (4, 12),
     far_background: float = 0.25,
     grain: float = 0.0,
+    ground: float = 0.0,
 ) -> list[Layer]:
     """A background plane and a random number (within `num_objects`, inclusive) of objects.
 
     With probability `far_background` the background is far: disparity within [0, 2] px.
-    Each surface's texture gets fine grain with probability `grain`.
+    Each surface's texture gets fine grain with probability `grain`. With probability
+    `ground` a ground plane covers the view from a horizon row down.
     """
-    # No draw at all without far backgrounds: those scenes stay the ones of earlier releases.
+    # No draw at all for a knob at 0: those scenes stay the ones of earlier releases.
     far = far_background > 0 and rng.random() < far_background
     background = _background(rng, height, width, max_disparity, far, grain)
     floor = float(background.disparity(np.array([0.0, width]), np.array([0.0, height])).min())
+    surfaces = [background]
+    if ground > 0 and rng.random() < ground:
+        surfaces.append(_ground(rng, height, width, max_disparity, background, grain))
     count = int(rng.integers(num_objects[0], num_objects[1] + 1))
     objects = [_object(rng, height, width, max_disparity, floor, grain) for _ in range(count)]
-    return [background] + [layer for layer in objects if layer is not None]
+    return surfaces + [layer for layer in objects if layer is not None]

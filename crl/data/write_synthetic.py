@@ -1,7 +1,7 @@
 """Writes synthetic scenes to disk in the SceneFlow FlyingThings3D layout.
 
     python -m crl.data.write_synthetic --root DIR --count 200 [--split train] [--seed 0]
-        [--far-background F] [--objects LOW HIGH] [--grain G]
+        [--far-background F] [--objects LOW HIGH] [--grain G] [--ground G]
 
 Files (10 frames, 0006..0015, per sequence, like FlyingThings3D; letter A):
     frames_cleanpass/TRAIN/A/0000/{left,right}/0006.png
@@ -21,6 +21,7 @@ from tqdm import tqdm
 
 from crl.data.images import write_rgb
 from crl.data.pfm import write_pfm
+from crl.data.scene_options import add_scene_arguments, check_scene_options
 from crl.data.synthetic import SyntheticStereo, to_uint8
 
 FRAMES_PER_SEQUENCE = 10
@@ -82,24 +83,19 @@ def main(argv=None) -> None:
         "--far-background", type=float, default=0.25,
         help="fraction of scenes whose background is far, at 0 to 2 px disparity (default 0.25)",
     )
-    parser.add_argument(
-        "--objects", type=int, nargs=2, default=(4, 12), metavar=("LOW", "HIGH"),
-        help="inclusive range of the number of foreground objects per scene (default 4 12)",
-    )
-    parser.add_argument(
-        "--grain", type=float, default=0.0,
-        help="fraction of surfaces with fine, pixel-scale grain in their texture (default 0)",
-    )
+    add_scene_arguments(parser)
     args = parser.parse_args(argv)
-    if not 0.0 <= args.far_background <= 1.0:
-        parser.error(f"--far-background must be in [0, 1], got {args.far_background}")
-    if not 0.0 <= args.grain <= 1.0:
-        parser.error(f"--grain must be in [0, 1], got {args.grain}")
-    if not 0 <= args.objects[0] <= args.objects[1]:
-        parser.error(f"--objects needs 0 <= LOW <= HIGH, got {args.objects[0]} {args.objects[1]}")
+    try:
+        check_scene_options(
+            num_objects=args.objects, flags=True, far_background=args.far_background, grain=args.grain,
+            ground=args.ground,
+        )
+    except ValueError as error:
+        parser.error(str(error))
     dataset = SyntheticStereo(
         args.count, args.seed, args.split, args.height, args.width, args.max_disparity,
         num_objects=tuple(args.objects), far_background=args.far_background, grain=args.grain,
+        ground=args.ground,
     )
     write_sceneflow(dataset, args.root, progress=True)
 

@@ -1,0 +1,45 @@
+"""The synthetic generator's scene knobs: their checks and their command-line flags, in one place.
+
+`SyntheticStereo`, `python -m crl.data.write_synthetic` and `tools/scene_statistics.py` take
+the same knobs; each refuses a bad value with the same words, naming the keyword or the flag.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+_FRACTIONS = ("far_background", "grain", "ground")
+
+
+def check_scene_options(*, num_objects=(4, 12), flags: bool = False, **fractions: float) -> None:
+    """Raises ValueError for a fraction outside [0, 1] or a bad objects range.
+
+    `fractions` are any of far_background, grain and ground. With `flags`, the message names
+    the command-line flag (--far-background) instead of the keyword (far_background).
+    """
+    for name, value in fractions.items():
+        if name not in _FRACTIONS:
+            raise TypeError(f"check_scene_options: unknown scene knob {name!r}")
+        if not 0.0 <= value <= 1.0:
+            label = "--" + name.replace("_", "-") if flags else name
+            raise ValueError(f"{label} must be in [0, 1], got {value:g}")
+    if len(num_objects) != 2 or not 0 <= num_objects[0] <= num_objects[1]:
+        if flags:
+            raise ValueError(f"--objects needs 0 <= LOW <= HIGH, got {' '.join(map(str, num_objects))}")
+        raise ValueError(f"num_objects must be (low, high) with 0 <= low <= high, got {tuple(num_objects)}")
+
+
+def add_scene_arguments(parser: argparse.ArgumentParser) -> None:
+    """--objects, --grain and --ground (each CLI adds its own --far-background)."""
+    parser.add_argument(
+        "--objects", type=int, nargs=2, default=(4, 12), metavar=("LOW", "HIGH"),
+        help="inclusive range of the number of foreground objects per scene (default 4 12)",
+    )
+    parser.add_argument(
+        "--grain", type=float, default=0.0,
+        help="fraction of surfaces with fine, pixel-scale grain in their texture (default 0)",
+    )
+    parser.add_argument(
+        "--ground", type=float, default=0.0,
+        help="fraction of scenes with a ground plane: a floor or road from a horizon row down (default 0)",
+    )
