@@ -182,11 +182,53 @@ def test_objects_range_bounds_the_layers_of_every_scene():
         SyntheticStereo(length=1, num_objects=(5, 2))
 
 
+def test_a_ground_plane_grows_nearer_downwards_from_its_horizon_and_both_views_match():
+    from crl.data.synthetic_scene import random_scene
+
+    for index in range(6):
+        rng = np.random.default_rng([3, index])
+        layers = random_scene(rng, HEIGHT, WIDTH, MAX_DISPARITY, num_objects=(0, 0), far_background=0.5, ground=1.0)
+        background, ground = layers
+        assert ground.shape == "plane" and HEIGHT // 4 <= ground.y0 < HEIGHT and ground.y1 == HEIGHT
+        # From at least the background's disparity at the horizon to well nearer at the bottom.
+        at_horizon = background.disparity(np.array([WIDTH / 2]), np.array([float(ground.y0)]))[0]
+        assert ground.d0 >= at_horizon and ground.gy * (HEIGHT - ground.y0) >= 0.1 * MAX_DISPARITY - 1e-6
+        xs = np.array([0.0, WIDTH + MAX_DISPARITY])
+        assert 0.0 <= ground.disparity(xs, np.full(2, HEIGHT - 1.0)).min()
+        assert ground.disparity(xs, np.full(2, float(HEIGHT))).max() <= MAX_DISPARITY + 1e-6
+    grounded = SyntheticStereo(length=3, seed=4, height=HEIGHT, width=WIDTH, max_disparity=MAX_DISPARITY,
+                               num_objects=(0, 0), ground=1.0)
+    for index in range(3):
+        sample = grounded[index]
+        rows = sample["disparity"][0].median(dim=1).values
+        assert rows[-1] > rows[0] + 0.1 * MAX_DISPARITY - 1  # the bottom row is the nearest
+        visible = sample["noc_mask"][0]
+        warped = warp_right_to_left(sample["right"], sample["disparity"])
+        assert float((warped - sample["left"]).abs().amax(0)[visible].median()) < 0.03
+    with pytest.raises(ValueError, match="ground"):
+        SyntheticStereo(length=1, ground=1.5)
+
+
+def test_check_scene_options_names_the_keyword_or_the_flag():
+    from crl.data.scene_options import check_scene_options
+
+    check_scene_options(num_objects=(0, 0), far_background=0.0, grain=1.0, ground=0.5)
+    with pytest.raises(ValueError, match=r"^far_background must be in \[0, 1\], got 2$"):
+        check_scene_options(far_background=2.0)
+    with pytest.raises(ValueError, match=r"^--far-background must be in \[0, 1\], got 2$"):
+        check_scene_options(far_background=2.0, flags=True)
+    with pytest.raises(ValueError, match=r"^--objects needs 0 <= LOW <= HIGH, got 3 1$"):
+        check_scene_options(num_objects=(3, 1), flags=True)
+    with pytest.raises(TypeError, match="unknown scene knob"):
+        check_scene_options(grian=0.5)
+
+
 @pytest.mark.parametrize(
     "arguments, message",
     [
         (["--grain", "1.5"], "--grain must be in [0, 1]"),
         (["--objects", "5", "2"], "--objects needs 0 <= LOW <= HIGH"),
+        (["--ground", "-0.5"], "--ground must be in [0, 1]"),
     ],
 )
 def test_write_synthetic_cli_refuses_bad_grain_and_objects(tmp_path, capsys, arguments, message):
@@ -198,14 +240,14 @@ def test_write_synthetic_cli_refuses_bad_grain_and_objects(tmp_path, capsys, arg
     assert not any(tmp_path.iterdir())
 
 
-def test_write_synthetic_cli_writes_scenes_with_grain_and_objects(tmp_path):
+def test_write_synthetic_cli_writes_scenes_with_grain_objects_and_ground(tmp_path):
     from crl.data.write_synthetic import main
 
     main(["--root", str(tmp_path), "--count", "2", "--height", "48", "--width", "96", "--max-disparity", "30",
-          "--objects", "6", "8", "--grain", "1", "--far-background", "0"])
+          "--objects", "6", "8", "--grain", "1", "--far-background", "0", "--ground", "1"])
     written = FlyingThings3D(str(tmp_path), split="train")
     expected = SyntheticStereo(length=2, seed=0, height=48, width=96, max_disparity=30.0,
-                               num_objects=(6, 8), far_background=0.0, grain=1.0)
+                               num_objects=(6, 8), far_background=0.0, grain=1.0, ground=1.0)
     assert len(written) == 2
     for index in range(2):
         assert torch.equal(written[index]["left"], expected[index]["left"])

@@ -42,9 +42,17 @@ def test_grain_lowers_the_weak_texture_share(capsys):
     assert "12-30 objects, grain 1" in lines[1] and grained < 0.6 * plain
 
 
+def test_ground_planes_raise_the_median_disparity(capsys):
+    assert tool.main(["--count", "6", "--far-background", "0"]) == 0
+    assert tool.main(["--count", "6", "--far-background", "0", "--ground", "1"]) == 0
+    lines = [line for line in capsys.readouterr().out.splitlines() if line.startswith("| synthetic")]
+    plain, grounded = (float(line.split("|")[4]) for line in lines)
+    assert "ground 1" in lines[1] and grounded > plain
+
+
 @pytest.mark.parametrize(
     "arguments",
-    [["--count", "0"], ["--far-background", "2"], ["--grain", "-1"], ["--objects", "3", "1"]],
+    [["--count", "0"], ["--far-background", "2"], ["--grain", "-1"], ["--objects", "3", "1"], ["--ground", "7"]],
 )
 def test_bad_arguments_are_refused(arguments, capsys):
     with pytest.raises(SystemExit):
