@@ -42,12 +42,14 @@ def test_grain_lowers_the_weak_texture_share(capsys):
     assert "12-30 objects, grain 1" in lines[1] and grained < 0.6 * plain
 
 
-def test_ground_planes_raise_the_median_disparity(capsys):
+def test_ground_planes_raise_the_median_disparity_and_the_share_steep_in_y(capsys):
     assert tool.main(["--count", "6", "--far-background", "0"]) == 0
     assert tool.main(["--count", "6", "--far-background", "0", "--ground", "1"]) == 0
     lines = [line for line in capsys.readouterr().out.splitlines() if line.startswith("| synthetic")]
-    plain, grounded = (float(line.split("|")[4]) for line in lines)
-    assert "ground 1" in lines[1] and grounded > plain
+    plain, grounded = (line.split("|") for line in lines)
+    assert "ground 1" in lines[1] and float(grounded[4]) > float(plain[4])
+    steep = [float(cells[9].strip().rstrip("%")) for cells in (plain, grounded)]
+    assert steep[1] > 5 * steep[0] and steep[1] > 10.0
 
 
 @pytest.mark.parametrize(

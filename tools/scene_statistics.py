@@ -9,7 +9,8 @@ for each --far-background fraction of synthetic scenes.
 
 Weak texture is a grey-level gradient under 2/255 per pixel (where matching has nothing to
 hold on to); depth edges are the share of horizontal neighbours with ground truth whose
-disparities differ by over 1 px.
+disparities differ by over 1 px; steep in y is the share of vertical neighbours whose
+disparities differ by 0.1 to 1 px (one surface that comes nearer row by row: a floor, a road).
 """
 
 import argparse
@@ -17,13 +18,14 @@ import sys
 
 import numpy as np
 
-COLUMNS = ("pixels", "d p1", "d p50", "d p99", "d < 2 px", "weak texture", "depth edges")
+COLUMNS = ("pixels", "d p1", "d p50", "d p99", "d < 2 px", "weak texture", "depth edges", "steep in y")
 
 
 def statistics(views: list[np.ndarray], disparities: list[np.ndarray]) -> dict:
     """Pooled figures over (H, W, 3) float views in [0, 1] and (H, W) disparities (NaN or
     non-finite where there is no ground truth)."""
     values, weak, gradients, edges, pairs, pixels = [], 0, 0, 0, 0, 0
+    steep, vertical_pairs = 0, 0
     for view, disparity in zip(views, disparities):
         grey = view.mean(axis=2)
         gradient = np.hypot(np.diff(grey, axis=1)[:-1, :], np.diff(grey, axis=0)[:, :-1])
@@ -34,6 +36,11 @@ def statistics(views: list[np.ndarray], disparities: list[np.ndarray]) -> dict:
         both = valid[:, 1:] & valid[:, :-1]
         edges += int((step[both] > 1.0).sum())
         pairs += int(both.sum())
+        # Floors and roads: one surface (no edge) whose disparity changes by over 0.1 px a row.
+        rise = np.abs(np.diff(disparity, axis=0))
+        above = valid[1:, :] & valid[:-1, :]
+        steep += int(((rise[above] > 0.1) & (rise[above] <= 1.0)).sum())
+        vertical_pairs += int(above.sum())
         values.append(disparity[valid])
         pixels += grey.size
     values = np.concatenate(values)
@@ -45,6 +52,7 @@ def statistics(views: list[np.ndarray], disparities: list[np.ndarray]) -> dict:
         "d < 2 px": float((values < 2.0).mean()),
         "weak texture": weak / gradients,
         "depth edges": edges / pairs,
+        "steep in y": steep / vertical_pairs,
     }
 
 
@@ -72,7 +80,7 @@ def synthetic_row(count: int, far_background: float, objects=(4, 12), grain: flo
 def format_row(name: str, row: dict) -> str:
     cells = [f"{row['pixels']:,}"]
     cells += [f"{row[key]:.2f}" for key in ("d p1", "d p50", "d p99")]
-    cells += [f"{100 * row[key]:.1f}%" for key in ("d < 2 px", "weak texture", "depth edges")]
+    cells += [f"{100 * row[key]:.1f}%" for key in ("d < 2 px", "weak texture", "depth edges", "steep in y")]
     return "| " + " | ".join([name, *cells]) + " |"
 
 
