@@ -11,6 +11,7 @@ Weak texture is a grey-level gradient under 2/255 per pixel (where matching has 
 hold on to); depth edges are the share of horizontal neighbours with ground truth whose
 disparities differ by over 1 px; steep in y is the share of vertical neighbours whose
 disparities differ by 0.1 to 1 px (one surface that comes nearer row by row: a floor, a road).
+The thresholds are those of crl.metrics.regions, which tools/error_regions.py uses too.
 """
 
 import argparse
@@ -24,25 +25,26 @@ COLUMNS = ("pixels", "d p1", "d p50", "d p99", "d < 2 px", "weak texture", "dept
 def statistics(views: list[np.ndarray], disparities: list[np.ndarray]) -> dict:
     """Pooled figures over (H, W, 3) float views in [0, 1] and (H, W) disparities (NaN or
     non-finite where there is no ground truth)."""
+    from crl.metrics.regions import EDGE_STEP, STEEP_RISE, WEAK_GRADIENT, grey_gradient
+
     values, weak, gradients, edges, pairs, pixels = [], 0, 0, 0, 0, 0
     steep, vertical_pairs = 0, 0
     for view, disparity in zip(views, disparities):
-        grey = view.mean(axis=2)
-        gradient = np.hypot(np.diff(grey, axis=1)[:-1, :], np.diff(grey, axis=0)[:, :-1])
-        weak += int((gradient < 2.0 / 255.0).sum())
+        gradient = grey_gradient(view)[:-1, :-1]
+        weak += int((gradient < WEAK_GRADIENT).sum())
         gradients += gradient.size
         valid = np.isfinite(disparity)
         step = np.abs(np.diff(disparity, axis=1))
         both = valid[:, 1:] & valid[:, :-1]
-        edges += int((step[both] > 1.0).sum())
+        edges += int((step[both] > EDGE_STEP).sum())
         pairs += int(both.sum())
         # Floors and roads: one surface (no edge) whose disparity changes by over 0.1 px a row.
         rise = np.abs(np.diff(disparity, axis=0))
         above = valid[1:, :] & valid[:-1, :]
-        steep += int(((rise[above] > 0.1) & (rise[above] <= 1.0)).sum())
+        steep += int(((rise[above] > STEEP_RISE) & (rise[above] <= EDGE_STEP)).sum())
         vertical_pairs += int(above.sum())
         values.append(disparity[valid])
-        pixels += grey.size
+        pixels += disparity.size
     values = np.concatenate(values)
     return {
         "pixels": pixels,

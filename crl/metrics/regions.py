@@ -1,0 +1,71 @@
+"""Where a disparity map goes wrong: the pixels with ground truth split into four regions.
+
+- depth edges: within `radius` px of a neighbour pair whose disparities differ by over 1 px;
+- steep in y: off the edges, a surface coming nearer by 0.1 to 1 px a row (floors, roads);
+- weak texture: off both, a grey-level gradient under 2/255 (nothing to match);
+- the rest: textured, fronto-parallel or mildly slanted surfaces.
+
+The thresholds are those of tools/scene_statistics.py, so a region's share here and the
+statistics of the training scenes speak of the same pixels.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+EDGE_STEP = 1.0  # px between neighbours: a depth edge
+STEEP_RISE = 0.1  # px a row: a surface that comes nearer row by row
+WEAK_GRADIENT = 2.0 / 255.0  # grey levels a pixel: too faint to match
+REGIONS = ("depth edges", "steep in y", "weak texture", "rest")
+
+
+def _steps(disparity: np.ndarray):
+    """|d(x+1) - d(x)| and |d(y+1) - d(y)| at each pixel (0 at the last column / row and
+    wherever either side has no ground truth)."""
+    values = np.where(np.isfinite(disparity) & (disparity > 0), disparity, np.nan)
+    across, down = np.zeros(values.shape, np.float32), np.zeros(values.shape, np.float32)
+    across[:, :-1] = np.nan_to_num(np.abs(np.diff(values, axis=1)))
+    down[:-1, :] = np.nan_to_num(np.abs(np.diff(values, axis=0)))
+    return across, down
+
+
+def grey_gradient(view: np.ndarray) -> np.ndarray:
+    """Gradient magnitude of an H x W x 3 view in [0, 1], H x W (0 at the last row and column)."""
+    grey = view.mean(axis=2)
+    gradient = np.zeros(grey.shape, np.float32)
+    gradient[:-1, :-1] = np.hypot(np.diff(grey, axis=1)[:-1, :], np.diff(grey, axis=0)[:, :-1])
+    return gradient
+
+
+def region_masks(view: np.ndarray, disparity: np.ndarray, radius: int = 2) -> dict[str, np.ndarray]:
+    """{region: H x W bool} for an H x W x 3 view in [0, 1] and its H x W ground truth (0 or
+    non-finite where there is none). The regions are disjoint and cover every pixel with
+    ground truth."""
+    if view.shape[:2] != disparity.shape:
+        raise ValueError(f"region_masks: view {view.shape[:2]} and disparity {disparity.shape} differ in size")
+    valid = np.isfinite(disparity) & (disparity > 0)
+    across, down = _steps(disparity)
+    edge = (across > EDGE_STEP) | (down > EDGE_STEP)
+    size = 2 * radius + 1
+    edge = cv2.dilate(edge.astype(np.uint8), np.ones((size, size), np.uint8)) > 0
+    steep = (down > STEEP_RISE) & (down <= EDGE_STEP) & ~edge
+    weak = (grey_gradient(view) < WEAK_GRADIENT) & ~edge & ~steep
+    rest = ~(edge | steep | weak)
+    return {name: mask & valid for name, mask in zip(REGIONS, (edge, steep, weak, rest))}
+
+
+def errors_by_region(disparity: np.ndarray, truth: np.ndarray, masks: dict[str, np.ndarray]) -> dict:
+    """{region: {"share", "epe", "three_pe"}} of a predicted H x W disparity; share is the
+    region's fraction of the pixels with ground truth, 3PE in percent."""
+    error = np.abs(disparity.astype(np.float64) - np.nan_to_num(truth))
+    total = sum(int(mask.sum()) for mask in masks.values())
+    result = {}
+    for name, mask in masks.items():
+        count = int(mask.sum())
+        result[name] = {
+            "share": count / max(total, 1),
+            "epe": float(error[mask].mean()) if count else float("nan"),
+            "three_pe": 100.0 * float((error[mask] > 3.0).mean()) if count else float("nan"),
+        }
+    return result
