@@ -28,17 +28,6 @@ def dry_run(tmp_path, *arguments):
     return [line.replace(str(tmp_path) + "/", "") for line in result.stdout.splitlines()]
 
 
-def test_refine_renders_far_backgrounds_and_starts_from_the_shipped_file(tmp_path):
-    lines = dry_run(tmp_path, "--refine")
-    renders = [line for line in lines if "write_synthetic" in line]
-    assert len(renders) == 2 and all(line.endswith("--far-background 0.25") for line in renders)
-    stage1, stage2 = (line for line in lines if line.startswith("train.sh"))
-    assert stage1.startswith("train.sh 1F") and "dispfulnet_w2.prototxt" in stage1
-    assert "solver_default_model_refine.prototxt --weights crl/models/default.pt" in stage1
-    assert "--iters 400 --weights out/1_1F/model_final.pt --weights crl/models/default.pt" in stage2
-    assert lines[-1].startswith("python -m crl.cli slim out/1_2F/model_final.pt crl/models/default.pt --half")
-
-
 @pytest.mark.parametrize("arguments", [[], ["--continue"], ["--widen"]])
 def test_the_earlier_modes_keep_the_scenes_without_far_backgrounds(tmp_path, arguments):
     lines = dry_run(tmp_path, *arguments)
@@ -55,25 +44,25 @@ def test_widen_copies_the_shipped_stage_one_before_training_it(tmp_path):
     assert "--iters" not in stage2  # the solver's 800
 
 
-def test_detail_renders_crowded_grained_scenes_and_leaves_the_shipped_file_alone(tmp_path):
-    lines = dry_run(tmp_path, "--detail")
+@pytest.mark.parametrize(
+    "mode, scenes, stage2_iters, result",
+    [
+        ("--refine", "--far-background 0.25", "--iters 400 ", "crl/models/default.pt"),
+        ("--detail", "--far-background 0.25 --objects 12 30 --grain 0.6", "", "out/model.pt"),
+        ("--ground", "--far-background 0.25 --ground 0.5", "--iters 400 ", "out/model.pt"),
+    ],
+)
+def test_the_half_width_modes_train_the_shipped_file_on_their_scenes(tmp_path, mode, scenes, stage2_iters, result):
+    lines = dry_run(tmp_path, mode)
     renders = [line for line in lines if "write_synthetic" in line]
-    assert len(renders) == 2
-    assert all(line.endswith("--far-background 0.25 --objects 12 30 --grain 0.6") for line in renders)
+    assert len(renders) == 2 and all(line.endswith(scenes) for line in renders)
     stage1, stage2 = (line for line in lines if line.startswith("train.sh"))
     assert stage1.startswith("train.sh 1F") and "dispfulnet_w2.prototxt" in stage1
-    assert "solver_default_model_detail.prototxt --weights crl/models/default.pt" in stage1
-    assert "--iters" not in stage2 and "--weights out/1_1F/model_final.pt --weights crl/models/default.pt" in stage2
-    assert lines[-1].startswith("python -m crl.cli slim out/1_2F/model_final.pt out/model.pt --half")
-
-
-def test_ground_renders_ground_planes_and_writes_its_result_to_out(tmp_path):
-    lines = dry_run(tmp_path, "--ground")
-    renders = [line for line in lines if "write_synthetic" in line]
-    assert len(renders) == 2 and all(line.endswith("--far-background 0.25 --ground 0.5") for line in renders)
-    stage1, stage2 = (line for line in lines if line.startswith("train.sh"))
-    assert stage1.startswith("train.sh 1F") and "dispfulnet_w2.prototxt" in stage1
-    assert "solver_default_model_ground.prototxt --weights crl/models/default.pt" in stage1
-    assert "--iters 400 --weights out/1_1F/model_final.pt --weights crl/models/default.pt" in stage2
-    assert lines[-1].startswith("python -m crl.cli slim out/1_2F/model_final.pt out/model.pt --half")
-    assert not any("crl/models/default.pt --half" in line for line in lines)
+    solver = f"solver_default_model_{mode[2:]}.prototxt --weights crl/models/default.pt"
+    assert solver in stage1
+    assert f"{stage2_iters}--weights out/1_1F/model_final.pt --weights crl/models/default.pt" in stage2
+    if not stage2_iters:
+        assert "--iters" not in stage2  # the solver's 800
+    assert lines[-1].startswith(f"python -m crl.cli slim out/1_2F/model_final.pt {result} --half")
+    # The experiments leave the shipped file alone.
+    assert (result == "crl/models/default.pt") == any("crl/models/default.pt --half" in line for line in lines)
