@@ -3,6 +3,7 @@ tools/train.sh, then its parts: the table's arithmetic against values worked by 
 paper's claims, DispNetC's stage-1 solver, the recipe guard and the messages for bad input."""
 
 import csv
+import json
 import math
 import os
 from dataclasses import replace
@@ -214,3 +215,63 @@ def test_the_entry_point_runs(tmp_path):
                              "--out", str(tmp_path / "x")], capture_output=True, text=True,
                             env=dict(os.environ, PYTHONPATH=""))
     assert result.returncode == 2 and "not a dataset letter" in result.stderr
+
+
+def _pretend_trained(monkeypatch, value):
+    """cli.run with every model trained and evaluated: EPE value(model key, seed)."""
+    monkeypatch.setattr(cli, "train_model", lambda recipe, workspace, model, seed: False)
+
+    def evaluate(checkpoint, real, max_samples, device):
+        key, seed = checkpoint.parents[1].name, int(checkpoint.parents[2].name.removeprefix("seed"))
+        epe = value(key, seed)
+        return {name: {"epe": epe, "three_pe": 10 * epe, "samples": 4, "description": name}
+                for name in ("val", *real)}, False
+
+    monkeypatch.setattr(cli, "evaluate_model", evaluate)
+
+
+MERGE_RUN = ["--dataset", "S", "--divide", "8", "--iters", "1", "--no-real"]
+
+
+def test_seeds_trained_in_separate_runs_merge_into_one_table(tmp_path, monkeypatch, capsys):
+    _pretend_trained(monkeypatch, lambda key, seed: 1.0 + seed + 0.1 * len(key))
+    first, second = tmp_path / "first", tmp_path / "second"
+    assert cli.main(["--out", str(first), *MERGE_RUN, "--seeds", "1"]) == 0
+    assert cli.main(["--out", str(second), *MERGE_RUN, "--seeds", "2", "--merge", str(first / "results.json")]) == 0
+    with open(second / "table3.csv", newline="") as handle:
+        rows = {row["model"]: row for row in csv.DictReader(handle)}
+    for model in TABLE3:
+        row = rows[model.key]
+        assert row["seeds"] == "1 2"
+        assert float(row["val_epe_seed1"]) == pytest.approx(2.0 + 0.1 * len(model.key))
+        assert float(row["val_epe_seed2"]) == pytest.approx(3.0 + 0.1 * len(model.key))
+        assert float(row["val_epe_spread"]) == pytest.approx(math.sqrt(0.5))
+    assert "seed 1 EPE / 3PE" in (second / "table3.md").read_text()
+    # Each run's own results file holds its own seeds only.
+    assert list(json.loads((second / "results.json").read_text())["results"]) == ["2"]
+
+
+def _merge_error(tmp_path, capsys, *arguments):
+    out = tmp_path / "merging"
+    assert cli.main(["--out", str(out), *arguments]) == 2
+    error = capsys.readouterr().err
+    assert not out.exists() and error.count("\n") == 1
+    return error
+
+
+def test_merging_refuses_another_recipe_a_seed_twice_and_a_missing_file(tmp_path, monkeypatch, capsys):
+    _pretend_trained(monkeypatch, lambda key, seed: 2.0)
+    first = tmp_path / "first"
+    assert cli.main(["--out", str(first), *MERGE_RUN, "--seeds", "1"]) == 0
+    results = str(first / "results.json")
+    capsys.readouterr()
+    error = _merge_error(tmp_path, capsys, "--dataset", "S", "--divide", "4", "--iters", "1", "--no-real",
+                         "--seeds", "2", "--merge", results)
+    assert "another recipe (divide: 8 there, 4 here" in error
+    error = _merge_error(tmp_path, capsys, *MERGE_RUN, "--seeds", "1", "--merge", results)
+    assert "seed 1 is trained by this run too" in error
+    error = _merge_error(tmp_path, capsys, *MERGE_RUN, "--seeds", "2", "--merge", str(tmp_path / "none.json"))
+    assert "none.json: no such file" in error
+    error = _merge_error(tmp_path, capsys, "--dataset", "S", "--divide", "8", "--iters", "1",
+                         "--seeds", "2", "--merge", results)
+    assert "seed 1 has no scores on motorcycle" in error

@@ -7,5 +7,6 @@ on one dataset with one recipe through tools/train.sh, evaluated, tabulated and 
     training    one tools/train.sh call per model, resumable
     evaluation  EPE / 3PE of a checkpoint on the held-out split and real pairs
     table       Markdown / CSV, mean and spread over seeds, the paper's claims
+    merge       seeds trained in separate runs, taken into one table
     plot        the bar plot
 """

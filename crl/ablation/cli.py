@@ -11,10 +11,11 @@ import sys
 from pathlib import Path
 
 from crl.ablation.evaluation import HELD_OUT, evaluate_model
+from crl.ablation.merge import RESULTS, read_results, write_results
 from crl.ablation.models import TABLE3, final_checkpoint
 from crl.ablation.plot import bar_plot
 from crl.ablation.recipe import (DEFAULT_SOLVER1, DEFAULT_SOLVER2, AblationError, Recipe,
-                                 check_recipe, prepare)
+                                 check_recipe, prepare, recipe_record, spec_texts)
 from crl.ablation.table import csv_rows, markdown, set_heading, summarise, write_csv
 from crl.ablation.training import Terminated, stop_on_sigterm, train_model
 
@@ -22,6 +23,7 @@ PROG = "tools/ablation.py"
 EPILOG = """examples:
   tools/ablation.py --dataset S --divide 8 --iters 2 --crop 64x128 --out runs/ablation_smoke -- --data-option length=4
   tools/ablation.py --dataset F --data F=/data/FlyingThings3D --out runs/table3 --seeds 1 2
+  tools/ablation.py ... --seeds 2 --merge seed1/results.json     # seed 1 trained in another run
 docs/ablation.md has the CPU-scale and the paper's (GPU) commands.
 """
 
@@ -63,6 +65,9 @@ def build_parser():
     p.add_argument("--eval-samples", type=int, default=0,
                    help="held-out samples to evaluate on (0: the whole split)")
     p.add_argument("--device", default="", help="evaluation device (default cuda when available)")
+    p.add_argument("--merge", action="append", default=[], metavar="RESULTS",
+                   help="results.json of an earlier run with the same recipe and other seeds: its "
+                        "scores join the table (repeatable)")
     return p
 
 
@@ -120,6 +125,9 @@ def run(args, extra):
     check_recipe(recipe, args.seeds)
     device, real = check_evaluation(args)
     out = Path(args.out or f"runs/ablation_{recipe.letter}")
+    sets = [HELD_OUT, *real]
+    record = recipe_record(recipe, spec_texts(recipe.divide, recipe.min_channels))
+    merged = read_results(args.merge, record, [model.key for model in TABLE3], set(args.seeds), sets)
     workspace = prepare(recipe, out)
     for seed in args.seeds:
         for model in TABLE3:
@@ -133,14 +141,16 @@ def run(args, extra):
             results[(model.key, seed)] = scores
             print(f"{model.label}, seed {seed}: EPE {scores[HELD_OUT]['epe']:.3f}"
                   f"{'' if fresh else ' (evaluated before)'}", flush=True)
-    sets = [HELD_OUT, *real]
-    summary = summarise(results, TABLE3, args.seeds, sets)
-    write_csv(csv_rows(summary, TABLE3, args.seeds, sets, recipe.letter), out / "table3.csv")
-    (out / "table3.md").write_text(markdown(results, TABLE3, args.seeds, sets,
-                                            describe(recipe, out, args.seeds)))
-    titles = {name: set_heading(results, TABLE3, args.seeds, name) for name in sets}
+    write_results(out / RESULTS, record, results, args.seeds)
+    results.update(merged)
+    seeds = sorted({seed for _, seed in results})
+    summary = summarise(results, TABLE3, seeds, sets)
+    write_csv(csv_rows(summary, TABLE3, seeds, sets, recipe.letter), out / "table3.csv")
+    (out / "table3.md").write_text(markdown(results, TABLE3, seeds, sets,
+                                            describe(recipe, out, seeds)))
+    titles = {name: set_heading(results, TABLE3, seeds, name) for name in sets}
     bar_plot(summary, titles, out / "table3.png")
-    print(f"wrote {out / 'table3.md'}, {out / 'table3.csv'}, {out / 'table3.png'}")
+    print(f"wrote {out / 'table3.md'}, {out / 'table3.csv'}, {out / 'table3.png'} and {out / RESULTS}")
 
 
 def main(argv=None):
