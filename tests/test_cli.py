@@ -140,6 +140,16 @@ def test_slim(checkpoint, tmp_path, capsys):
     assert torch.load(tmp_path / "m.pt", weights_only=False)["provenance"]["weights_dtype"] == "float16"
 
 
+def test_slim_averages_several_snapshots_and_refuses_other_nets(checkpoint, tmp_path, capsys):
+    assert main(["slim", str(checkpoint), str(checkpoint), str(tmp_path / "avg.pt")]) == 0
+    original = torch.load(checkpoint, weights_only=False)["model"]
+    averaged = torch.load(tmp_path / "avg.pt", weights_only=False)["model"]
+    assert all(torch.allclose(averaged[key].float(), value.float()) for key, value in original.items())
+    single = write_checkpoint(tmp_path / "single.pt", stages=("dispfulnet",))
+    with pytest.raises(SystemExit, match="crl slim: .*another net"):
+        main(["slim", str(checkpoint), str(single), str(tmp_path / "bad.pt")])
+
+
 def test_help_shows_one_example_per_line(capsys):
     with pytest.raises(SystemExit):
         main(["infer", "--help"])

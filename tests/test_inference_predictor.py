@@ -102,6 +102,26 @@ def test_half_model_file_predicts_like_the_checkpoint(cascade_checkpoint, tmp_pa
     assert slim.stat().st_size < 0.6 * cascade_checkpoint.stat().st_size
 
 
+def test_snapshots_slim_to_their_averaged_weights(tmp_path):
+    snapshots = [write_checkpoint(tmp_path / f"s{seed}.pt", seed=seed) for seed in (1, 2, 3)]
+    averaged = torch.load(slim_model_file(snapshots, tmp_path / "avg.pt"), weights_only=False)
+    weights = [torch.load(path, weights_only=False)["model"] for path in snapshots]
+    name = "stages.1.conv1.weight"
+    assert not torch.equal(weights[0][name], weights[1][name])
+    assert torch.allclose(averaged["model"][name], (weights[0][name] + weights[1][name] + weights[2][name]) / 3)
+    assert averaged["model"][name].dtype == torch.float32
+    assert averaged["provenance"]["source"] == "s1.pt + s2.pt + s3.pt"
+    load_predictor(tmp_path / "avg.pt")(torch.rand(3, 64, 64), torch.rand(3, 64, 64))
+
+
+def test_averaging_refuses_snapshots_of_another_net(tmp_path):
+    cascade = write_checkpoint(tmp_path / "cascade.pt")
+    single = write_checkpoint(tmp_path / "single.pt", stages=("dispfulnet",))
+    with pytest.raises(ValueError, match="single.pt: another net than .*cascade.pt's"):
+        slim_model_file([cascade, single], tmp_path / "avg.pt")
+    assert not (tmp_path / "avg.pt").exists()
+
+
 def test_missing_and_foreign_files(tmp_path):
     with pytest.raises(ModelFileError, match="no such checkpoint"):
         load_predictor(tmp_path / "absent.pt")

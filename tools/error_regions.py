@@ -1,7 +1,8 @@
 #!/usr/bin/env python
 """Where a model goes wrong on the bundled Motorcycle pair (quarter scale): EPE and 3PE in
 four regions of the pixels with ground truth (depth edges, surfaces steep in y, weak
-texture, the rest; crl.metrics.regions), per stage of each model and for SGBM.
+texture, the rest; crl.metrics.regions) and over all of them, per stage of each model and
+for SGBM.
 
     python tools/error_regions.py                        # the shipped model and SGBM
     python tools/error_regions.py --checkpoint A.pt --checkpoint B.pt --no-sgbm
@@ -11,12 +12,23 @@ import argparse
 import sys
 from pathlib import Path
 
+import numpy as np
+
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 
 def format_row(name: str, figures: dict) -> str:
     cells = [f"{figures[region]['epe']:.2f} / {figures[region]['three_pe']:.1f}%" for region in figures]
     return "| " + " | ".join([name, *cells]) + " |"
+
+
+def scores(disparity, truth, masks) -> dict:
+    """The four regions' figures, then all of them pooled ("all")."""
+    from crl.metrics.regions import errors_by_region
+
+    figures = errors_by_region(disparity, truth, masks)
+    union = {"all": np.logical_or.reduce(list(masks.values()))}
+    return {**figures, **errors_by_region(disparity, truth, union)}
 
 
 def main(argv=None) -> int:
@@ -28,7 +40,7 @@ def main(argv=None) -> int:
     from crl.baselines import SGBM
     from crl.data.motorcycle import load_motorcycle
     from crl.inference import load_predictor
-    from crl.metrics.regions import REGIONS, errors_by_region, region_masks
+    from crl.metrics.regions import REGIONS, region_masks
     from crl.models import default_model_path
 
     checkpoints = args.checkpoint or [str(default_model_path())]
@@ -43,12 +55,12 @@ def main(argv=None) -> int:
     for path in checkpoints:
         prediction = load_predictor(path).predict(left, right)
         for blob, disparity in prediction.stages.items():
-            rows.append((f"{Path(path).name} {blob}", errors_by_region(disparity[0].numpy(), truth, masks)))
+            rows.append((f"{Path(path).name} {blob}", scores(disparity[0].numpy(), truth, masks)))
     if not args.no_sgbm:
-        rows.append(("SGBM (OpenCV)", errors_by_region(SGBM()(left, right)[0].numpy(), truth, masks)))
-    shares = errors_by_region(truth, truth, masks)
-    print("| EPE / 3PE | " + " | ".join(f"{r} ({100 * shares[r]['share']:.0f}%)" for r in REGIONS) + " |")
-    print("|---" + "|---:" * len(REGIONS) + "|")
+        rows.append(("SGBM (OpenCV)", scores(SGBM()(left, right)[0].numpy(), truth, masks)))
+    shares = scores(truth, truth, masks)
+    print("| EPE / 3PE | " + " | ".join(f"{r} ({100 * shares[r]['share']:.0f}%)" for r in REGIONS) + " | all |")
+    print("|---" + "|---:" * (len(REGIONS) + 1) + "|")
     for name, figures in rows:
         print(format_row(name, figures))
     return 0

@@ -39,7 +39,8 @@
 # --ground trains the shipped file on, on scenes of which half stand on a ground plane (a
 # floor or road whose disparity grows steeply downwards, which the other modes' scenes lack)
 # and a quarter have far backgrounds: stage 1 for 2000 iterations
-# (solver_default_model_ground.prototxt), stage 2 for 400.
+# (solver_default_model_ground.prototxt), its snapshots at 1600, 1800 and 2000 averaged,
+# then stage 2 for 400 against the average.
 #
 # The synthetic scenes (5000 train, 16 validation, 320 x 640, disparities up to 96 px) are
 # rendered once into OUT/synthetic in the FlyingThings3D layout (about 5 minutes) and read
@@ -100,11 +101,21 @@ TRAIN_PY=(--augment dispnet --workers 0 --val-every 1000
 if grep -q -w -E "avx512_bf16|amx_bf16" /proc/cpuinfo 2>/dev/null; then TRAIN_PY+=(--bf16); fi
 # 1F of the 1/2-width stage 1 from START with SOLVER, then 2F of the shipped 1/4-width
 # stage 2 against it (for STAGE2_ITERS iterations if given, else the solver's 800), then the
-# result slimmed to RESULT.
-train_half_width() {  # START SOLVER NOTE RESULT [STAGE2_ITERS]
+# result slimmed to RESULT. With AVERAGE ("1600 1800"), stage 2 trains against the average of
+# stage 1's snapshots at those iterations and its final weights (crl slim with several
+# checkpoints): at the low rates of the run's end, one snapshot's Motorcycle and synthetic
+# errors move by 0.1-0.4 px from the next one's, and the average smooths that out.
+train_half_width() {  # START SOLVER NOTE RESULT [STAGE2_ITERS] [AVERAGE]
   "$ROOT/tools/train.sh" 1F "${COMMON[@]}" --solver "$2" --weights "$1" -- "${TRAIN_PY[@]}" --val-every 400
+  local stage1="$OUT/1_1F/model_final.pt"
+  if [ -n "${6:-}" ]; then
+    local snapshots=() iteration
+    for iteration in $6; do snapshots+=("$OUT/1_1F/$(printf 'checkpoint_iter_%08d.pt' "$iteration")"); done
+    stage1="$OUT/1_1F/model_averaged.pt"
+    [ -f "$stage1" ] || "$PYTHON" -m crl.cli slim "${snapshots[@]}" "$OUT/1_1F/model_final.pt" "$stage1"
+  fi
   "$ROOT/tools/train.sh" 2F "${COMMON[@]}" --solver "$ROOT/prototxt/solver_default_model_wide_stage2.prototxt" \
-      ${5:+--iters "$5"} --weights "$OUT/1_1F/model_final.pt" --weights "$SHIPPED" -- "${TRAIN_PY[@]}" --val-every 200
+      ${5:+--iters "$5"} --weights "$stage1" --weights "$SHIPPED" -- "${TRAIN_PY[@]}" --val-every 200
   "$PYTHON" -m crl.cli slim "$OUT/1_2F/model_final.pt" "$4" --half --note "$3"
 }
 if [ "$MODE" = detail ]; then
@@ -115,8 +126,8 @@ if [ "$MODE" = detail ]; then
 fi
 if [ "$MODE" = ground ]; then
   train_half_width "$SHIPPED" "$ROOT/prototxt/solver_default_model_ground.prototxt" \
-      "tools/train_default_model.sh, --continue, --widen, --refine, then --ground: 1F 2000 + 2F 400 more iterations, half the scenes on a ground plane" \
-      "$OUT/model.pt" 400
+      "tools/train_default_model.sh, --continue, --widen, --refine, then --ground: 1F 2000 (its snapshots at 1600, 1800 and 2000 averaged) + 2F 400 more iterations, half the scenes on a ground plane" \
+      "$OUT/model.pt" 400 "1600 1800"
   exit 0
 fi
 if [ "$MODE" = refine ]; then

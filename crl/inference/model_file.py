@@ -15,19 +15,43 @@ from crl.train.checkpoint import atomic_torch_save
 KEEP = ("model", "stage_prefixes", "spec_text", "input_mean", "schedule", "iteration", "layout")
 
 
+def average_weights(payloads, names):
+    """The model weights of several checkpoints of one net, averaged (float64 sums cast
+    back); counters and other integer tensors are the last checkpoint's."""
+    first = payloads[0]
+    for payload, name in zip(payloads[1:], names[1:]):
+        if payload.get("spec_text") != first.get("spec_text") or payload["model"].keys() != first["model"].keys():
+            raise ValueError(f"{name}: another net than {names[0]}'s; only snapshots of one net average")
+        for key, tensor in payload["model"].items():
+            if tensor.shape != first["model"][key].shape:
+                raise ValueError(f"{name}: {key} is {tuple(tensor.shape)}, {tuple(first['model'][key].shape)} "
+                                 f"in {names[0]}")
+    last = payloads[-1]["model"]
+    return {key: (sum(p["model"][key].double() for p in payloads) / len(payloads)).to(tensor.dtype)
+            if tensor.is_floating_point() else tensor for key, tensor in last.items()}
+
+
 def slim_model_file(source, destination, half=False, note=""):
     """Copy the inference part of checkpoint `source` to `destination` (atomically).
 
-    half: store weight tensors (ndim > 1) as float16. note: free text kept as provenance
-    (e.g. the command that trained the model). Returns the destination path.
+    source: a checkpoint, or a list of snapshots of one net, whose weights are averaged
+    (the rest comes from the last). half: store weight tensors (ndim > 1) as float16. note:
+    free text kept as provenance (e.g. the command that trained the model). Returns the
+    destination path.
     """
-    payload = read_model_file(source)
+    sources = [source] if isinstance(source, (str, Path)) else list(source)
+    if not sources:
+        raise ValueError("slim_model_file: no checkpoint given")
+    payloads = [read_model_file(path) for path in sources]
+    payload = payloads[-1]
     slim = {key: payload[key] for key in KEEP if key in payload}
+    if len(payloads) > 1:
+        slim["model"] = average_weights(payloads, [str(path) for path in sources])
     if half:
         # Only the weight tensors: biases and the input means are tiny and stay float32.
         slim["model"] = {name: tensor.half() if tensor.is_floating_point() and tensor.dim() > 1
                          else tensor for name, tensor in slim["model"].items()}
-    slim["provenance"] = {"source": Path(source).name, "note": note,
+    slim["provenance"] = {"source": " + ".join(Path(path).name for path in sources), "note": note,
                           "weights_dtype": "float16" if half else "float32"}
     atomic_torch_save(slim, destination)
     return Path(destination)
