@@ -45,15 +45,17 @@ def test_widen_copies_the_shipped_stage_one_before_training_it(tmp_path):
 
 
 @pytest.mark.parametrize(
-    "mode, scenes, stage2_iters, stage2_start, result",
+    "mode, scenes, stage2_iters, averaged, result",
     [
-        ("--refine", "--far-background 0.25", "--iters 400 ", "model_final", "crl/models/default.pt"),
-        ("--detail", "--far-background 0.25 --objects 12 30 --grain 0.6", "", "model_final", "out/model.pt"),
-        ("--ground", "--far-background 0.25 --ground 0.5", "--iters 400 ", "model_averaged", "out/model.pt"),
+        ("--refine", "--far-background 0.25", "--iters 400 ", (), "crl/models/default.pt"),
+        ("--detail", "--far-background 0.25 --objects 12 30 --grain 0.6", "", (), "out/model.pt"),
+        ("--ground", "--far-background 0.25 --ground 0.5", "--iters 400 ", (1600, 1800), "out/model.pt"),
+        ("--mixed", "--far-background 0.25 --ground 0.5 --objects 8 20 --grain 0.3", "--iters 400 ", (800, 1000),
+         "out/model.pt"),
     ],
 )
 def test_the_half_width_modes_train_the_shipped_file_on_their_scenes(
-    tmp_path, mode, scenes, stage2_iters, stage2_start, result
+    tmp_path, mode, scenes, stage2_iters, averaged, result
 ):
     lines = dry_run(tmp_path, mode)
     renders = [line for line in lines if "write_synthetic" in line]
@@ -62,13 +64,13 @@ def test_the_half_width_modes_train_the_shipped_file_on_their_scenes(
     assert stage1.startswith("train.sh 1F") and "dispfulnet_w2.prototxt" in stage1
     solver = f"solver_default_model_{mode[2:]}.prototxt --weights crl/models/default.pt"
     assert solver in stage1
+    stage2_start = "model_averaged" if averaged else "model_final"
     assert f"{stage2_iters}--weights out/1_1F/{stage2_start}.pt --weights crl/models/default.pt" in stage2
     averaging = [line for line in lines if line.startswith("python -m crl.cli slim out/1_1F/")]
-    if stage2_start == "model_averaged":  # the snapshots at 1600 and 1800 and the final weights
-        assert averaging == ["python -m crl.cli slim out/1_1F/checkpoint_iter_00001600.pt "
-                             "out/1_1F/checkpoint_iter_00001800.pt out/1_1F/model_final.pt out/1_1F/model_averaged.pt"]
-    else:
-        assert not averaging
+    snapshots = "".join(f"out/1_1F/checkpoint_iter_{iteration:08d}.pt " for iteration in averaged)
+    # The snapshots named and the final weights, averaged.
+    expected = [f"python -m crl.cli slim {snapshots}out/1_1F/model_final.pt out/1_1F/model_averaged.pt"]
+    assert averaging == (expected if averaged else [])
     if not stage2_iters:
         assert "--iters" not in stage2  # the solver's 800
     assert lines[-1].startswith(f"python -m crl.cli slim out/1_2F/model_final.pt {result} --half")

@@ -20,6 +20,7 @@
 #   tools/train_default_model.sh --refine [OUT]    (default OUT: runs/default_model_refined)
 #   tools/train_default_model.sh --detail [OUT]    (default OUT: runs/default_model_detailed)
 #   tools/train_default_model.sh --ground [OUT]    (default OUT: runs/default_model_ground)
+#   tools/train_default_model.sh --mixed [OUT]     (default OUT: runs/default_model_mixed)
 #
 # --continue trains the shipped file further instead of from scratch: stage 1 for 9000 more
 # iterations (solver_default_model_continue.prototxt), then stage 2 for 2000 from the new
@@ -41,6 +42,10 @@
 # and a quarter have far backgrounds: stage 1 for 2000 iterations
 # (solver_default_model_ground.prototxt), its snapshots at 1600, 1800 and 2000 averaged,
 # then stage 2 for 400 against the average.
+# --mixed trains the shipped file on (the --ground result, copied over it) on scenes that mix
+# half with ground planes, 8 to 20 objects and grain on 30% of the surfaces: stage 1 for 1200
+# iterations (solver_default_model_mixed.prototxt), its snapshots at 800, 1000 and 1200
+# averaged, then stage 2 for 400 against the average.
 #
 # The synthetic scenes (5000 train, 16 validation, 320 x 640, disparities up to 96 px) are
 # rendered once into OUT/synthetic in the FlyingThings3D layout (about 5 minutes) and read
@@ -59,7 +64,7 @@ PYTHON="${PYTHON:-$ROOT/.venv/bin/python}"
 MODE=scratch
 case "${1:-}" in
   --continue) MODE=continue; shift ;; --widen) MODE=widen; shift ;; --refine) MODE=refine; shift ;;
-  --detail) MODE=detail; shift ;; --ground) MODE=ground; shift ;;
+  --detail) MODE=detail; shift ;; --ground) MODE=ground; shift ;; --mixed) MODE=mixed; shift ;;
 esac
 case "$MODE" in
   continue) OUT="${1:-runs/default_model_continued}" ;;
@@ -67,6 +72,7 @@ case "$MODE" in
   refine) OUT="${1:-runs/default_model_refined}" ;;
   detail) OUT="${1:-runs/default_model_detailed}" ;;
   ground) OUT="${1:-runs/default_model_ground}" ;;
+  mixed) OUT="${1:-runs/default_model_mixed}" ;;
   *) OUT="${1:-runs/default_model}" ;;
 esac
 SHIPPED="$ROOT/crl/models/default.pt"
@@ -80,6 +86,7 @@ case "$MODE" in
   refine) SCENES=(--far-background 0.25) ;;
   detail) SCENES=(--far-background 0.25 --objects 12 30 --grain 0.6) ;;
   ground) SCENES=(--far-background 0.25 --ground 0.5) ;;
+  mixed) SCENES=(--far-background 0.25 --ground 0.5 --objects 8 20 --grain 0.3) ;;
 esac
 write_scenes() {  # split count
   local marker="$DATA/.complete_$1"
@@ -93,7 +100,7 @@ write_scenes test 16
 
 NARROW="$ROOT/prototxt/narrow"
 NET1="$NARROW/dispfulnet_w4.prototxt"
-case "$MODE" in widen|refine|detail|ground) NET1="$NARROW/dispfulnet_w2.prototxt" ;; esac
+case "$MODE" in widen|refine|detail|ground|mixed) NET1="$NARROW/dispfulnet_w2.prototxt" ;; esac
 COMMON=(--net1 "$NET1" --net2 "$NARROW/dispresnet_w4.prototxt"
         --data "F=$DATA" --crop 256x512 --out "$OUT")
 TRAIN_PY=(--augment dispnet --workers 0 --val-every 1000
@@ -128,6 +135,12 @@ if [ "$MODE" = ground ]; then
   train_half_width "$SHIPPED" "$ROOT/prototxt/solver_default_model_ground.prototxt" \
       "tools/train_default_model.sh, --continue, --widen, --refine, then --ground: 1F 2000 (its snapshots at 1600, 1800 and 2000 averaged) + 2F 400 more iterations, half the scenes on a ground plane" \
       "$OUT/model.pt" 400 "1600 1800"
+  exit 0
+fi
+if [ "$MODE" = mixed ]; then
+  train_half_width "$SHIPPED" "$ROOT/prototxt/solver_default_model_mixed.prototxt" \
+      "tools/train_default_model.sh, --continue, --widen, --refine, --ground, then --mixed: 1F 1200 (its snapshots at 800, 1000 and 1200 averaged) + 2F 400 more iterations, ground planes, more objects and grain" \
+      "$OUT/model.pt" 400 "800 1000"
   exit 0
 fi
 if [ "$MODE" = refine ]; then
