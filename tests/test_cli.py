@@ -146,8 +146,9 @@ def test_slim_averages_several_snapshots_and_refuses_other_nets(checkpoint, tmp_
     averaged = torch.load(tmp_path / "avg.pt", weights_only=False)["model"]
     assert all(torch.allclose(averaged[key].float(), value.float()) for key, value in original.items())
     single = write_checkpoint(tmp_path / "single.pt", stages=("dispfulnet",))
-    with pytest.raises(SystemExit, match="crl slim: .*another net"):
-        main(["slim", str(checkpoint), str(single), str(tmp_path / "bad.pt")])
+    assert main(["slim", str(checkpoint), str(single), str(tmp_path / "bad.pt")]) == 2
+    assert "single.pt: another net than" in capsys.readouterr().err
+    assert not (tmp_path / "bad.pt").exists()
 
 
 def test_help_shows_one_example_per_line(capsys):

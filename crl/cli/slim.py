@@ -25,9 +25,6 @@ def run(args):
     from crl.inference.model_file import slim_model_file
 
     check_output_file(args.output)
-    try:
-        path = slim_model_file(args.checkpoint, args.output, half=args.half, note=args.note)
-    except ValueError as error:
-        raise SystemExit(f"crl slim: {error}") from None
+    path = slim_model_file(args.checkpoint, args.output, half=args.half, note=args.note)
     print(f"wrote {path} ({os.path.getsize(path) / 1e6:.1f} MB)")
     return 0
