@@ -1,7 +1,7 @@
 """Random scene descriptions for the synthetic generator: planar textured layers.
 
-A scene is a background plane, optionally a ground plane, plus objects. Each layer is a planar surface seen in
-the left view: a shape (analytic, so membership can be evaluated at any real
+A scene is a background plane, optionally a ground plane, plus objects. Each layer is a
+planar surface seen in the left view: a shape (analytic, so membership can be evaluated at any real
 coordinate), a disparity plane d(x, y) = d0 + gx (x - cx) + gy (y - cy) in left-view
 pixels, and a texture attached to the surface. Because everything is analytic, the
 right view and the exact ground truth follow from geometry alone (see
@@ -110,8 +110,13 @@ def _plane_gradients(rng, box, d0, cx, cy, low, high):
     return 0.0, 0.0
 
 
+def _right_margin(max_disparity: float) -> int:
+    """Columns past the left view's right edge that the right view can see (up to max_disparity)."""
+    return int(np.ceil(max_disparity)) + 2
+
+
 def _background(rng, height, width, max_disparity, far: bool, grain: float) -> Layer:
-    margin = int(np.ceil(max_disparity)) + 2  # the right view sees up to max_disparity past the edge
+    margin = _right_margin(max_disparity)
     box = (0, 0, width + margin, height)
     if far:
         # Sky, distant hills, a far wall: real scenes have whole regions at (nearly) zero
@@ -131,13 +136,13 @@ def _ground(rng, height, width, max_disparity, background: Layer, grain: float) 
     Real scenes stand on one (Middlebury's floors, KITTI's road): a surface whose disparity
     grows steeply downwards, which slanted objects of at most `_MAX_SLOPE` never show.
     """
-    margin = int(np.ceil(max_disparity)) + 2
+    margin = _right_margin(max_disparity)
     horizon = int(rng.uniform(0.25, 0.75) * height)
     cx = width / 2
     at_horizon = float(background.disparity(np.array([cx]), np.array([float(horizon)]))[0])
     d0 = at_horizon + float(rng.uniform(0.0, 0.1)) * max_disparity
     bottom = float(rng.uniform(d0 + 0.1 * max_disparity, max_disparity))
-    gy = max(bottom - d0, 0.0) / max(height - horizon, 1)
+    gy = (bottom - d0) / (height - horizon)  # the horizon is at most 3/4 of the way down
     # A slight roll of the camera tilts the horizon; none where it would leave [0, max].
     gx = float(rng.uniform(-0.02, 0.02))
     corners = d0 + gx * (np.array([0.0, width + margin]) - cx)
@@ -164,7 +169,7 @@ def _object(rng, height, width, max_disparity, floor, grain: float) -> Layer | N
     reach = shape_extent(radius, aspect, wobble)
     x0, x1 = (
         max(int(np.floor(cx - reach)), 0),
-        min(int(np.ceil(cx + reach)) + 1, width + int(np.ceil(max_disparity)) + 2),
+        min(int(np.ceil(cx + reach)) + 1, width + _right_margin(max_disparity)),
     )
     y0, y1 = max(int(np.floor(cy - reach)), 0), min(int(np.ceil(cy + reach)) + 1, height)
     if x1 - x0 < 2 or y1 - y0 < 2:

@@ -5,7 +5,7 @@
 - weak texture: off both, a grey-level gradient under 2/255 (nothing to match);
 - the rest: textured, fronto-parallel or mildly slanted surfaces.
 
-The thresholds are those of tools/scene_statistics.py, so a region's share here and the
+tools/scene_statistics.py uses the same thresholds, so a region's share here and the
 statistics of the training scenes speak of the same pixels.
 """
 
