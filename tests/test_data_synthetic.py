@@ -209,6 +209,34 @@ def test_a_ground_plane_grows_nearer_downwards_from_its_horizon_and_both_views_m
         SyntheticStereo(length=1, ground=1.5)
 
 
+def test_tilted_objects_slant_steeply_in_y_mostly_nearer_downwards_and_both_views_match():
+    from crl.data.synthetic_scene import random_scene
+
+    def object_slopes(tilt):
+        slopes = []
+        for index in range(12):
+            rng = np.random.default_rng([5, index])
+            layers = random_scene(rng, HEIGHT, WIDTH, MAX_DISPARITY, num_objects=(6, 6), far_background=0.0, tilt=tilt)
+            slopes += [(layer.gx, layer.gy) for layer in layers[1:]]
+        return np.array(slopes)
+
+    plain, tilted = object_slopes(0.0), object_slopes(1.0)
+    assert np.abs(plain[:, 1]).max() <= 0.15  # the mild slants of untilted objects
+    # Halving to keep a big object's disparity in range flattens some; most stay steep.
+    steep = np.abs(tilted[:, 1]) >= 0.1
+    assert steep.mean() > 0.5 and (tilted[steep, 1] > 0).mean() > 0.6
+    assert np.abs(tilted[:, 0]).max() <= 0.15  # x slants, which bound invertibility, stay mild
+    scenes = SyntheticStereo(length=3, seed=6, height=HEIGHT, width=WIDTH, max_disparity=MAX_DISPARITY, tilt=1.0)
+    for index in range(3):
+        sample = scenes[index]
+        assert 0 <= float(sample["disparity"].min()) and float(sample["disparity"].max()) <= MAX_DISPARITY
+        visible = sample["noc_mask"][0]
+        warped = warp_right_to_left(sample["right"], sample["disparity"])
+        assert float((warped - sample["left"]).abs().amax(0)[visible].median()) < 0.03
+    with pytest.raises(ValueError, match="tilt"):
+        SyntheticStereo(length=1, tilt=-0.1)
+
+
 def test_check_scene_options_names_the_keyword_or_the_flag():
     from crl.data.scene_options import check_scene_options
 
@@ -229,6 +257,7 @@ def test_check_scene_options_names_the_keyword_or_the_flag():
         (["--grain", "1.5"], "--grain must be in [0, 1]"),
         (["--objects", "5", "2"], "--objects needs 0 <= LOW <= HIGH"),
         (["--ground", "-0.5"], "--ground must be in [0, 1]"),
+        (["--tilt", "1.5"], "--tilt must be in [0, 1]"),
     ],
 )
 def test_write_synthetic_cli_refuses_bad_grain_and_objects(tmp_path, capsys, arguments, message):
@@ -244,10 +273,10 @@ def test_write_synthetic_cli_writes_scenes_with_grain_objects_and_ground(tmp_pat
     from crl.data.write_synthetic import main
 
     main(["--root", str(tmp_path), "--count", "2", "--height", "48", "--width", "96", "--max-disparity", "30",
-          "--objects", "6", "8", "--grain", "1", "--far-background", "0", "--ground", "1"])
+          "--objects", "6", "8", "--grain", "1", "--far-background", "0", "--ground", "1", "--tilt", "1"])
     written = FlyingThings3D(str(tmp_path), split="train")
     expected = SyntheticStereo(length=2, seed=0, height=48, width=96, max_disparity=30.0,
-                               num_objects=(6, 8), far_background=0.0, grain=1.0, ground=1.0)
+                               num_objects=(6, 8), far_background=0.0, grain=1.0, ground=1.0, tilt=1.0)
     assert len(written) == 2
     for index in range(2):
         assert torch.equal(written[index]["left"], expected[index]["left"])

@@ -52,9 +52,20 @@ def test_ground_planes_raise_the_median_disparity_and_the_share_steep_in_y(capsy
     assert steep[1] > 5 * steep[0] and steep[1] > 10.0
 
 
+def test_tilted_objects_raise_the_share_steep_in_y(capsys):
+    assert tool.main(["--count", "6", "--far-background", "0"]) == 0
+    assert tool.main(["--count", "6", "--far-background", "0", "--tilt", "1"]) == 0
+    lines = [line for line in capsys.readouterr().out.splitlines() if line.startswith("| synthetic")]
+    steep = [float(line.split("|")[9].strip().rstrip("%")) for line in lines]
+    assert "tilt 1" in lines[1] and steep[1] > 5 * steep[0] and steep[1] > 10.0
+
+
 @pytest.mark.parametrize(
     "arguments",
-    [["--count", "0"], ["--far-background", "2"], ["--grain", "-1"], ["--objects", "3", "1"], ["--ground", "7"]],
+    [
+        ["--count", "0"], ["--far-background", "2"], ["--grain", "-1"], ["--objects", "3", "1"], ["--ground", "7"],
+        ["--tilt", "-1"],
+    ],
 )
 def test_bad_arguments_are_refused(arguments, capsys):
     with pytest.raises(SystemExit):

@@ -6,6 +6,7 @@ for each --far-background fraction of synthetic scenes.
     python tools/scene_statistics.py --count 200 --far-background 0 0.25
     python tools/scene_statistics.py --count 200 --far-background 0.25 --objects 12 30 --grain 0.6
     python tools/scene_statistics.py --count 200 --far-background 0.25 --ground 0.5
+    python tools/scene_statistics.py --count 200 --far-background 0.25 --ground 0.5 --tilt 0.5
 
 Weak texture is a grey-level gradient under 2/255 per pixel (where matching has nothing to
 hold on to); depth edges are the share of horizontal neighbours with ground truth whose
@@ -68,12 +69,12 @@ def motorcycle_row() -> dict:
     return statistics([view], [disparity])
 
 
-def synthetic_row(count: int, far_background: float, objects=(4, 12), grain: float = 0.0, ground: float = 0.0) -> dict:
+def synthetic_row(count: int, far_background: float, **knobs) -> dict:
+    """Statistics of `count` training scenes; `knobs` are SyntheticStereo's other scene keywords."""
     from crl.data import SyntheticStereo
 
     scenes = SyntheticStereo(
-        count, seed=0, split="train", height=320, width=640, max_disparity=96,
-        num_objects=tuple(objects), far_background=far_background, grain=grain, ground=ground,
+        count, seed=0, split="train", height=320, width=640, max_disparity=96, far_background=far_background, **knobs
     )
     renderings = [scenes.rendering(i) for i in range(count)]
     return statistics([r.left for r in renderings], [r.disparity for r in renderings])
@@ -87,7 +88,7 @@ def format_row(name: str, row: dict) -> str:
 
 
 def main(argv=None) -> int:
-    from crl.data.scene_options import add_scene_arguments, check_scene_options
+    from crl.data.scene_options import add_scene_arguments, check_scene_options, scene_knobs
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--count", type=int, default=200, help="synthetic scenes per row (default 200)")
@@ -101,9 +102,7 @@ def main(argv=None) -> int:
         parser.error(f"--count must be at least 1, got {args.count}")
     try:
         for fraction in args.far_background:
-            check_scene_options(
-                num_objects=args.objects, flags=True, far_background=fraction, grain=args.grain, ground=args.ground
-            )
+            check_scene_options(flags=True, far_background=fraction, **scene_knobs(args))
     except ValueError as error:
         parser.error(str(error))
     print("| scenes | " + " | ".join(COLUMNS) + " |")
@@ -112,8 +111,10 @@ def main(argv=None) -> int:
     scenes = f"{args.objects[0]}-{args.objects[1]} objects, grain {args.grain:g}"
     if args.ground:
         scenes += f", ground {args.ground:g}"
+    if args.tilt:
+        scenes += f", tilt {args.tilt:g}"
     for fraction in args.far_background:
-        row = synthetic_row(args.count, fraction, args.objects, args.grain, args.ground)
+        row = synthetic_row(args.count, fraction, **scene_knobs(args))
         print(format_row(f"synthetic, {args.count} scenes, {scenes}, far background {fraction:g}", row))
     return 0
 

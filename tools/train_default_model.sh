@@ -8,9 +8,10 @@
 # BF16), then --continue (about 90), then --widen (stage 1 at 1/2 width; about 110 in float32
 # on 2 AVX2 cores), then --refine (about 135 on 2 AVX2 cores, partly beside other jobs). Run
 # them in that order: each of --continue, --widen and --refine reads crl/models/default.pt as
-# the mode before left it. --detail (about 105 minutes on 2 AVX2 cores) and --ground (about
-# 90) are experiments: each trains the shipped file on further and writes its result to
-# OUT/model.pt, leaving the shipped file as it is (docs/model.md says what each measured).
+# the mode before left it. --detail (about 105 minutes on 2 AVX2 cores), --ground (about
+# 90), --mixed and --tilted (about 50 each) are experiments: each trains the shipped file on
+# further and writes its result to OUT/model.pt, leaving the shipped file as it is
+# (docs/model.md says what each measured; --mixed's result was copied over the shipped file).
 # Rerunning the same command continues where a killed run stopped; finished segments are
 # skipped.
 #
@@ -21,6 +22,7 @@
 #   tools/train_default_model.sh --detail [OUT]    (default OUT: runs/default_model_detailed)
 #   tools/train_default_model.sh --ground [OUT]    (default OUT: runs/default_model_ground)
 #   tools/train_default_model.sh --mixed [OUT]     (default OUT: runs/default_model_mixed)
+#   tools/train_default_model.sh --tilted [OUT]    (default OUT: runs/default_model_tilted)
 #
 # --continue trains the shipped file further instead of from scratch: stage 1 for 9000 more
 # iterations (solver_default_model_continue.prototxt), then stage 2 for 2000 from the new
@@ -46,6 +48,10 @@
 # half with ground planes, 8 to 20 objects and grain on 30% of the surfaces: stage 1 for 1200
 # iterations (solver_default_model_mixed.prototxt), its snapshots at 800, 1000 and 1200
 # averaged, then stage 2 for 400 against the average.
+# --tilted trains the shipped file on (the --mixed result) on the --mixed scenes with three
+# objects in four tilted steeply in y (0.1 to 0.6 px a row, like a table top), which brings
+# the share of surfaces steep in y near Motorcycle's (docs/data.md): stage 1 for 1200
+# iterations (solver_default_model_tilted.prototxt), averaged as --mixed, stage 2 for 400.
 #
 # The synthetic scenes (5000 train, 16 validation, 320 x 640, disparities up to 96 px) are
 # rendered once into OUT/synthetic in the FlyingThings3D layout (about 5 minutes) and read
@@ -65,6 +71,7 @@ MODE=scratch
 case "${1:-}" in
   --continue) MODE=continue; shift ;; --widen) MODE=widen; shift ;; --refine) MODE=refine; shift ;;
   --detail) MODE=detail; shift ;; --ground) MODE=ground; shift ;; --mixed) MODE=mixed; shift ;;
+  --tilted) MODE=tilted; shift ;;
 esac
 case "$MODE" in
   continue) OUT="${1:-runs/default_model_continued}" ;;
@@ -73,6 +80,7 @@ case "$MODE" in
   detail) OUT="${1:-runs/default_model_detailed}" ;;
   ground) OUT="${1:-runs/default_model_ground}" ;;
   mixed) OUT="${1:-runs/default_model_mixed}" ;;
+  tilted) OUT="${1:-runs/default_model_tilted}" ;;
   *) OUT="${1:-runs/default_model}" ;;
 esac
 SHIPPED="$ROOT/crl/models/default.pt"
@@ -87,6 +95,7 @@ case "$MODE" in
   detail) SCENES=(--far-background 0.25 --objects 12 30 --grain 0.6) ;;
   ground) SCENES=(--far-background 0.25 --ground 0.5) ;;
   mixed) SCENES=(--far-background 0.25 --ground 0.5 --objects 8 20 --grain 0.3) ;;
+  tilted) SCENES=(--far-background 0.25 --ground 0.5 --objects 8 20 --grain 0.3 --tilt 0.75) ;;
 esac
 write_scenes() {  # split count
   local marker="$DATA/.complete_$1"
@@ -100,7 +109,7 @@ write_scenes test 16
 
 NARROW="$ROOT/prototxt/narrow"
 NET1="$NARROW/dispfulnet_w4.prototxt"
-case "$MODE" in widen|refine|detail|ground|mixed) NET1="$NARROW/dispfulnet_w2.prototxt" ;; esac
+case "$MODE" in widen|refine|detail|ground|mixed|tilted) NET1="$NARROW/dispfulnet_w2.prototxt" ;; esac
 COMMON=(--net1 "$NET1" --net2 "$NARROW/dispresnet_w4.prototxt"
         --data "F=$DATA" --crop 256x512 --out "$OUT")
 TRAIN_PY=(--augment dispnet --workers 0 --val-every 1000
@@ -140,6 +149,12 @@ fi
 if [ "$MODE" = mixed ]; then
   train_half_width "$SHIPPED" "$ROOT/prototxt/solver_default_model_mixed.prototxt" \
       "tools/train_default_model.sh, --continue, --widen, --refine, --ground, then --mixed: 1F 1200 (its snapshots at 800, 1000 and 1200 averaged) + 2F 400 more iterations, ground planes, more objects and grain" \
+      "$OUT/model.pt" 400 "800 1000"
+  exit 0
+fi
+if [ "$MODE" = tilted ]; then
+  train_half_width "$SHIPPED" "$ROOT/prototxt/solver_default_model_tilted.prototxt" \
+      "tools/train_default_model.sh, --continue, --widen, --refine, --ground, --mixed, then --tilted: 1F 1200 (its snapshots at 800, 1000 and 1200 averaged) + 2F 400 more iterations, the mixed scenes with tilted objects" \
       "$OUT/model.pt" 400 "800 1000"
   exit 0
 fi

@@ -32,6 +32,7 @@ class SyntheticStereo(Dataset):
         far_background: fraction of scenes whose background is far (disparity 0 to 2 px).
         grain: fraction of surfaces whose texture carries fine, pixel-scale grain.
         ground: fraction of scenes with a ground plane (a floor or road) from a horizon row down.
+        tilt: fraction of objects tilted steeply in y (0.1 to 0.6 px a row).
 
     Items: the contract dict plus `noc_mask` (visible in the right view) and `occ_mask`.
     """
@@ -48,11 +49,14 @@ class SyntheticStereo(Dataset):
         far_background=0.25,
         grain=0.0,
         ground=0.0,
+        tilt=0.0,
     ):
         if split not in _SPLIT_CODES:
             raise ValueError(f"SyntheticStereo: split must be one of {sorted(_SPLIT_CODES)}, got {split!r}")
         try:
-            check_scene_options(num_objects=num_objects, far_background=far_background, grain=grain, ground=ground)
+            check_scene_options(
+                num_objects=num_objects, far_background=far_background, grain=grain, ground=ground, tilt=tilt
+            )
         except ValueError as error:
             raise ValueError(f"SyntheticStereo: {error}") from None
         if length < 0 or height < 8 or width < 8 or max_disparity <= 1:
@@ -66,6 +70,7 @@ class SyntheticStereo(Dataset):
         self.far_background = float(far_background)
         self.grain = float(grain)
         self.ground = float(ground)
+        self.tilt = float(tilt)
 
     def __len__(self) -> int:
         return self.length
@@ -80,7 +85,7 @@ class SyntheticStereo(Dataset):
         rng = np.random.default_rng([self.seed, _SPLIT_CODES[self.split], index])
         layers = random_scene(
             rng, self.height, self.width, self.max_disparity, self.num_objects, self.far_background, self.grain,
-            self.ground,
+            self.ground, self.tilt,
         )
         result = render(layers, self.height, self.width)
         result.left = quantise(result.left)

@@ -19,6 +19,10 @@ from crl.data.synthetic_textures import random_texture
 SHAPES = ("ellipse", "rectangle", "blob", "ring")
 _ANGLE_BINS = 2048  # blob outlines are tabulated per angle: the same table serves both views
 _MAX_SLOPE = 0.15  # |gx| < 1 keeps x -> x - d(x) invertible; FlyingThings3D slants are mild
+# A tilted object's slant in y, px a row: a table top, a seat, a bike's frame seen from above
+# the eye line. Only gx bounds invertibility, so gy may be steep; most tilt like a floor.
+_TILT_SLOPE = (0.1, 0.6)
+_TILT_DOWNWARDS = 0.75
 
 
 @dataclasses.dataclass
@@ -97,9 +101,16 @@ def _angle_bin(u: np.ndarray, v: np.ndarray) -> np.ndarray:
     return np.rint((np.arctan2(v, u) + np.float32(np.pi)) * scale).astype(np.intp)
 
 
-def _plane_gradients(rng, box, d0, cx, cy, low, high):
-    """Random slants, halved until d stays in [low, high] over the box corners."""
+def _plane_gradients(rng, box, d0, cx, cy, low, high, tilt: float = 0.0):
+    """Random slants, halved until d stays in [low, high] over the box corners.
+
+    With probability `tilt` the slant in y is steep (`_TILT_SLOPE`), nearer downwards
+    with probability `_TILT_DOWNWARDS`.
+    """
     gx, gy = rng.uniform(-_MAX_SLOPE, _MAX_SLOPE, size=2) * rng.uniform(0.0, 1.0)
+    if tilt > 0 and rng.random() < tilt:  # no draw at 0: the scenes of earlier releases
+        sign = 1.0 if rng.random() < _TILT_DOWNWARDS else -1.0
+        gy = sign * rng.uniform(*_TILT_SLOPE)
     x0, y0, x1, y1 = box
     corners_x, corners_y = np.array([x0, x1, x0, x1]), np.array([y0, y0, y1, y1])
     for _ in range(8):
@@ -152,7 +163,7 @@ def _ground(rng, height, width, max_disparity, background: Layer, grain: float) 
     return Layer("plane", d0, gx, gy, 0, horizon, width + margin, height, texture=texture, cx=cx, cy=horizon)
 
 
-def _object(rng, height, width, max_disparity, floor, grain: float) -> Layer | None:
+def _object(rng, height, width, max_disparity, floor, grain: float, tilt: float) -> Layer | None:
     shape = SHAPES[int(rng.integers(len(SHAPES)))]
     radius = float(np.exp(rng.uniform(np.log(0.03), np.log(0.3))) * width)
     aspect = (
@@ -174,7 +185,7 @@ def _object(rng, height, width, max_disparity, floor, grain: float) -> Layer | N
     y0, y1 = max(int(np.floor(cy - reach)), 0), min(int(np.ceil(cy + reach)) + 1, height)
     if x1 - x0 < 2 or y1 - y0 < 2:
         return None
-    gx, gy = _plane_gradients(rng, (x0, y0, x1, y1), d0, cx, cy, 0.5, max_disparity)
+    gx, gy = _plane_gradients(rng, (x0, y0, x1, y1), d0, cx, cy, 0.5, max_disparity, tilt)
     texture = random_texture(rng, y1 - y0, x1 - x0, grain)
     return Layer(
         shape,
@@ -205,12 +216,14 @@ def random_scene(
     far_background: float = 0.25,
     grain: float = 0.0,
     ground: float = 0.0,
+    tilt: float = 0.0,
 ) -> list[Layer]:
     """A background plane and a random number (within `num_objects`, inclusive) of objects.
 
     With probability `far_background` the background is far: disparity within [0, 2] px.
     Each surface's texture gets fine grain with probability `grain`. With probability
-    `ground` a ground plane covers the view from a horizon row down.
+    `ground` a ground plane covers the view from a horizon row down. Each object is tilted
+    (steeply slanted in y, 0.1 to 0.6 px a row) with probability `tilt`.
     """
     # No draw at all for a knob at 0: those scenes stay the ones of earlier releases.
     far = far_background > 0 and rng.random() < far_background
@@ -220,5 +233,5 @@ def random_scene(
     if ground > 0 and rng.random() < ground:
         surfaces.append(_ground(rng, height, width, max_disparity, background, grain))
     count = int(rng.integers(num_objects[0], num_objects[1] + 1))
-    objects = [_object(rng, height, width, max_disparity, floor, grain) for _ in range(count)]
+    objects = [_object(rng, height, width, max_disparity, floor, grain, tilt) for _ in range(count)]
     return surfaces + [layer for layer in objects if layer is not None]

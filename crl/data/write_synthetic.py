@@ -1,7 +1,7 @@
 """Writes synthetic scenes to disk in the SceneFlow FlyingThings3D layout.
 
     python -m crl.data.write_synthetic --root DIR --count 200 [--split train] [--seed 0]
-        [--far-background F] [--objects LOW HIGH] [--grain G] [--ground G]
+        [--far-background F] [--objects LOW HIGH] [--grain G] [--ground G] [--tilt T]
 
 Files (10 frames, 0006..0015, per sequence, like FlyingThings3D; letter A):
     frames_cleanpass/TRAIN/A/0000/{left,right}/0006.png
@@ -21,7 +21,7 @@ from tqdm import tqdm
 
 from crl.data.images import write_rgb
 from crl.data.pfm import write_pfm
-from crl.data.scene_options import add_scene_arguments, check_scene_options
+from crl.data.scene_options import add_scene_arguments, check_scene_options, scene_knobs
 from crl.data.synthetic import SyntheticStereo, to_uint8
 
 FRAMES_PER_SEQUENCE = 10
@@ -86,16 +86,12 @@ def main(argv=None) -> None:
     add_scene_arguments(parser)
     args = parser.parse_args(argv)
     try:
-        check_scene_options(
-            num_objects=args.objects, flags=True, far_background=args.far_background, grain=args.grain,
-            ground=args.ground,
-        )
+        check_scene_options(flags=True, far_background=args.far_background, **scene_knobs(args))
     except ValueError as error:
         parser.error(str(error))
     dataset = SyntheticStereo(
         args.count, args.seed, args.split, args.height, args.width, args.max_disparity,
-        num_objects=tuple(args.objects), far_background=args.far_background, grain=args.grain,
-        ground=args.ground,
+        far_background=args.far_background, **scene_knobs(args),
     )
     write_sceneflow(dataset, args.root, progress=True)
 
