@@ -86,6 +86,17 @@ def test_infer_bf16_writes_a_disparity_close_to_float32(checkpoint, tmp_path):
     assert np.abs(maps[True] - maps[False]).mean() <= 0.02 * np.abs(maps[False]).mean() + 1e-3
 
 
+def test_infer_winograd_writes_the_disparity_of_the_direct_convolutions(tmp_path):
+    left, right = write_pair(tmp_path, "w", size=(96, 160))
+    maps = {}
+    for flag in ([], ["--winograd"]):  # the shipped model: it has layers wide enough for Winograd
+        out = tmp_path / ("out" + "".join(flag))
+        assert main(["infer", "--left", str(left), "--right", str(right), "--output", str(out),
+                     "--format", "npy", *flag]) == 0
+        maps[bool(flag)] = np.load(out / "w.npy")
+    assert np.abs(maps[True] - maps[False]).mean() < 1e-3
+
+
 def test_infer_errors_name_the_inputs(checkpoint, tmp_path, capsys):
     left, _ = write_pair(tmp_path, "a", size=(64, 100))
     write_rgb(tmp_path / "other.png", np.zeros((64, 90, 3), np.uint8))

@@ -91,6 +91,7 @@ def test_crl_infer_with_a_release_writes_its_disparity(tmp_path, capsys, dispnet
     (["--prototxt", "PROTOTXT", "--caffemodel", "CAFFEMODEL", "--pad"], "as it is: without --pad"),
     (["--prototxt", "PROTOTXT", "--caffemodel", "CAFFEMODEL", "--compile", "--max-megapixels", "2"],
      "as it is: without --compile, --max-megapixels"),
+    (["--prototxt", "PROTOTXT", "--caffemodel", "CAFFEMODEL", "--winograd"], "as it is: without --winograd"),
     (["--prototxt", "NOT_RELEASE", "--caffemodel", "CAFFEMODEL"], "not a release net crl can convert"),
     (["--prototxt", "PROTOTXT", "--caffemodel", "GARBAGE"], "garbage.caffemodel: not a valid caffemodel"),
 ])

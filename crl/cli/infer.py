@@ -16,6 +16,7 @@ EPILOG = """examples:
   crl infer --left 'MiddEval3/trainingQ/*/im0.png' --right 'MiddEval3/trainingQ/*/im1.png'
   crl infer --left im0.png --right im1.png --calib calib.txt --calib-scale 0.25   # + depth, PLY
   crl infer --left 'kitti/image_2/*_10.png' --right 'kitti/image_3/*_10.png' --compile --bf16
+  crl infer --left im0.png --right im1.png --winograd
   crl infer --left im0.png --right im1.png --prototxt deploy.prototxt --caffemodel crl.caffemodel
 """
 
@@ -37,6 +38,10 @@ def add_arguments(parser):
                         help="convolutions in bfloat16 (autocast): faster on CPUs with bfloat16 "
                              "instructions for wide nets, a small difference from float32 "
                              "(docs/benchmarks.md)")
+    parser.add_argument("--winograd", action="store_true",
+                        help="3 x 3 convolutions by Winograd F(4x4, 3x3): 4x fewer "
+                             "multiplications, faster float32 on the CPU for wide nets "
+                             "(docs/inference.md)")
     parser.add_argument("--compile", action="store_true",
                         help="run the net through torch.compile (inductor, frozen weights): "
                              "faster passes after a first one that compiles, which takes a "
@@ -113,7 +118,8 @@ def release_predictor(args, device):
     if not (args.prototxt and args.caffemodel):
         raise ValueError("--prototxt and --caffemodel go together")
     options = {"--checkpoint": args.checkpoint, "--pad": args.pad, "--bf16": args.bf16,
-               "--compile": args.compile, "--max-megapixels": args.max_megapixels}
+               "--compile": args.compile, "--max-megapixels": args.max_megapixels,
+               "--winograd": args.winograd}
     given = [flag for flag, value in options.items() if value]
     if given:
         raise ValueError(f"--prototxt / --caffemodel run the release as it is: without "
@@ -147,7 +153,8 @@ def run(args):
             print(warning, file=sys.stderr)
         predictor = load_predictor(checkpoint, device=device, fit_mode="pad" if args.pad else "resize",
                                    autocast_dtype=torch.bfloat16 if args.bf16 else None,
-                                   compile=args.compile, max_megapixels=args.max_megapixels)
+                                   compile=args.compile, max_megapixels=args.max_megapixels,
+                                   winograd=args.winograd)
     progress = tqdm(pairs, unit="pair", disable=args.no_progress or len(pairs) == 1)
     for name, left_path, right_path in progress:
         left, right, left_rgb = read_pair(left_path, right_path,

@@ -15,6 +15,7 @@ from crl.inference.compiled import compile_forward, forward_blobs
 from crl.inference.device import resolve_device
 from crl.inference.fit import check_min_size, fit_pair
 from crl.net.cascade import STAGE1_DISPARITY  # the blob that joins the stages
+from crl.ops.winograd import use_winograd
 from crl.train.checkpoint import check_layout
 
 
@@ -82,6 +83,10 @@ class Predictor:
         compile: run the net through torch.compile (TorchInductor, frozen weights;
             crl/inference/compiled.py). Each new net input size compiles on its first call
             (tens of seconds or more); the eager net stays the reference.
+        winograd: run the 3 x 3 stride-1 convolutions with enough channels by Winograd
+            F(4x4, 3x3) (crl.ops.winograd): 4x fewer multiplications, float32 on the CPU
+            only (under autocast or on other devices the layers stay direct); outputs move
+            by about 1e-5 of their size.
         max_megapixels: None (the whole pair in one pass) or the most net-input pixels of
             one pass, in millions: a larger pair runs in overlapping full-width bands
             (crl/inference/bands.py), for pairs whose whole pass would not fit in memory.
@@ -92,11 +97,12 @@ class Predictor:
 
     def __init__(self, network, device="cpu", fit_mode="resize",
                  memory_format=torch.channels_last, autocast_dtype=None, compile=False,
-                 max_megapixels=None):
+                 max_megapixels=None, winograd=False):
         self.device = resolve_device(device)
         self.memory_format = memory_format
         self.autocast_dtype = autocast_dtype
         self.network = network.to(self.device, memory_format=memory_format).eval()
+        self.winograd_layers = use_winograd(self.network) if winograd else 0
         self.fit_mode = fit_mode
         self.stage_blobs = self._stage_blobs()
         forward = forward_blobs(self.network, self.stage_blobs, self.device.type, autocast_dtype)
@@ -115,7 +121,7 @@ class Predictor:
     @classmethod
     def from_checkpoint(cls, path, device="cpu", fit_mode="resize",
                         memory_format=torch.channels_last, autocast_dtype=None, compile=False,
-                        max_megapixels=None):
+                        max_megapixels=None, winograd=False):
         payload = read_model_file(path)
         network = build_from_specs(list(payload["spec_text"].values()))
         state = {name: tensor.float() if tensor.is_floating_point() else tensor
@@ -126,7 +132,8 @@ class Predictor:
             raise ModelFileError(f"{path}: weights do not fit the spec stored with them: {error}") \
                 from error
         return cls(network, device=device, fit_mode=fit_mode, memory_format=memory_format,
-                   autocast_dtype=autocast_dtype, compile=compile, max_megapixels=max_megapixels)
+                   autocast_dtype=autocast_dtype, compile=compile, max_megapixels=max_megapixels,
+                   winograd=winograd)
 
     @torch.no_grad()
     def predict(self, left, right):
@@ -156,8 +163,8 @@ class Predictor:
 
 
 def load_predictor(path, device="cpu", fit_mode="resize", autocast_dtype=None, compile=False,
-                   max_megapixels=None):
+                   max_megapixels=None, winograd=False):
     """A checkpoint file -> Predictor (used by tools/evaluate.py and the crl command)."""
     return Predictor.from_checkpoint(path, device=device, fit_mode=fit_mode,
                                      autocast_dtype=autocast_dtype, compile=compile,
-                                     max_megapixels=max_megapixels)
+                                     max_megapixels=max_megapixels, winograd=winograd)

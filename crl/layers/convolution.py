@@ -11,6 +11,8 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
+from crl.ops.winograd import winograd_conv2d, winograd_weight
+
 from crl.layers.checks import (UNBOUNDED, expect_at_least, expect_bottoms, expect_parameters_fit,
                                expect_same_shapes)
 from crl.layers.fillers import fill
@@ -22,6 +24,8 @@ class Convolution(nn.Module):
     """N x C_in x H x W -> N x C_out x Ho x Wo for each bottom, one shared weight and bias.
 
     `transposed` makes it Caffe's Deconvolution (torch's conv_transpose2d, same layout).
+    `winograd` (off by default; crl.ops.winograd.use_winograd sets it on the layers it suits)
+    runs a 3 x 3 stride-1 layer by Winograd F(4x4, 3x3) on CPU float inputs outside autocast.
     """
 
     def __init__(self, in_channels, out_channels, kernel, stride, pad, dilation, group, bias,
@@ -33,11 +37,27 @@ class Convolution(nn.Module):
         shape = self.weight_shape(in_channels, out_channels, kernel, group, transposed)
         self.weight = nn.Parameter(torch.empty(shape))
         self.bias = nn.Parameter(torch.zeros(out_channels)) if bias else None
+        self.winograd = False
+        self._winograd_cache = None  # (the weight's identity and version, U)
+
+    def _runs_winograd(self, x: torch.Tensor) -> bool:
+        return (self.winograd and x.device.type == "cpu" and x.dtype in (torch.float32, torch.float64)
+                and self.weight.dtype == x.dtype and not torch.is_autocast_enabled("cpu"))
+
+    def _winograd_weight(self) -> torch.Tensor:
+        """U of the current weights, recomputed only when they changed (an optimiser step, .to())."""
+        key = (self.weight.data_ptr(), self.weight._version, self.weight.dtype)
+        if self._winograd_cache is None or self._winograd_cache[0] != key:
+            self._winograd_cache = (key, winograd_weight(self.weight))
+        return self._winograd_cache[1]
 
     def forward(self, *bottoms: torch.Tensor) -> torch.Tensor | tuple[torch.Tensor, ...]:
         if self.transposed:
             tops = tuple(F.conv_transpose2d(x, self.weight, self.bias, self.stride, self.pad, 0,
                                             self.group, self.dilation) for x in bottoms)
+        elif self._runs_winograd(bottoms[0]):
+            transformed = self._winograd_weight()
+            tops = tuple(winograd_conv2d(x, self.weight, self.bias, self.pad, transformed) for x in bottoms)
         else:
             tops = tuple(F.conv2d(x, self.weight, self.bias, self.stride, self.pad,
                                   self.dilation, self.group) for x in bottoms)
@@ -53,7 +73,8 @@ class Convolution(nn.Module):
         kind = "deconv" if self.transposed else "conv"
         return (f"{kind} {self.in_channels}->{self.out_channels}, kernel={self.kernel}, "
                 f"stride={self.stride}, pad={self.pad}, dilation={self.dilation}, "
-                f"group={self.group}, bias={self.bias is not None}")
+                f"group={self.group}, bias={self.bias is not None}"
+                + (", winograd" if self.winograd else ""))
 
 
 def _per_axis(block, layer, name: str, stem: str, default: int) -> tuple:

@@ -6,6 +6,7 @@ disparity}` at net size (N x 1 x H x W, in net-input pixels):
     eager-fp32-nchw   the nets' own layout, float32: the reference
     eager-fp32-cl     weights and activations channels_last (crl infer's default)
     eager-bf16-cl     channels_last, bfloat16 autocast (crl infer --bf16)
+    winograd-fp32-cl  channels_last, the wide 3 x 3 layers by Winograd (crl infer --winograd)
     compiled-fp32     torch.compile (inductor, frozen weights; crl.inference.compiled)
     compiled-bf16     the same under bfloat16 autocast (crl infer --compile --bf16)
     onnxruntime-fp32  the file `crl export x.onnx` writes, in ONNX Runtime's CPU provider
@@ -24,22 +25,25 @@ import torch
 import torch.nn as nn
 
 from crl.inference.compiled import compile_forward, forward_blobs
+from crl.ops.winograd import use_winograd
 
 
 @dataclass(frozen=True)
 class Mode:
-    """How a mode runs: the layout, the autocast type, and the engine."""
+    """How a mode runs: the layout, the autocast type, the engine, and Winograd or not."""
 
     name: str
     memory_format: torch.memory_format
     autocast_dtype: torch.dtype | None
     engine: str  # "eager", "compiled" or "onnxruntime"
+    winograd: bool = False
 
 
 MODES = {mode.name: mode for mode in (
     Mode("eager-fp32-nchw", torch.contiguous_format, None, "eager"),
     Mode("eager-fp32-cl", torch.channels_last, None, "eager"),
     Mode("eager-bf16-cl", torch.channels_last, torch.bfloat16, "eager"),
+    Mode("winograd-fp32-cl", torch.channels_last, None, "eager", winograd=True),
     Mode("compiled-fp32", torch.channels_last, None, "compiled"),
     Mode("compiled-bf16", torch.channels_last, torch.bfloat16, "compiled"),
     Mode("onnxruntime-fp32", torch.contiguous_format, None, "onnxruntime"),
@@ -66,18 +70,21 @@ def stage_blobs(network: nn.Module) -> list:
 
 
 class NetCopies:
-    """One copy of a net per memory layout (.to(memory_format) converts the weights in
-    place, so two layouts cannot share one module); every copy in eval mode."""
+    """One copy of a net per memory layout and Winograd setting (.to(memory_format) converts
+    the weights in place, and the setting is the layers', so two cannot share one module);
+    every copy in eval mode."""
 
     def __init__(self, network: nn.Module):
         self._source = network.eval()
         self._copies: dict = {}
 
-    def get(self, memory_format: torch.memory_format) -> nn.Module:
-        if memory_format not in self._copies:
-            self._copies[memory_format] = copy.deepcopy(self._source).to(
-                memory_format=memory_format).eval()
-        return self._copies[memory_format]
+    def get(self, memory_format: torch.memory_format, winograd: bool = False) -> nn.Module:
+        key = (memory_format, winograd)
+        if key not in self._copies:
+            network = copy.deepcopy(self._source).to(memory_format=memory_format).eval()
+            use_winograd(network, winograd)
+            self._copies[key] = network
+        return self._copies[key]
 
 
 def onnx_session(network: nn.Module, shape: tuple, threads: int, folder: str):
@@ -101,7 +108,7 @@ def build_runner(mode: Mode, copies: NetCopies, shape: tuple, threads: int,
 
     Inputs are taken in any layout and brought to the mode's. onnxruntime needs `folder`
     for the exported file. Compiled modes compile on their first call (under no_grad)."""
-    network = copies.get(mode.memory_format)
+    network = copies.get(mode.memory_format, mode.winograd)
     if mode.engine == "onnxruntime":
         session = onnx_session(network, shape, threads, folder or tempfile.mkdtemp())
         blob = network.disparity_blob
