@@ -4,7 +4,7 @@ import pytest
 import torch
 import torch.nn.functional as F
 
-from crl.ops.winograd import MIN_CHANNELS, suits_winograd, use_winograd, winograd_conv2d, winograd_weight
+from crl.ops.winograd import MIN_IN_CHANNELS, MIN_OUT_CHANNELS, suits_winograd, use_winograd, winograd_conv2d, winograd_weight
 
 from isa_paths import ISA_PATHS, run_under_isa
 
@@ -112,8 +112,9 @@ def _layer(in_channels, out_channels, kernel=(3, 3), stride=(1, 1), transposed=F
 
 
 def test_only_wide_three_by_three_stride_one_layers_suit_it():
-    assert suits_winograd(_layer(MIN_CHANNELS, MIN_CHANNELS))
-    assert not suits_winograd(_layer(MIN_CHANNELS - 1, 128))  # too few channels to pay
+    assert suits_winograd(_layer(MIN_IN_CHANNELS, MIN_OUT_CHANNELS))
+    assert not suits_winograd(_layer(MIN_IN_CHANNELS - 1, 128))  # too few channels to pay
+    assert not suits_winograd(_layer(128, MIN_OUT_CHANNELS - 1))
     assert not suits_winograd(_layer(128, 128, stride=(2, 2)))
     assert not suits_winograd(_layer(128, 128, kernel=(5, 5)))
     assert not suits_winograd(_layer(128, 128, kernel=(4, 4), transposed=True))

@@ -22,9 +22,10 @@ _G = (
     (1 / 24, -1 / 12, 1 / 6),
     (0.0, 0.0, 1.0),
 )
-# Below this many input or output channels the direct convolution is faster on the CPUs
-# measured (docs/benchmarks.md): the transforms cost per channel, the saving per pair.
-MIN_CHANNELS = 64
+# Below these channel counts the direct convolution is faster on the CPUs measured
+# (docs/benchmarks.md): the transforms cost per channel, the saving per channel pair. Per
+# layer on 2 AVX2 cores: 97 -> 32 and 64 -> 64 gained 1.3-1.4x, 32 -> 32 lost 10%.
+MIN_IN_CHANNELS, MIN_OUT_CHANNELS = 64, 32
 
 
 def winograd_weight(weight: torch.Tensor) -> torch.Tensor:
@@ -83,7 +84,8 @@ def suits_winograd(module: nn.Module) -> bool:
         and tuple(module.stride) == (1, 1)
         and tuple(module.dilation) == (1, 1)
         and module.group == 1
-        and min(module.in_channels, module.out_channels) >= MIN_CHANNELS
+        and module.in_channels >= MIN_IN_CHANNELS
+        and module.out_channels >= MIN_OUT_CHANNELS
     )
 
 
