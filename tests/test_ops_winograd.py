@@ -172,3 +172,25 @@ def test_predictor_with_winograd_gives_the_shipped_models_disparities():
     a, b = direct.predict(left, right), fast.predict(left, right)
     for blob in a.stages:
         assert float((a.stages[blob] - b.stages[blob]).abs().mean()) < 1e-3
+
+
+def test_training_with_winograd_follows_the_direct_runs_losses(tmp_path):
+    from pathlib import Path
+
+    from crl.train.segment import SegmentOptions, train_segment
+
+    specs = Path(__file__).resolve().parents[1] / "prototxt"
+    losses = {}
+    for winograd in (False, True):
+        out = tmp_path / f"winograd_{winograd}"
+        train_segment(SegmentOptions(
+            segment="1S", net1=str(specs / "narrow" / "dispfulnet_w4.prototxt"),
+            solver=str(specs / "solver_synthetic.prototxt"), out=str(out), iters=3, batch=1, crop=(64, 128),
+            dataset_options={"length": 2, "height": 64, "width": 128, "max_disparity": 16}, seed=3,
+            tensorboard=False, progress=False, no_validation=True, stop_after=3, winograd=winograd))
+        rows = (out / "train_log.csv").read_text().splitlines()[1:]
+        losses[winograd] = [float(row.split(",")[1]) for row in rows]
+    assert len(losses[True]) == 3
+    # Same seed, same batches: the losses of three steps agree to float32 rounding of the convolutions.
+    for direct, fast in zip(losses[False], losses[True]):
+        assert abs(direct - fast) <= 1e-3 * abs(direct)

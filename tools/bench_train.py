@@ -5,6 +5,7 @@ and the time per iteration split into data, forward, backward and optimizer.
     python tools/bench_train.py --crop 128x256 --iters 5
     python tools/bench_train.py --stages 1 --net1 prototxt/dispnetc.prototxt --batch 4
     python tools/bench_train.py --crop 256x512 --bf16          (tools/train.py's --bf16)
+    python tools/bench_train.py --crop 256x512 --winograd      (tools/train.py's --winograd)
 
 Data come from the on-the-fly synthetic generator (its generation time is the "data"
 column). The first `--warmup` iterations are run but not timed.
@@ -19,6 +20,7 @@ from pathlib import Path
 import torch
 
 from crl.data import RandomCrop, make_dataset
+from crl.ops.winograd import use_winograd
 from crl.train.batches import training_batches
 from crl.train.run_log import NullRunLog
 from crl.train.schedule import parse_schedule
@@ -39,6 +41,7 @@ def bench_stage(stage, args, out_dir):
     set_seeds(1)
     memory_format = torch.contiguous_format if args.no_channels_last else torch.channels_last
     model = build_segment_model(segment, args.net1, args.net2).to(memory_format=memory_format)
+    use_winograd(model, args.winograd)
     height, width = args.crop
     batch = args.batch or segment.default_batch_size
     data = make_dataset("synthetic", None, "train", length=max(8, 2 * batch), height=height + 32,
@@ -76,11 +79,12 @@ def main(argv=None):
     p.add_argument("--warmup", type=int, default=1)
     p.add_argument("--no-channels-last", action="store_true", help="NCHW, as tools/train.py's flag")
     p.add_argument("--bf16", action="store_true", help="bfloat16 autocast, as tools/train.py's flag")
+    p.add_argument("--winograd", action="store_true", help="Winograd 3 x 3 layers, as tools/train.py's flag")
     args = p.parse_args(argv)
     layout = "NCHW" if args.no_channels_last else "channels_last"
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, crop "
           f"{args.crop[0]}x{args.crop[1]}, {args.iters} timed iterations, {layout}"
-          f"{', bfloat16 autocast' if args.bf16 else ''}")
+          f"{', bfloat16 autocast' if args.bf16 else ''}{', Winograd' if args.winograd else ''}")
     header = f"{'segment':<28}{'batch':>6}{'it/s':>8}" + "".join(f"{p + ' s':>12}" for p in PHASES)
     print(header)
     with tempfile.TemporaryDirectory() as out_dir:

@@ -116,6 +116,9 @@ def build_parser():
                    help="run the forward's convolutions in bfloat16 (torch.autocast; weights and "
                         "optimizer stay float32): a full-width stage-1 step 2.8x faster on CPUs with "
                         "bfloat16 instructions (AVX-512 BF16, AMX), slower where they are emulated")
+    p.add_argument("--winograd", action="store_true",
+                   help="the forward's wide 3 x 3 convolutions by Winograd F(4x4, 3x3) on the CPU "
+                        "(float32; the backward stays direct; docs/inference.md)")
     return p
 
 
@@ -133,7 +136,8 @@ def options_from_args(args):
         tensorboard=not args.no_tensorboard, progress=not args.no_progress,
         image_every=args.image_every, snapshot=args.snapshot,
         keep_checkpoints=args.keep_checkpoints, display=args.display,
-        device=args.device, channels_last=not args.no_channels_last, bf16=args.bf16)
+        device=args.device, channels_last=not args.no_channels_last, bf16=args.bf16,
+        winograd=args.winograd)
 
 
 def main(argv=None):

@@ -13,6 +13,7 @@ import numpy as np
 import torch
 
 from crl.inference.device import bf16_emulation_warning
+from crl.ops.winograd import use_winograd
 from crl.train import checkpoint as ckpt
 from crl.train.batches import training_batches
 from crl.train.distributed import init_distributed, shutdown_distributed
@@ -65,6 +66,7 @@ class SegmentOptions:
     stop_after: int = 0                # leave after N updates (tests / benchmarks)
     channels_last: bool = True         # NHWC weights and batches: oneDNN's faster convolutions
     bf16: bool = False                 # the forward's convolutions in bfloat16 (torch.autocast)
+    winograd: bool = False             # the forward's wide 3 x 3 convolutions by Winograd (CPU fp32)
 
 
 def set_seeds(seed):
@@ -183,6 +185,8 @@ def _train(options, segment, context):
         context.device, memory_format=memory_format)
     if options.weights:
         load_initial_weights(model, options.weights)
+    if options.winograd:
+        use_winograd(model)
     train_data, val_data = make_training_data(options, segment)
     batch_size = options.batch or segment.default_batch_size
     transform = make_transform(options)
