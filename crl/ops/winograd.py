@@ -22,9 +22,10 @@ _G = (
     (1 / 24, -1 / 12, 1 / 6),
     (0.0, 0.0, 1.0),
 )
-# Below these channel counts the direct convolution is faster on the CPUs measured
-# (docs/benchmarks.md): the transforms cost per channel, the saving per channel pair. Per
-# layer on 2 AVX2 cores: 97 -> 32 and 64 -> 64 gained 1.3-1.4x, 32 -> 32 lost 10%.
+# Below these channel counts the direct convolution is faster on the CPUs measured: the
+# transforms cost per channel, the saving per channel pair. Per layer on 2 AVX2 cores
+# (docs/benchmarks.md): 193 -> 64 gains 1.25-1.35x, 97 -> 32 breaks even
+# (0.92-1.01x), 32 -> 32 loses about 10%; the whole nets are no slower with 97 -> 32 included.
 MIN_IN_CHANNELS, MIN_OUT_CHANNELS = 64, 32
 
 
