@@ -275,3 +275,53 @@ def test_merging_refuses_another_recipe_a_seed_twice_and_a_missing_file(tmp_path
     error = _merge_error(tmp_path, capsys, "--dataset", "S", "--divide", "8", "--iters", "1",
                          "--seeds", "2", "--merge", results)
     assert "seed 1 has no scores on motorcycle" in error
+
+
+def test_the_rows_of_each_stage1_net_train_in_separate_runs_and_merge(tmp_path, monkeypatch, capsys):
+    trained = []
+    _pretend_trained(monkeypatch, lambda key, seed: 1.0 + 0.1 * len(key))
+    monkeypatch.setattr(cli, "train_model", lambda recipe, workspace, model, seed: trained.append(model) or True)
+    first, second = tmp_path / "first", tmp_path / "second"
+    assert cli.main(["--out", str(first), *MERGE_RUN, "--stage1", "dispnetc"]) == 0
+    assert [model.stage1 for model in trained] == ["dispnetc"] * 5
+    text = (first / "table3.md").read_text()
+    assert len(table_rows(text, "val")) == 5
+    assert "Not trained in any run yet: DispFulNet;" in text
+    assert "not measured: DispFulNet not trained" in text  # claim (i) needs both nets
+    assert sorted(json.loads((first / "results.json").read_text())["results"]["1"]) == sorted(
+        model.key for model in TABLE3 if model.stage1 == "dispnetc")
+
+    trained.clear()
+    assert cli.main(["--out", str(second), *MERGE_RUN, "--stage1", "dispfulnet",
+                     "--merge", str(first / "results.json")]) == 0
+    assert [model.stage1 for model in trained] == ["dispfulnet"] * 5
+    with open(second / "table3.csv", newline="") as handle:
+        rows = {row["model"]: row for row in csv.DictReader(handle)}
+    assert list(rows) == [model.key for model in TABLE3]
+    assert all(float(rows[model.key]["val_epe_seed1"]) == pytest.approx(1.0 + 0.1 * len(model.key))
+               for model in TABLE3)
+    text = (second / "table3.md").read_text()
+    assert "Not trained" not in text and "not measured" not in text
+    assert (second / "table3.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    error = _merge_error(tmp_path, capsys, *MERGE_RUN, "--stage1", "dispnetc", "--merge",
+                         str(first / "results.json"))
+    assert "seed 1 is trained by this run too (dispnetc)" in error
+    error = _merge_error(tmp_path, capsys, *MERGE_RUN, "--seeds", "2", "--merge", str(first / "results.json"),
+                         "--merge", str(second / "results.json"), "--merge", str(first / "results.json"))
+    assert "seed 1 of dispnetc is in" in error
+
+
+def test_a_model_with_fewer_seeds_is_summarised_over_its_own():
+    results = fake_results([1, 2], lambda model, seed: 1.0 + seed)
+    for model in TABLE3:
+        if model.stage1 == "dispfulnet":
+            del results[(model.key, 2)]
+    summary = summarise(results, TABLE3, [1, 2], ["val"])
+    values, mean, spread = summary[("dispnetc", "val", "epe")]
+    assert values == {1: 2.0, 2: 3.0} and mean == pytest.approx(2.5) and spread == pytest.approx(math.sqrt(0.5))
+    values, mean, spread = summary[("dispfulnet", "val", "epe")]
+    assert values == {1: 2.0} and spread is None
+    text = markdown(results, TABLE3, [1, 2], ["val"])
+    assert "| DispFulNet | - | separate | 2.00 | 20.00 | 2.00 / 20.00 | - |" in text
+    rows = csv_rows(summary, TABLE3, [1, 2], ["val"], "S")
+    assert rows[5]["seeds"] == "1" and rows[5]["val_epe_seed2"] == ""

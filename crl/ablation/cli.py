@@ -12,7 +12,7 @@ from pathlib import Path
 
 from crl.ablation.evaluation import HELD_OUT, evaluate_model
 from crl.ablation.merge import RESULTS, read_results, write_results
-from crl.ablation.models import TABLE3, final_checkpoint
+from crl.ablation.models import STAGE1_NETS, TABLE3, final_checkpoint
 from crl.ablation.plot import bar_plot
 from crl.ablation.recipe import (DEFAULT_SOLVER1, DEFAULT_SOLVER2, AblationError, Recipe,
                                  check_recipe, prepare, recipe_record, spec_texts)
@@ -24,6 +24,7 @@ EPILOG = """examples:
   tools/ablation.py --dataset S --divide 8 --iters 2 --crop 64x128 --out runs/ablation_smoke -- --data-option length=4
   tools/ablation.py --dataset F --data F=/data/FlyingThings3D --out runs/table3 --seeds 1 2
   tools/ablation.py ... --seeds 2 --merge seed1/results.json     # seed 1 trained in another run
+  tools/ablation.py ... --stage1 dispfulnet --merge dispnetc/results.json   # the rows split in two
 docs/ablation.md has the CPU-scale and the paper's (GPU) commands.
 """
 
@@ -55,6 +56,9 @@ def build_parser():
     p.add_argument("--crop", type=parse_crop, default=None,
                    help="training crop HxW (default: tools/train.sh's)")
     p.add_argument("--seeds", type=int, nargs="+", default=[1], help="repeat everything per seed")
+    p.add_argument("--stage1", nargs="+", choices=STAGE1_NETS, default=list(STAGE1_NETS),
+                   help="train and evaluate only the five models on these stage-1 nets "
+                        "(default both); merge the others' results.json")
     p.add_argument("--solver1", default=str(DEFAULT_SOLVER1), help="solver of stage-1 segments")
     p.add_argument("--solver2", default=str(DEFAULT_SOLVER2), help="solver of stage-2 segments")
     p.add_argument("--solver0", default="", help="solver of fine-tuning segments (default --solver2)")
@@ -127,15 +131,17 @@ def run(args, extra):
     out = Path(args.out or f"runs/ablation_{recipe.letter}")
     sets = [HELD_OUT, *real]
     record = recipe_record(recipe, spec_texts(recipe.divide, recipe.min_channels))
-    merged = read_results(args.merge, record, [model.key for model in TABLE3], set(args.seeds), sets)
+    models = [model for model in TABLE3 if model.stage1 in args.stage1]
+    own = {(model.key, seed) for model in models for seed in args.seeds}
+    merged = read_results(args.merge, record, [model.key for model in TABLE3], own, sets)
     workspace = prepare(recipe, out)
     for seed in args.seeds:
-        for model in TABLE3:
+        for model in models:
             if not train_model(recipe, workspace, model, seed):
                 print(f"== {model.label}, seed {seed}: done", flush=True)
     results = {}
     for seed in args.seeds:
-        for model in TABLE3:
+        for model in models:
             checkpoint = final_checkpoint(out, seed, model, recipe.letter)
             scores, fresh = evaluate_model(checkpoint, real, args.eval_samples, device)
             results[(model.key, seed)] = scores

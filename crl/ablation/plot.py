@@ -32,9 +32,10 @@ def bar_plot(summary, set_names, path):
             for offset, tuned, colour in ((-0.2, False, "tab:blue"), (0.2, True, "tab:orange")):
                 xs, means, spreads = [], [], []
                 for x, (stage1, stage2) in zip(positions, PAIRS):
-                    if tuned and not stage2:
-                        continue
-                    _, mean, spread = summary[(Model(stage1, stage2, tuned).key, name, metric)]
+                    key = Model(stage1, stage2, tuned).key
+                    if (tuned and not stage2) or (key, name, metric) not in summary:
+                        continue  # a stage 1 alone has one bar; an untrained model none
+                    _, mean, spread = summary[(key, name, metric)]
                     xs.append(x + offset if stage2 else x)  # a stage 1 alone has one bar
                     means.append(mean)
                     spreads.append(spread)

@@ -2,8 +2,10 @@
 Markdown (beside the paper's Table 3) and CSV, and the paper's claims checked against it.
 
 `results` maps (model key, seed) to {set: {"epe", "three_pe", "samples", "description"}}
-(crl.ablation.evaluation). The spread is the sample standard deviation over seeds (n - 1 in
-the denominator); with one seed there is none.
+(crl.ablation.evaluation). A model may lack some seeds, or all (its rows trained in no run
+yet): it is summarised over the seeds it has, and a claim on a model with none says so. The
+spread is the sample standard deviation over a model's seeds (n - 1 in the denominator); with
+one seed there is none.
 """
 
 import csv
@@ -24,14 +26,25 @@ def mean_and_spread(values):
     return statistics.mean(values), statistics.stdev(values) if len(values) > 1 else None
 
 
+def model_seeds(results, model, seeds):
+    """The seeds among `seeds` that `model` has scores for."""
+    return [seed for seed in seeds if (model.key, seed) in results]
+
+
+def scored_models(results, models):
+    """The models of `models` with scores for at least one seed."""
+    return [model for model in models if any(key == model.key for key, _ in results)]
+
+
 def summarise(results, models, seeds, sets):
-    """{(model key, set, metric): (per-seed values, mean, spread)}."""
+    """{(model key, set, metric): ({seed: value}, mean, spread)} for the models with scores."""
     summary = {}
-    for model in models:
+    for model in scored_models(results, models):
+        own = model_seeds(results, model, seeds)
         for name in sets:
             for metric, _, _ in METRICS:
-                values = [results[(model.key, seed)][name][metric] for seed in seeds]
-                summary[(model.key, name, metric)] = (values, *mean_and_spread(values))
+                values = {seed: results[(model.key, seed)][name][metric] for seed in own}
+                summary[(model.key, name, metric)] = (values, *mean_and_spread(values.values()))
     return summary
 
 
@@ -40,16 +53,19 @@ def csv_rows(summary, models, seeds, sets, letter):
     each seed's value, then the paper's numbers."""
     rows = []
     for model in models:
+        if (model.key, sets[0], METRICS[0][0]) not in summary:
+            continue
+        own = list(summary[(model.key, sets[0], METRICS[0][0])][0])
         row = {"model": model.key, "stage1": STAGE_NAMES[model.stage1],
                "stage2": STAGE_NAMES.get(model.stage2, ""), "training": model.training,
-               "schedule": model.schedule(letter), "seeds": " ".join(map(str, seeds))}
+               "schedule": model.schedule(letter), "seeds": " ".join(map(str, own))}
         for name in sets:
             for metric, heading, _ in METRICS:
                 values, mean, spread = summary[(model.key, name, metric)]
                 column = f"{name}_{heading.lower()}"
                 row[f"{column}_mean"] = mean
                 row[f"{column}_spread"] = "" if spread is None else spread
-                row.update({f"{column}_seed{seed}": value for seed, value in zip(seeds, values)})
+                row.update({f"{column}_seed{seed}": values.get(seed, "") for seed in seeds})
         row["paper_epe"], row["paper_3pe"] = PAPER_TABLE3[model.key]
         rows.append(row)
     return rows
@@ -57,7 +73,7 @@ def csv_rows(summary, models, seeds, sets, letter):
 
 def write_csv(rows, path):
     with open(path, "w", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
+        writer = csv.DictWriter(handle, fieldnames=list(rows[0]) if rows else ["model"])
         writer.writeheader()
         writer.writerows(rows)
 
@@ -76,6 +92,8 @@ def set_table(summary, models, seeds, name, with_paper):
         headings.append("paper EPE / 3PE")
     lines = ["| " + " | ".join(headings) + " |", "|---|---|---|" + "---:|" * (len(headings) - 3)]
     for model in models:
+        if (model.key, name, METRICS[0][0]) not in summary:
+            continue
         cells = [STAGE_NAMES[model.stage1], STAGE_NAMES.get(model.stage2, "-"), model.training]
         per_seed = []
         for metric, _, decimals in METRICS:
@@ -83,7 +101,9 @@ def set_table(summary, models, seeds, name, with_paper):
             cells.append(format_value(mean, spread, decimals))
             per_seed.append(values)
         if len(seeds) > 1:
-            cells += [f"{epe:.2f} / {three_pe:.2f}" for epe, three_pe in zip(*per_seed)]
+            epes, three_pes = per_seed
+            cells += [f"{epes[seed]:.2f} / {three_pes[seed]:.2f}" if seed in epes else "-"
+                      for seed in seeds]
         if with_paper:
             cells.append("{:.2f} / {:.2f}".format(*PAPER_TABLE3[model.key]))
         lines.append("| " + " | ".join(cells) + " |")
@@ -114,14 +134,20 @@ def claim_lines(summary, name):
              "|---|---|---|---:|---:|---|"]
     for claim, pairs in paper_claims():
         for index, (better, worse) in enumerate(pairs):
+            lead = "" if index else claim
+            missing = [model.label for model in (better, worse) if (model.key, name, "epe") not in summary]
+            if missing:
+                lines.append(f"| {lead} | {better.label} < {worse.label} | - | - | - | "
+                             f"not measured: {' and '.join(missing)} not trained |")
+                continue
             _, low, low_spread = summary[(better.key, name, "epe")]
             _, high, high_spread = summary[(worse.key, name, "epe")]
             difference = high - low
-            noise = None if low_spread is None else math.hypot(low_spread, high_spread)
+            noise = None if None in (low_spread, high_spread) else math.hypot(low_spread, high_spread)
             verdict = "yes" if difference > 0 else "no"
             if noise is not None and abs(difference) <= noise:
                 verdict += ", within noise"
-            cells = ["" if index else claim, f"{better.label} < {worse.label}",
+            cells = [lead, f"{better.label} < {worse.label}",
                      f"{low:.2f} vs {high:.2f}", f"{difference:+.2f}",
                      "-" if noise is None else f"{noise:.2f}", verdict]
             lines.append("| " + " | ".join(cells) + " |")
@@ -129,7 +155,8 @@ def claim_lines(summary, name):
 
 
 def set_heading(results, models, seeds, name):
-    first = results[(models[0].key, seeds[0])][name]
+    first = next(results[(model.key, seed)][name] for model in models for seed in seeds
+                 if (model.key, seed) in results)
     pairs = "pair" if first["samples"] == 1 else "pairs"
     return f"{first['description']} ({first['samples']} {pairs})"
 
@@ -140,9 +167,12 @@ def markdown(results, models, seeds, sets, preamble=()):
     summary = summarise(results, models, seeds, sets)
     spread = ("mean ± sample standard deviation over seeds " + ", ".join(map(str, seeds))
               if len(seeds) > 1 else f"seed {seeds[0]}")
+    untrained = [model.label for model in models if model not in scored_models(results, models)]
     lines = ["# Table 3 ablation", "", *preamble, "",
              f"EPE in pixels, 3PE in % of valid pixels with an error over 3 px; {spread}. The "
              f"paper's numbers: FlyingThings3D test, full width (Pang et al. 2017, Table 3).", ""]
+    if untrained:
+        lines += [f"Not trained in any run yet: {'; '.join(untrained)}.", ""]
     for name in sets:
         lines += [f"## {set_heading(results, models, seeds, name)}", "",
                   *set_table(summary, models, seeds, name, with_paper=name == HELD_OUT), ""]
