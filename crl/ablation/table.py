@@ -167,7 +167,8 @@ def markdown(results, models, seeds, sets, preamble=()):
     summary = summarise(results, models, seeds, sets)
     spread = ("mean ± sample standard deviation over seeds " + ", ".join(map(str, seeds))
               if len(seeds) > 1 else f"seed {seeds[0]}")
-    untrained = [model.label for model in models if model not in scored_models(results, models)]
+    scored = scored_models(results, models)
+    untrained = [model.label for model in models if model not in scored]
     lines = ["# Table 3 ablation", "", *preamble, "",
              f"EPE in pixels, 3PE in % of valid pixels with an error over 3 px; {spread}. The "
              f"paper's numbers: FlyingThings3D test, full width (Pang et al. 2017, Table 3).", ""]
