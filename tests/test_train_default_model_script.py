@@ -78,3 +78,18 @@ def test_the_half_width_modes_train_the_shipped_file_on_their_scenes(
     assert lines[-1].startswith(f"python -m crl.cli slim out/1_2F/model_final.pt {result} --half")
     # The experiments leave the shipped file alone.
     assert (result == "crl/models/default.pt") == any("crl/models/default.pt --half" in line for line in lines)
+
+
+def test_wide_stage2_widens_the_shipped_stage_two_and_trains_only_it(tmp_path):
+    lines = dry_run(tmp_path, "--wide-stage2")
+    renders = [line for line in lines if "write_synthetic" in line]
+    assert len(renders) == 2 and all(line.endswith("--ground 0.5 --objects 8 20 --grain 0.3") for line in renders)
+    widen = next(i for i, line in enumerate(lines) if "convert --widen" in line)
+    assert lines[widen].endswith("crl/models/default.pt out/widened.pt --net2 prototxt/narrow/dispresnet_w2.prototxt")
+    training = [(i, line) for i, line in enumerate(lines) if line.startswith("train.sh")]
+    assert len(training) == 1  # stage 1 stays the shipped one
+    index, stage2 = training[0]
+    assert index > widen and stage2.startswith("train.sh 2F")
+    assert "--net1 prototxt/narrow/dispfulnet_w2.prototxt --net2 prototxt/narrow/dispresnet_w2.prototxt" in stage2
+    assert "solver_default_model_wide2_stage2.prototxt --weights out/widened.pt" in stage2
+    assert lines[-1].startswith("python -m crl.cli slim out/1_2F/model_final.pt out/model.pt --half")

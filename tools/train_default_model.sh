@@ -9,7 +9,7 @@
 # on 2 AVX2 cores), then --refine (about 135 on 2 AVX2 cores, partly beside other jobs). Run
 # them in that order: each of --continue, --widen and --refine reads crl/models/default.pt as
 # the mode before left it. --detail (about 105 minutes on 2 AVX2 cores), --ground (about
-# 90), --mixed and --tilted (about 50 each) are experiments: each trains the shipped file on
+# 90), --mixed and --tilted (about 50 each) and --wide-stage2 (about 45) are experiments: each trains the shipped file on
 # further and writes its result to OUT/model.pt, leaving the shipped file as it is
 # (docs/model.md says what each measured; --mixed's result was copied over the shipped file).
 # Rerunning the same command continues where a killed run stopped; finished segments are
@@ -23,6 +23,7 @@
 #   tools/train_default_model.sh --ground [OUT]    (default OUT: runs/default_model_ground)
 #   tools/train_default_model.sh --mixed [OUT]     (default OUT: runs/default_model_mixed)
 #   tools/train_default_model.sh --tilted [OUT]    (default OUT: runs/default_model_tilted)
+#   tools/train_default_model.sh --wide-stage2 [OUT] (default OUT: runs/default_model_wide_stage2)
 #
 # --continue trains the shipped file further instead of from scratch: stage 1 for 9000 more
 # iterations (solver_default_model_continue.prototxt), then stage 2 for 2000 from the new
@@ -52,6 +53,10 @@
 # objects in four tilted steeply in y (0.1 to 0.6 px a row, like a table top), which brings
 # the share of surfaces steep in y near Motorcycle's (docs/data.md): stage 1 for 1200
 # iterations (solver_default_model_tilted.prototxt), averaged as --mixed, stage 2 for 400.
+# --wide-stage2 copies the shipped stage 2 into the 1/2-width spec (crl convert --widen: the
+# same outputs) and trains only it, for 400 iterations against the shipped stage 1 (frozen),
+# on the --mixed scenes (solver_default_model_wide2_stage2.prototxt). The file grows from
+# 26 to about 40 MB in float16.
 #
 # The synthetic scenes (5000 train, 16 validation, 320 x 640, disparities up to 96 px) are
 # rendered once into OUT/synthetic in the FlyingThings3D layout (about 5 minutes) and read
@@ -71,7 +76,7 @@ MODE=scratch
 case "${1:-}" in
   --continue) MODE=continue; shift ;; --widen) MODE=widen; shift ;; --refine) MODE=refine; shift ;;
   --detail) MODE=detail; shift ;; --ground) MODE=ground; shift ;; --mixed) MODE=mixed; shift ;;
-  --tilted) MODE=tilted; shift ;;
+  --tilted) MODE=tilted; shift ;; --wide-stage2) MODE=wide_stage2; shift ;;
 esac
 case "$MODE" in
   continue) OUT="${1:-runs/default_model_continued}" ;;
@@ -81,6 +86,7 @@ case "$MODE" in
   ground) OUT="${1:-runs/default_model_ground}" ;;
   mixed) OUT="${1:-runs/default_model_mixed}" ;;
   tilted) OUT="${1:-runs/default_model_tilted}" ;;
+  wide_stage2) OUT="${1:-runs/default_model_wide_stage2}" ;;
   *) OUT="${1:-runs/default_model}" ;;
 esac
 SHIPPED="$ROOT/crl/models/default.pt"
@@ -94,7 +100,7 @@ case "$MODE" in
   refine) SCENES=(--far-background 0.25) ;;
   detail) SCENES=(--far-background 0.25 --objects 12 30 --grain 0.6) ;;
   ground) SCENES=(--far-background 0.25 --ground 0.5) ;;
-  mixed) SCENES=(--far-background 0.25 --ground 0.5 --objects 8 20 --grain 0.3) ;;
+  mixed|wide_stage2) SCENES=(--far-background 0.25 --ground 0.5 --objects 8 20 --grain 0.3) ;;
   tilted) SCENES=(--far-background 0.25 --ground 0.5 --objects 8 20 --grain 0.3 --tilt 0.75) ;;
 esac
 write_scenes() {  # split count
@@ -109,8 +115,10 @@ write_scenes test 16
 
 NARROW="$ROOT/prototxt/narrow"
 NET1="$NARROW/dispfulnet_w4.prototxt"
-case "$MODE" in widen|refine|detail|ground|mixed|tilted) NET1="$NARROW/dispfulnet_w2.prototxt" ;; esac
-COMMON=(--net1 "$NET1" --net2 "$NARROW/dispresnet_w4.prototxt"
+case "$MODE" in widen|refine|detail|ground|mixed|tilted|wide_stage2) NET1="$NARROW/dispfulnet_w2.prototxt" ;; esac
+NET2="$NARROW/dispresnet_w4.prototxt"
+if [ "$MODE" = wide_stage2 ]; then NET2="$NARROW/dispresnet_w2.prototxt"; fi
+COMMON=(--net1 "$NET1" --net2 "$NET2"
         --data "F=$DATA" --crop 256x512 --out "$OUT")
 TRAIN_PY=(--augment dispnet --workers 0 --val-every 1000
           --val-samples 16 --val-real motorcycle --no-progress)
@@ -156,6 +164,15 @@ if [ "$MODE" = tilted ]; then
   train_half_width "$SHIPPED" "$ROOT/prototxt/solver_default_model_tilted.prototxt" \
       "tools/train_default_model.sh, --continue, --widen, --refine, --ground, --mixed, then --tilted: 1F 1200 (its snapshots at 800, 1000 and 1200 averaged) + 2F 400 more iterations, the mixed scenes with tilted objects" \
       "$OUT/model.pt" 400 "800 1000"
+  exit 0
+fi
+if [ "$MODE" = wide_stage2 ]; then
+  WIDENED="$OUT/widened.pt"
+  [ -f "$WIDENED" ] || "$PYTHON" -m crl.cli convert --widen "$SHIPPED" "$WIDENED" --net2 "$NET2"
+  "$ROOT/tools/train.sh" 2F "${COMMON[@]}" --solver "$ROOT/prototxt/solver_default_model_wide2_stage2.prototxt" \
+      --weights "$WIDENED" -- "${TRAIN_PY[@]}" --val-every 100
+  "$PYTHON" -m crl.cli slim "$OUT/1_2F/model_final.pt" "$OUT/model.pt" --half \
+      --note "tools/train_default_model.sh, --continue, --widen, --refine, --ground, --mixed, then --wide-stage2: stage 2 widened to 1/2 width, 2F 400 more iterations on the mixed scenes"
   exit 0
 fi
 if [ "$MODE" = refine ]; then
