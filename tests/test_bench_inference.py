@@ -15,19 +15,20 @@ from crl.bench.network.scaling import band_budget, predicted_peak, size_for
 def test_side_by_side_smoke(tmp_path, capsys):
     report = tmp_path / "modes.json"
     assert main(["--nets", "full", "--divide", "16", "--size", "60x120", "--repeats", "1",
-                 "--warmup", "0", "--modes", "eager-fp32-cl,eager-bf16-cl,winograd-fp32-cl,onnxruntime-fp32",
+                 "--warmup", "0", "--modes", "eager-fp32-cl,eager-bf16-cl,winograd-fp32-cl,fused-fp32-cl,onnxruntime-fp32",
                  "--json", str(report)]) == 0
     printed = capsys.readouterr().out
     assert "speedup" in printed and "onnxruntime-fp32" in printed
     rows = json.loads(report.read_text())["full"]
     # The reference comes first even when not asked for, and every ratio is against it.
     assert [row["mode"] for row in rows] == ["eager-fp32-nchw", "eager-fp32-cl", "eager-bf16-cl",
-                                             "winograd-fp32-cl", "onnxruntime-fp32"]
+                                             "winograd-fp32-cl", "fused-fp32-cl", "onnxruntime-fp32"]
     assert rows[0]["speedup"] == 1.0 and rows[0]["mean_abs_diff_px"] == 0.0
     by_mode = {row["mode"]: row for row in rows}
     assert by_mode["eager-fp32-cl"]["mean_abs_diff_px"] < 1e-3
     assert by_mode["onnxruntime-fp32"]["mean_abs_diff_px"] < 1e-3
     assert by_mode["winograd-fp32-cl"]["mean_abs_diff_px"] < 1e-3
+    assert by_mode["fused-fp32-cl"]["mean_abs_diff_px"] < 1e-3
     assert all(len(row["samples_s"]) == 1 and row["median_s"] > 0 for row in rows)
 
 

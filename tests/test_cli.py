@@ -86,15 +86,24 @@ def test_infer_bf16_writes_a_disparity_close_to_float32(checkpoint, tmp_path):
     assert np.abs(maps[True] - maps[False]).mean() <= 0.02 * np.abs(maps[False]).mean() + 1e-3
 
 
-def test_infer_winograd_writes_the_disparity_of_the_direct_convolutions(tmp_path):
+def test_infer_winograd_and_fuse_write_the_disparity_of_the_plain_layers(tmp_path):
     left, right = write_pair(tmp_path, "w", size=(96, 160))
     maps = {}
-    for flag in ([], ["--winograd"]):  # the shipped model: it has layers wide enough for Winograd
-        out = tmp_path / ("out" + "".join(flag))
+    # The shipped model: it has layers wide enough for Winograd.
+    for flags in ([], ["--winograd"], ["--fuse"], ["--fuse", "--winograd"]):
+        out = tmp_path / ("out" + "".join(flags))
         assert main(["infer", "--left", str(left), "--right", str(right), "--output", str(out),
-                     "--format", "npy", *flag]) == 0
-        maps[bool(flag)] = np.load(out / "w.npy")
-    assert np.abs(maps[True] - maps[False]).mean() < 1e-3
+                     "--format", "npy", *flags]) == 0
+        maps[" ".join(flags)] = np.load(out / "w.npy")
+    for flags in ("--winograd", "--fuse", "--fuse --winograd"):
+        assert np.abs(maps[flags] - maps[""]).mean() < 1e-3, flags
+
+
+def test_infer_refuses_fuse_with_compile(tmp_path, capsys):
+    left, right = write_pair(tmp_path, "f", size=(64, 100))
+    assert main(["infer", "--left", str(left), "--right", str(right), "--output", str(tmp_path / "out"),
+                 "--fuse", "--compile"]) == 2
+    assert "fuse and compile" in capsys.readouterr().err
 
 
 def test_infer_errors_name_the_inputs(checkpoint, tmp_path, capsys):

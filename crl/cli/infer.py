@@ -42,6 +42,10 @@ def add_arguments(parser):
                         help="3 x 3 convolutions by Winograd F(4x4, 3x3): 4x fewer "
                              "multiplications, faster float32 on the CPU for wide nets "
                              "(docs/inference.md)")
+    parser.add_argument("--fuse", action="store_true",
+                        help="each convolution's leaky ReLU inside its oneDNN kernel, weights "
+                             "packed once: faster float32 on the CPU, the same output to float "
+                             "rounding (docs/inference.md)")
     parser.add_argument("--compile", action="store_true",
                         help="run the net through torch.compile (inductor, frozen weights): "
                              "faster passes after a first one that compiles, which takes a "
@@ -119,7 +123,7 @@ def release_predictor(args, device):
         raise ValueError("--prototxt and --caffemodel go together")
     options = {"--checkpoint": args.checkpoint, "--pad": args.pad, "--bf16": args.bf16,
                "--compile": args.compile, "--max-megapixels": args.max_megapixels,
-               "--winograd": args.winograd}
+               "--winograd": args.winograd, "--fuse": args.fuse}
     given = [flag for flag, value in options.items() if value]
     if given:
         raise ValueError(f"--prototxt / --caffemodel run the release as it is: without "
@@ -154,7 +158,7 @@ def run(args):
         predictor = load_predictor(checkpoint, device=device, fit_mode="pad" if args.pad else "resize",
                                    autocast_dtype=torch.bfloat16 if args.bf16 else None,
                                    compile=args.compile, max_megapixels=args.max_megapixels,
-                                   winograd=args.winograd)
+                                   winograd=args.winograd, fuse=args.fuse)
     progress = tqdm(pairs, unit="pair", disable=args.no_progress or len(pairs) == 1)
     for name, left_path, right_path in progress:
         left, right, left_rgb = read_pair(left_path, right_path,

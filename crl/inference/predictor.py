@@ -15,6 +15,7 @@ from crl.inference.compiled import compile_forward, forward_blobs
 from crl.inference.device import resolve_device
 from crl.inference.fit import check_min_size, fit_pair
 from crl.net.cascade import STAGE1_DISPARITY  # the blob that joins the stages
+from crl.net.fuse import fuse_activations
 from crl.ops.winograd import use_winograd
 from crl.train.checkpoint import check_layout
 
@@ -87,6 +88,9 @@ class Predictor:
             F(4x4, 3x3) (crl.ops.winograd): 4x fewer multiplications, float32 on the CPU
             only (under autocast or on other devices the layers stay direct); outputs move
             by about 1e-5 of their size.
+        fuse: apply each convolution's leaky ReLU inside the convolution's oneDNN kernel,
+            with weights packed once (crl.net.fuse): CPU float32 only; the same outputs to
+            float rounding. torch.compile fuses by itself, so not with `compile`.
         max_megapixels: None (the whole pair in one pass) or the most net-input pixels of
             one pass, in millions: a larger pair runs in overlapping full-width bands
             (crl/inference/bands.py), for pairs whose whole pass would not fit in memory.
@@ -97,12 +101,16 @@ class Predictor:
 
     def __init__(self, network, device="cpu", fit_mode="resize",
                  memory_format=torch.channels_last, autocast_dtype=None, compile=False,
-                 max_megapixels=None, winograd=False):
+                 max_megapixels=None, winograd=False, fuse=False):
+        if fuse and compile:
+            raise ValueError("fuse and compile: the compiled graph fuses its activations by "
+                             "itself; give one of them")
         self.device = resolve_device(device)
         self.memory_format = memory_format
         self.autocast_dtype = autocast_dtype
         self.network = network.to(self.device, memory_format=memory_format).eval()
         self.winograd_layers = use_winograd(self.network) if winograd else 0
+        self.fused_layers = fuse_activations(self.network) if fuse else 0
         self.fit_mode = fit_mode
         self.stage_blobs = self._stage_blobs()
         forward = forward_blobs(self.network, self.stage_blobs, self.device.type, autocast_dtype)
@@ -121,7 +129,7 @@ class Predictor:
     @classmethod
     def from_checkpoint(cls, path, device="cpu", fit_mode="resize",
                         memory_format=torch.channels_last, autocast_dtype=None, compile=False,
-                        max_megapixels=None, winograd=False):
+                        max_megapixels=None, winograd=False, fuse=False):
         payload = read_model_file(path)
         network = build_from_specs(list(payload["spec_text"].values()))
         state = {name: tensor.float() if tensor.is_floating_point() else tensor
@@ -133,7 +141,7 @@ class Predictor:
                 from error
         return cls(network, device=device, fit_mode=fit_mode, memory_format=memory_format,
                    autocast_dtype=autocast_dtype, compile=compile, max_megapixels=max_megapixels,
-                   winograd=winograd)
+                   winograd=winograd, fuse=fuse)
 
     @torch.no_grad()
     def predict(self, left, right):
@@ -163,8 +171,8 @@ class Predictor:
 
 
 def load_predictor(path, device="cpu", fit_mode="resize", autocast_dtype=None, compile=False,
-                   max_megapixels=None, winograd=False):
+                   max_megapixels=None, winograd=False, fuse=False):
     """A checkpoint file -> Predictor (used by tools/evaluate.py and the crl command)."""
     return Predictor.from_checkpoint(path, device=device, fit_mode=fit_mode,
                                      autocast_dtype=autocast_dtype, compile=compile,
-                                     max_megapixels=max_megapixels, winograd=winograd)
+                                     max_megapixels=max_megapixels, winograd=winograd, fuse=fuse)

@@ -26,6 +26,9 @@ class Convolution(nn.Module):
     `transposed` makes it Caffe's Deconvolution (torch's conv_transpose2d, same layout).
     `winograd` (off by default; crl.ops.winograd.use_winograd sets it on the layers it suits)
     runs a 3 x 3 stride-1 layer by Winograd F(4x4, 3x3) on CPU float inputs outside autocast.
+    `activation_slope` (None by default; crl.net.fuse.fuse_activations sets it) applies the
+    following ReLU here, with that negative slope: in one oneDNN kernel with packed weights
+    for CPU float32 inference, else as a separate op.
     """
 
     def __init__(self, in_channels, out_channels, kernel, stride, pad, dilation, group, bias,
@@ -39,6 +42,8 @@ class Convolution(nn.Module):
         self.bias = nn.Parameter(torch.zeros(out_channels)) if bias else None
         self.winograd = False
         self._winograd_cache = None  # (the weight's identity and version, U)
+        self.activation_slope = None
+        self._packed_cache = None  # (the weight's identity and version, oneDNN's packed weight)
 
     def _runs_winograd(self, x: torch.Tensor) -> bool:
         return (self.winograd and x.device.type == "cpu" and x.dtype in (torch.float32, torch.float64)
@@ -51,7 +56,53 @@ class Convolution(nn.Module):
             self._winograd_cache = (key, winograd_weight(self.weight))
         return self._winograd_cache[1]
 
+    def __getstate__(self):
+        # oneDNN's packed weights have no storage to copy or pickle; a copy packs its own.
+        return {**super().__getstate__(), "_packed_cache": None}
+
+    def _runs_fused(self, x: torch.Tensor) -> bool:
+        return (self.activation_slope is not None and x.device.type == "cpu"
+                and x.dtype == torch.float32 and self.weight.dtype == torch.float32
+                and not self._runs_winograd(x) and not torch.is_autocast_enabled("cpu")
+                and not (torch.is_grad_enabled() and (x.requires_grad or self.weight.requires_grad)))
+
+    def _packed_weight(self, x: torch.Tensor) -> torch.Tensor:
+        """The weights in oneDNN's layout for inputs like `x`, repacked only when they changed."""
+        key = (self.weight.data_ptr(), self.weight._version)
+        if self._packed_cache is None or self._packed_cache[0] != key:
+            geometry = (list(self.pad), list(self.stride), list(self.dilation), self.group, list(x.shape))
+            if self.transposed:
+                packed = torch.ops.mkldnn._reorder_convolution_transpose_weight(
+                    self.weight.detach(), geometry[0], [0, 0], *geometry[1:])
+            else:
+                packed = torch.ops.mkldnn._reorder_convolution_weight(self.weight.detach(), *geometry)
+            self._packed_cache = (key, packed)
+        return self._packed_cache[1]
+
+    def _fused(self, x: torch.Tensor) -> torch.Tensor:
+        slope = self.activation_slope
+        attribute, scalars = ("relu", []) if slope == 0.0 else ("leaky_relu", [slope])
+        weight, bias = self._packed_weight(x), self.bias
+        if self.transposed:
+            return torch.ops.mkldnn._convolution_transpose_pointwise(
+                x, weight, bias, list(self.pad), [0, 0], list(self.stride), list(self.dilation),
+                self.group, attribute, scalars, "")
+        return torch.ops.mkldnn._convolution_pointwise(
+            x, weight, bias, list(self.pad), list(self.stride), list(self.dilation), self.group,
+            attribute, scalars, "")
+
     def forward(self, *bottoms: torch.Tensor) -> torch.Tensor | tuple[torch.Tensor, ...]:
+        if self._runs_fused(bottoms[0]):
+            tops = tuple(self._fused(x) for x in bottoms)
+            return tops[0] if len(tops) == 1 else tops
+        tops = self._direct(bottoms)
+        if self.activation_slope == 0.0:
+            tops = tuple(F.relu(top) for top in tops)
+        elif self.activation_slope is not None:
+            tops = tuple(F.leaky_relu(top, self.activation_slope) for top in tops)
+        return tops[0] if len(tops) == 1 else tops
+
+    def _direct(self, bottoms) -> tuple:
         if self.transposed:
             tops = tuple(F.conv_transpose2d(x, self.weight, self.bias, self.stride, self.pad, 0,
                                             self.group, self.dilation) for x in bottoms)
@@ -61,7 +112,7 @@ class Convolution(nn.Module):
         else:
             tops = tuple(F.conv2d(x, self.weight, self.bias, self.stride, self.pad,
                                   self.dilation, self.group) for x in bottoms)
-        return tops[0] if len(tops) == 1 else tops
+        return tops
 
     @staticmethod
     def weight_shape(in_channels, out_channels, kernel, group, transposed) -> tuple:
@@ -74,7 +125,8 @@ class Convolution(nn.Module):
         return (f"{kind} {self.in_channels}->{self.out_channels}, kernel={self.kernel}, "
                 f"stride={self.stride}, pad={self.pad}, dilation={self.dilation}, "
                 f"group={self.group}, bias={self.bias is not None}"
-                + (", winograd" if self.winograd else ""))
+                + (", winograd" if self.winograd else "")
+                + (f", fused ReLU {self.activation_slope}" if self.activation_slope is not None else ""))
 
 
 def _per_axis(block, layer, name: str, stem: str, default: int) -> tuple:

@@ -10,13 +10,19 @@ from crl.proto import LayerSpec
 
 
 class ReLU(nn.Module):
-    """Caffe ReLU: top = x for x > 0, negative_slope * x otherwise (leaky when slope != 0)."""
+    """Caffe ReLU: top = x for x > 0, negative_slope * x otherwise (leaky when slope != 0).
+
+    `absorbed` (crl.net.fuse.fuse_activations): the convolution before it applies it, and
+    this layer passes its input through."""
 
     def __init__(self, negative_slope: float = 0.0):
         super().__init__()
         self.negative_slope = negative_slope
+        self.absorbed = False
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if self.absorbed:
+            return x
         if self.negative_slope == 0.0:
             return F.relu(x)
         return F.leaky_relu(x, self.negative_slope)

@@ -7,6 +7,9 @@ disparity}` at net size (N x 1 x H x W, in net-input pixels):
     eager-fp32-cl     weights and activations channels_last (crl infer's default)
     eager-bf16-cl     channels_last, bfloat16 autocast (crl infer --bf16)
     winograd-fp32-cl  channels_last, the wide 3 x 3 layers by Winograd (crl infer --winograd)
+    fused-fp32-cl     channels_last, each leaky ReLU inside its convolution's oneDNN kernel,
+                      weights packed (crl infer --fuse)
+    fused-winograd-fp32-cl  both (crl infer --fuse --winograd)
     compiled-fp32     torch.compile (inductor, frozen weights; crl.inference.compiled)
     compiled-bf16     the same under bfloat16 autocast (crl infer --compile --bf16)
     onnxruntime-fp32  the file `crl export x.onnx` writes, in ONNX Runtime's CPU provider
@@ -25,18 +28,20 @@ import torch
 import torch.nn as nn
 
 from crl.inference.compiled import compile_forward, forward_blobs
+from crl.net.fuse import fuse_activations
 from crl.ops.winograd import use_winograd
 
 
 @dataclass(frozen=True)
 class Mode:
-    """How a mode runs: the layout, the autocast type, the engine, and Winograd or not."""
+    """How a mode runs: the layout, the autocast type, the engine, Winograd or not, fused or not."""
 
     name: str
     memory_format: torch.memory_format
     autocast_dtype: torch.dtype | None
     engine: str  # "eager", "compiled" or "onnxruntime"
     winograd: bool = False
+    fuse: bool = False
 
 
 MODES = {mode.name: mode for mode in (
@@ -44,6 +49,8 @@ MODES = {mode.name: mode for mode in (
     Mode("eager-fp32-cl", torch.channels_last, None, "eager"),
     Mode("eager-bf16-cl", torch.channels_last, torch.bfloat16, "eager"),
     Mode("winograd-fp32-cl", torch.channels_last, None, "eager", winograd=True),
+    Mode("fused-fp32-cl", torch.channels_last, None, "eager", fuse=True),
+    Mode("fused-winograd-fp32-cl", torch.channels_last, None, "eager", winograd=True, fuse=True),
     Mode("compiled-fp32", torch.channels_last, None, "compiled"),
     Mode("compiled-bf16", torch.channels_last, torch.bfloat16, "compiled"),
     Mode("onnxruntime-fp32", torch.contiguous_format, None, "onnxruntime"),
@@ -70,19 +77,21 @@ def stage_blobs(network: nn.Module) -> list:
 
 
 class NetCopies:
-    """One copy of a net per memory layout and Winograd setting (.to(memory_format) converts
-    the weights in place, and the setting is the layers', so two cannot share one module);
-    every copy in eval mode."""
+    """One copy of a net per memory layout, Winograd and fusion setting (.to(memory_format)
+    converts the weights in place, and the settings are the layers', so two cannot share one
+    module); every copy in eval mode."""
 
     def __init__(self, network: nn.Module):
         self._source = network.eval()
         self._copies: dict = {}
 
-    def get(self, memory_format: torch.memory_format, winograd: bool = False) -> nn.Module:
-        key = (memory_format, winograd)
+    def get(self, memory_format: torch.memory_format, winograd: bool = False,
+            fuse: bool = False) -> nn.Module:
+        key = (memory_format, winograd, fuse)
         if key not in self._copies:
             network = copy.deepcopy(self._source).to(memory_format=memory_format).eval()
             use_winograd(network, winograd)
+            fuse_activations(network, fuse)
             self._copies[key] = network
         return self._copies[key]
 
@@ -108,7 +117,7 @@ def build_runner(mode: Mode, copies: NetCopies, shape: tuple, threads: int,
 
     Inputs are taken in any layout and brought to the mode's. onnxruntime needs `folder`
     for the exported file. Compiled modes compile on their first call (under no_grad)."""
-    network = copies.get(mode.memory_format, mode.winograd)
+    network = copies.get(mode.memory_format, mode.winograd, mode.fuse)
     if mode.engine == "onnxruntime":
         session = onnx_session(network, shape, threads, folder or tempfile.mkdtemp())
         blob = network.disparity_blob
