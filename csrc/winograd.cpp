@@ -37,6 +37,7 @@ void check_winograd_arguments(const char* op, const at::Tensor& input,
 
 TORCH_LIBRARY_FRAGMENT(crl, m) {
   // transformed_weight: U = G g G^T, 36 x C x K (crl.ops.winograd.winograd_weight).
+  // negative_slope: a leaky ReLU on the output, applied in the output transform.
   m.def("winograd_conv3x3(Tensor input, Tensor transformed_weight, Tensor? bias, int pad_h, "
-        "int pad_w) -> Tensor");
+        "int pad_w, float? negative_slope=None) -> Tensor");
 }

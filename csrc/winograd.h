@@ -13,7 +13,8 @@
 // Shapes:  input N x C x H x W (any memory layout; read as NHWC),
 //          transformed_weight 36 x C x K (U, position-major: U[i * 6 + j][c][k]),
 //          bias K or none  ->  output N x K x Ho x Wo in channels_last, Ho = H + 2 pad_h - 2,
-//          Wo = W + 2 pad_w - 2 (zero padding, as conv2d's).
+//          Wo = W + 2 pad_w - 2 (zero padding, as conv2d's); with negative_slope s, each
+//          output y becomes s y where y < 0 (the layer's leaky ReLU, fused).
 #pragma once
 
 #include <ATen/core/Tensor.h>

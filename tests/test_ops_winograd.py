@@ -42,6 +42,26 @@ def test_matches_conv2d(batch, channels, out_channels, height, width, pad):
     assert relative_error(no_bias, F.conv2d(x, weight, None, padding=pad)) < 2e-5
 
 
+@pytest.mark.parametrize("slope", [0.1, 0.0])
+def test_the_fused_relu_is_the_separate_one(slope):
+    gen = torch.Generator().manual_seed(7)
+    x = torch.randn(2, 17, 13, 22, generator=gen)  # a block plus a tail of channels, partial tiles
+    weight = torch.randn(33, 17, 3, 3, generator=gen)
+    bias = torch.randn(33, generator=gen)
+    ref = F.leaky_relu(F.conv2d(x, weight, bias, padding=1), slope)
+    fused = torch.ops.crl.winograd_conv3x3(x, winograd_weight(weight), bias, 1, 1, slope)
+    assert relative_error(fused, ref) < 2e-5 and bool((fused >= 0).all()) == (slope == 0.0)
+    assert relative_error(winograd_conv2d(x, weight, bias, (1, 1), negative_slope=slope), ref) < 2e-5
+    # With gradients wanted, the ReLU runs apart so autograd sees it.
+    x.requires_grad_(True)
+    out = winograd_conv2d(x, weight, bias, (1, 1), negative_slope=slope)
+    assert out.grad_fn is not None and relative_error(out, ref) < 2e-5
+    # No input channels: the bias alone, rectified.
+    empty = torch.ops.crl.winograd_conv3x3(torch.randn(1, 0, 5, 5), torch.randn(36, 0, 4), -torch.ones(4), 1, 1,
+                                           slope)
+    assert torch.equal(empty, torch.full((1, 4, 5, 5), -1.0 * slope))
+
+
 def test_uneven_padding_and_many_chunks_of_tiles():
     # 2 x 64 channels over 200 x 300 makes more tiles than one chunk of scratch holds.
     gen = torch.Generator().manual_seed(3)
@@ -90,7 +110,7 @@ def test_bad_arguments_are_refused(call, message):
 def test_every_vector_path_matches_conv2d(isa):
     script = (
         "import torch.nn.functional as F\n"
-        "from crl.ops.winograd import winograd_conv2d\n"
+        "from crl.ops.winograd import winograd_conv2d, winograd_weight\n"
         "g = torch.Generator().manual_seed(5)\n"
         "for dtype, bound in ((torch.float32, 2e-5), (torch.float64, 1e-12)):\n"
         "    x = torch.randn(2, 37, 19, 23, generator=g).to(dtype)\n"
@@ -98,7 +118,10 @@ def test_every_vector_path_matches_conv2d(isa):
         "    b = torch.randn(21, generator=g).to(dtype)\n"
         "    ref = F.conv2d(x, w, b, padding=1)\n"
         "    err = float((winograd_conv2d(x, w, b, (1, 1)) - ref).abs().max() / ref.abs().max())\n"
-        "    assert err < bound, (dtype, err)\n")
+        "    assert err < bound, (dtype, err)\n"
+        "    fused = torch.ops.crl.winograd_conv3x3(x, winograd_weight(w), b, 1, 1, 0.1)\n"
+        "    err = float((fused - F.leaky_relu(ref, 0.1)).abs().max() / ref.abs().max())\n"
+        "    assert err < bound, (dtype, 'relu', err)\n")
     run_under_isa(script, isa)
 
 

@@ -63,7 +63,7 @@ class Convolution(nn.Module):
     def _runs_fused(self, x: torch.Tensor) -> bool:
         return (self.activation_slope is not None and x.device.type == "cpu"
                 and x.dtype == torch.float32 and self.weight.dtype == torch.float32
-                and not self._runs_winograd(x) and not torch.is_autocast_enabled("cpu")
+                and not torch.is_autocast_enabled("cpu")
                 and not (torch.is_grad_enabled() and (x.requires_grad or self.weight.requires_grad)))
 
     def _packed_weight(self, x: torch.Tensor) -> torch.Tensor:
@@ -92,27 +92,27 @@ class Convolution(nn.Module):
             attribute, scalars, "")
 
     def forward(self, *bottoms: torch.Tensor) -> torch.Tensor | tuple[torch.Tensor, ...]:
-        if self._runs_fused(bottoms[0]):
+        if self._runs_winograd(bottoms[0]):
+            transformed = self._winograd_weight()
+            tops = tuple(winograd_conv2d(x, self.weight, self.bias, self.pad, transformed,
+                                         self.activation_slope) for x in bottoms)
+        elif self._runs_fused(bottoms[0]):
             tops = tuple(self._fused(x) for x in bottoms)
-            return tops[0] if len(tops) == 1 else tops
-        tops = self._direct(bottoms)
-        if self.activation_slope == 0.0:
-            tops = tuple(F.relu(top) for top in tops)
-        elif self.activation_slope is not None:
-            tops = tuple(F.leaky_relu(top, self.activation_slope) for top in tops)
+        else:
+            tops = tuple(self._rectified(self._plain(x)) for x in bottoms)
         return tops[0] if len(tops) == 1 else tops
 
-    def _direct(self, bottoms) -> tuple:
+    def _plain(self, x: torch.Tensor) -> torch.Tensor:
         if self.transposed:
-            tops = tuple(F.conv_transpose2d(x, self.weight, self.bias, self.stride, self.pad, 0,
-                                            self.group, self.dilation) for x in bottoms)
-        elif self._runs_winograd(bottoms[0]):
-            transformed = self._winograd_weight()
-            tops = tuple(winograd_conv2d(x, self.weight, self.bias, self.pad, transformed) for x in bottoms)
-        else:
-            tops = tuple(F.conv2d(x, self.weight, self.bias, self.stride, self.pad,
-                                  self.dilation, self.group) for x in bottoms)
-        return tops
+            return F.conv_transpose2d(x, self.weight, self.bias, self.stride, self.pad, 0,
+                                      self.group, self.dilation)
+        return F.conv2d(x, self.weight, self.bias, self.stride, self.pad, self.dilation, self.group)
+
+    def _rectified(self, top: torch.Tensor) -> torch.Tensor:
+        """The fused-in ReLU as the ReLU layer would apply it, where the kernel cannot."""
+        if self.activation_slope is None:
+            return top
+        return F.relu(top) if self.activation_slope == 0.0 else F.leaky_relu(top, self.activation_slope)
 
     @staticmethod
     def weight_shape(in_channels, out_channels, kernel, group, transposed) -> tuple:

@@ -9,6 +9,7 @@ function), so a net trains the same with it. docs/inference.md says where crl us
 """
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 from crl.ops import _extension  # noqa: F401  (registers torch.ops.crl.winograd_conv3x3)
@@ -59,19 +60,28 @@ class _WinogradConv2d(torch.autograd.Function):
         return grad_input, grad_weight, grad_bias, None, None
 
 
-def winograd_conv2d(input, weight, bias=None, padding=(1, 1), transformed=None) -> torch.Tensor:
+def winograd_conv2d(input, weight, bias=None, padding=(1, 1), transformed=None,
+                    negative_slope=None) -> torch.Tensor:
     """`F.conv2d(input, weight, bias, 1, padding)` for 3 x 3 weights, by Winograd F(4x4, 3x3).
 
     CPU, float32 or float64. `transformed` is `winograd_weight(weight)` when the caller keeps
     it (a module whose weights do not change between calls); the output is channels_last.
+    `negative_slope` applies a leaky ReLU to the output, inside the op's output transform
+    when no gradient is needed, else as a separate op.
     """
     if transformed is None:
         transformed = winograd_weight(weight)
-    return _WinogradConv2d.apply(input, weight, bias, tuple(padding), transformed)
+    needs_grad = torch.is_grad_enabled() and any(
+        t is not None and t.requires_grad for t in (input, weight, bias))
+    if negative_slope is not None and not needs_grad:
+        return torch.ops.crl.winograd_conv3x3(input, transformed, bias, padding[0], padding[1],
+                                              negative_slope)
+    output = _WinogradConv2d.apply(input, weight, bias, tuple(padding), transformed)
+    return output if negative_slope is None else F.leaky_relu(output, negative_slope)
 
 
 @torch.library.register_fake("crl::winograd_conv3x3")
-def _winograd_conv3x3_fake(input, transformed_weight, bias, pad_h, pad_w):
+def _winograd_conv3x3_fake(input, transformed_weight, bias, pad_h, pad_w, negative_slope=None):
     shape = (input.shape[0], transformed_weight.shape[2], input.shape[2] + 2 * pad_h - 2,
              input.shape[3] + 2 * pad_w - 2)
     return input.new_empty(shape).contiguous(memory_format=torch.channels_last)

@@ -87,12 +87,22 @@ CRL_INLINE void input_tiles(const T* input, const T* zeros, T* v, const Tiling& 
   }
 }
 
+// The epilogue of the output transform: bias, then a leaky ReLU where `rectify` (the layer's
+// following ReLU, applied while the values are in registers instead of in another pass).
+template <typename T>
+struct Epilogue {
+  const T* bias;
+  bool rectify;
+  T slope;
+};
+
 // One block of W output channels of one tile: Y = A^T M A from the 36 products at
-// src[k * stride + e], plus the bias, into the tile's rows of NHWC output (`valid_h` x `valid_w`
-// of its 4 x 4 lie inside the image; `pixel_stride` is K, `row_stride` W_out K).
+// src[k * stride + e], plus the bias (and the ReLU), into the tile's rows of NHWC output
+// (`valid_h` x `valid_w` of its 4 x 4 lie inside the image; `pixel_stride` is K, `row_stride`
+// W_out K). `bias` is the epilogue's, offset to the block.
 template <int W, typename T>
-CRL_INLINE void output_block(const T* src, int64_t stride, const T* bias, T* out,
-                             int64_t pixel_stride, int64_t row_stride, int64_t valid_h,
+CRL_INLINE void output_block(const T* src, int64_t stride, const T* bias, bool rectify, T slope,
+                             T* out, int64_t pixel_stride, int64_t row_stride, int64_t valid_h,
                              int64_t valid_w) {
   T t[24][W];
   for (int j = 0; j < 6; ++j) {  // A^T down each column
@@ -115,15 +125,19 @@ CRL_INLINE void output_block(const T* src, int64_t stride, const T* bias, T* out
     }
     for (int l = 0; l < valid_w; ++l) {
 #pragma omp simd
-      for (int e = 0; e < W; ++e) line[l * pixel_stride + e] = y[l][e] + (bias ? bias[e] : T(0));
+      for (int e = 0; e < W; ++e) {
+        const T value = y[l][e] + (bias ? bias[e] : T(0));
+        line[l * pixel_stride + e] = rectify && value < T(0) ? value * slope : value;
+      }
     }
   }
 }
 
-// The chunk's tiles [begin, end) of NHWC output from M[k][q][c], plus the bias.
+// The chunk's tiles [begin, end) of NHWC output from M[k][q][c], plus the epilogue.
 template <typename T>
-CRL_INLINE void output_tiles(const T* m, const T* bias, T* output, const Tiling& t, int64_t first,
-                             int64_t chunk, int64_t begin, int64_t end) {
+CRL_INLINE void output_tiles(const T* m, const Epilogue<T>& epilogue, T* output, const Tiling& t,
+                             int64_t first, int64_t chunk, int64_t begin, int64_t end) {
+  const T* bias = epilogue.bias;
   const int64_t channels = t.out_channels, stride = chunk * channels;
   for (int64_t p = begin; p < end; ++p) {
     int64_t n = 0, oy = 0, ox = 0;
@@ -135,12 +149,12 @@ CRL_INLINE void output_tiles(const T* m, const T* bias, T* output, const Tiling&
     const int64_t row_stride = t.out_width * channels;
     int64_t c = 0;
     for (; c + kBlock <= channels; c += kBlock) {
-      output_block<kBlock>(src + c, stride, bias ? bias + c : nullptr, out + c, channels,
-                           row_stride, valid_h, valid_w);
+      output_block<kBlock>(src + c, stride, bias ? bias + c : nullptr, epilogue.rectify,
+                           epilogue.slope, out + c, channels, row_stride, valid_h, valid_w);
     }
     for (; c < channels; ++c) {
-      output_block<1>(src + c, stride, bias ? bias + c : nullptr, out + c, channels, row_stride,
-                      valid_h, valid_w);
+      output_block<1>(src + c, stride, bias ? bias + c : nullptr, epilogue.rectify,
+                      epilogue.slope, out + c, channels, row_stride, valid_h, valid_w);
     }
   }
 }
@@ -158,7 +172,7 @@ struct OutputTiles {
 
 at::Tensor winograd_conv3x3_cpu(const at::Tensor& input_arg, const at::Tensor& weight_arg,
                                 const std::optional<at::Tensor>& bias_arg, int64_t pad_h,
-                                int64_t pad_w) {
+                                int64_t pad_w, std::optional<double> negative_slope) {
   constexpr const char* op = "crl::winograd_conv3x3";
   check_winograd_arguments(op, input_arg, weight_arg, bias_arg, pad_h, pad_w);
   const at::Tensor input = input_arg.contiguous(at::MemoryFormat::ChannelsLast);
@@ -183,8 +197,12 @@ at::Tensor winograd_conv3x3_cpu(const at::Tensor& input_arg, const at::Tensor& w
     return output;
   }
   if (t.channels == 0) {
-    return bias.defined() ? output.copy_(bias.view({1, -1, 1, 1}).expand_as(output))
-                          : output.zero_();
+    if (bias.defined()) {
+      output.copy_(bias.view({1, -1, 1, 1}).expand_as(output));
+    } else {
+      output.zero_();
+    }
+    return negative_slope.has_value() ? at::leaky_relu_(output, *negative_slope) : output;
   }
   const int64_t widest = std::max(t.channels, t.out_channels);
   const int64_t chunk = std::clamp<int64_t>(
@@ -195,7 +213,9 @@ at::Tensor winograd_conv3x3_cpu(const at::Tensor& input_arg, const at::Tensor& w
   AT_DISPATCH_FLOATING_TYPES(input.scalar_type(), "winograd_conv3x3_cpu", [&] {
     const scalar_t* in = input.const_data_ptr<scalar_t>();
     const scalar_t* zero = zeros.const_data_ptr<scalar_t>();
-    const scalar_t* b = bias.defined() ? bias.const_data_ptr<scalar_t>() : nullptr;
+    const Epilogue<scalar_t> epilogue{bias.defined() ? bias.const_data_ptr<scalar_t>() : nullptr,
+                                      negative_slope.has_value(),
+                                      static_cast<scalar_t>(negative_slope.value_or(0.0))};
     scalar_t* out = output.mutable_data_ptr<scalar_t>();
     for (int64_t first = 0; first < tiles; first += chunk) {
       const int64_t count = std::min(chunk, tiles - first);
@@ -209,7 +229,7 @@ at::Tensor winograd_conv3x3_cpu(const at::Tensor& input_arg, const at::Tensor& w
       at::bmm_out(m, v, weight);
       const scalar_t* m_data = m.const_data_ptr<scalar_t>();
       at::parallel_for(first, first + count, 4, [&](int64_t begin, int64_t end) {
-        run_for_cpu_isa<OutputTiles>(m_data, b, out, t, first, count, begin, end);
+        run_for_cpu_isa<OutputTiles>(m_data, epilogue, out, t, first, count, begin, end);
       });
     }
   });
