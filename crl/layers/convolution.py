@@ -62,7 +62,7 @@ class Convolution(nn.Module):
 
     def _runs_fused(self, x: torch.Tensor) -> bool:
         return (self.activation_slope is not None and x.device.type == "cpu"
-                and x.dtype == torch.float32 and self.weight.dtype == torch.float32
+                and torch.backends.mkldnn.is_available() and x.dtype == torch.float32 and self.weight.dtype == torch.float32
                 and not torch.is_autocast_enabled("cpu")
                 and not (torch.is_grad_enabled() and (x.requires_grad or self.weight.requires_grad)))
 
