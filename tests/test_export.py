@@ -256,4 +256,23 @@ def test_bench_net_smoke(tmp_path, capsys):
     assert categories["convolution"]["calls"] == 43
     assert categories["deconvolution"]["calls"] == 20
     assert [categories[op]["calls"] for op in ("correlation1d", "warp", "downsample")] == [1, 1, 4]
-    assert result["graph_over_hand"] > 0
+    assert result["graph_over_hand"] > 0 and result["compiled"] is False
+
+
+def test_bench_net_compile_times_both_implementations_compiled(tmp_path, capsys, monkeypatch):
+    from crl.bench.network import timing
+    from crl.inference import compiled
+
+    wrapped = []
+
+    def record(forward):  # the compile itself is tested in test_inference_compiled.py
+        wrapped.append(forward)
+        return forward
+
+    monkeypatch.setattr(compiled, "compile_forward", record)
+    report = tmp_path / "bench.json"
+    assert timing.main(["--stage1", "--divide", "16", "--size", "64x128", "--repeats", "1",
+                        "--probe-repeats", "0", "--compile", "--json", str(report)]) == 0
+    assert len(wrapped) == 2 and "compiled" in capsys.readouterr().out
+    result = json.loads(report.read_text())
+    assert result["compiled"] is True and result["max_abs_diff"] == 0.0

@@ -12,6 +12,8 @@ costs on top. One profiled pass of each splits the time by kind of op (convoluti
 deconvolutions, the three custom ops, the rest, and Python outside any op), with the
 multiply-accumulates of the layers (the setup log) and the rate they reach.
 --stage1 times DispFulNet alone; --divide D the 1/D-width specs (crl.proto.narrow).
+--compile runs both through torch.compile as `crl infer --compile` does (inductor, frozen
+weights; crl.inference.compiled), each compiled before it is timed.
 """
 
 import argparse
@@ -26,6 +28,7 @@ from crl.bench.common import measure_roofline
 from crl.bench.network.breakdown import (format_shares, macs_by_category, profile_pass,
                                          shares_to_json)
 from crl.bench.network.handcoded_crl import HandCRL, load_caffenet_weights
+from crl.inference import compiled
 from crl.inference.fit import InputFit
 from crl.net import build_cascade, build_net
 from crl.proto.narrow import narrow
@@ -36,6 +39,7 @@ SPECS = (ROOT / "prototxt" / "dispfulnet.prototxt", ROOT / "prototxt" / "dispres
 EPILOG = """examples:
   tools/bench_net.py --repeats 3
   tools/bench_net.py --channels-last --bf16
+  tools/bench_net.py --channels-last --compile --probe-repeats 0
   tools/bench_net.py --divide 8 --size 500x741        # the shipped model's width, demo pair size
 """
 
@@ -76,6 +80,17 @@ def graph_runner(graph, left, right, blobs):
         outputs = graph(left=left, right=right)
         return tuple(outputs[name] for name in blobs)
     return run
+
+
+def compiled_runners(graph, hand, left, right, blobs) -> dict:
+    """Both implementations through compiled.compile_forward, as `crl infer --compile` runs."""
+    def graph_forward(l, r):
+        outputs = graph(left=l, right=r)
+        return tuple(outputs[name] for name in blobs)
+
+    forwards = {"graph": compiled.compile_forward(graph_forward),
+                "hand": compiled.compile_forward(lambda l, r: hand(l, r))}
+    return {impl: (lambda forward=forward: forward(left, right)) for impl, forward in forwards.items()}
 
 
 def time_alternating(runners: dict, repeats: int) -> dict:
@@ -127,6 +142,9 @@ def main(argv=None) -> int:
                         help="weights and inputs channels_last, as crl infer runs them")
     parser.add_argument("--bf16", action="store_true",
                         help="bfloat16 autocast, as crl infer --bf16 (the custom ops stay float32)")
+    parser.add_argument("--compile", action="store_true",
+                        help="both through torch.compile, as crl infer --compile (the first "
+                             "pass of each compiles, minutes at full width)")
     args = parser.parse_args(argv)
     if args.repeats < 1:
         parser.error(f"--repeats: expected at least 1, found {args.repeats}")
@@ -143,6 +161,8 @@ def main(argv=None) -> int:
         left, right = (t.contiguous(memory_format=torch.channels_last) for t in (left, right))
     blobs = ["pr_s1"] if args.stage1 else ["pr_s1", graph.disparity_blob]
     runners = {"graph": graph_runner(graph, left, right, blobs), "hand": lambda: hand(left, right)}
+    if args.compile:
+        runners = compiled_runners(graph, hand, left, right, blobs)
     macs = macs_by_category(graph.setup_log)
     total_gmacs = sum(macs.values()) / 1e9
     name = "DispFulNet" if args.stage1 else "CRL (DispFulNet -> DispResNet)"
@@ -151,7 +171,7 @@ def main(argv=None) -> int:
           f"{fit.height} x {fit.width} resized by the DispNet protocol)")
     layout = "channels_last" if args.channels_last else "NCHW"
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, {layout}"
-          f"{', bfloat16 autocast' if args.bf16 else ''}")
+          f"{', bfloat16 autocast' if args.bf16 else ''}{', compiled' if args.compile else ''}")
     roofline = measure_roofline()
     print(f"machine: fp32 sgemm {roofline.gflops:.1f} GFLOP/s ({roofline.gflops / 2:.1f} GMAC/s), "
           f"copy {roofline.gbps:.1f} GB/s")
@@ -191,7 +211,7 @@ def main(argv=None) -> int:
               f"the timed pass above")
 
     if args.json:
-        result = {"net": name, "divide": args.divide, "input_shape": shape,
+        result = {"net": name, "divide": args.divide, "compiled": args.compile, "input_shape": shape,
                   "image_size": [fit.height, fit.width], "torch": torch.__version__,
                   "threads": torch.get_num_threads(), "roofline": vars(roofline),
                   "macs": macs, "total_gmacs": total_gmacs, "max_abs_diff": diff,
