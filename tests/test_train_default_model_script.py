@@ -83,7 +83,7 @@ def test_the_half_width_modes_train_the_shipped_file_on_their_scenes(
 def test_wide_stage2_widens_the_shipped_stage_two_and_trains_only_it(tmp_path):
     lines = dry_run(tmp_path, "--wide-stage2")
     renders = [line for line in lines if "write_synthetic" in line]
-    assert len(renders) == 2 and all(line.endswith("--ground 0.5 --objects 8 20 --grain 0.3") for line in renders)
+    assert len(renders) == 2 and all(line.endswith("--far-background 0.25 --ground 0.5") for line in renders)
     widen = next(i for i, line in enumerate(lines) if "convert --widen" in line)
     assert lines[widen].endswith("crl/models/default.pt out/widened.pt --net2 prototxt/narrow/dispresnet_w2.prototxt")
     training = [(i, line) for i, line in enumerate(lines) if line.startswith("train.sh")]

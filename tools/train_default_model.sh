@@ -9,7 +9,7 @@
 # on 2 AVX2 cores), then --refine (about 135 on 2 AVX2 cores, partly beside other jobs). Run
 # them in that order: each of --continue, --widen and --refine reads crl/models/default.pt as
 # the mode before left it. --detail (about 105 minutes on 2 AVX2 cores), --ground (about
-# 90), --mixed and --tilted (about 50 each) and --wide-stage2 (about 45) are experiments: each trains the shipped file on
+# 90), --mixed and --tilted (about 50 each) and --wide-stage2 (about 50) are experiments: each trains the shipped file on
 # further and writes its result to OUT/model.pt, leaving the shipped file as it is
 # (docs/model.md says what each measured; --mixed's result was copied over the shipped file).
 # Rerunning the same command continues where a killed run stopped; finished segments are
@@ -54,8 +54,8 @@
 # the share of surfaces steep in y near Motorcycle's (docs/data.md): stage 1 for 1200
 # iterations (solver_default_model_tilted.prototxt), averaged as --mixed, stage 2 for 400.
 # --wide-stage2 copies the shipped stage 2 into the 1/2-width spec (crl convert --widen: the
-# same outputs) and trains only it, for 400 iterations against the shipped stage 1 (frozen),
-# on the --mixed scenes (solver_default_model_wide2_stage2.prototxt). The file grows from
+# same outputs) and trains only it, for 300 iterations against the shipped stage 1 (frozen),
+# on the --ground scenes (solver_default_model_wide2_stage2.prototxt). The file grows from
 # 26 to about 40 MB in float16.
 #
 # The synthetic scenes (5000 train, 16 validation, 320 x 640, disparities up to 96 px) are
@@ -99,8 +99,8 @@ SCENES=(--far-background 0)  # the scenes the first three modes were trained on
 case "$MODE" in
   refine) SCENES=(--far-background 0.25) ;;
   detail) SCENES=(--far-background 0.25 --objects 12 30 --grain 0.6) ;;
-  ground) SCENES=(--far-background 0.25 --ground 0.5) ;;
-  mixed|wide_stage2) SCENES=(--far-background 0.25 --ground 0.5 --objects 8 20 --grain 0.3) ;;
+  ground|wide_stage2) SCENES=(--far-background 0.25 --ground 0.5) ;;
+  mixed) SCENES=(--far-background 0.25 --ground 0.5 --objects 8 20 --grain 0.3) ;;
   tilted) SCENES=(--far-background 0.25 --ground 0.5 --objects 8 20 --grain 0.3 --tilt 0.75) ;;
 esac
 write_scenes() {  # split count
@@ -172,7 +172,7 @@ if [ "$MODE" = wide_stage2 ]; then
   "$ROOT/tools/train.sh" 2F "${COMMON[@]}" --solver "$ROOT/prototxt/solver_default_model_wide2_stage2.prototxt" \
       --weights "$WIDENED" -- "${TRAIN_PY[@]}" --val-every 100
   "$PYTHON" -m crl.cli slim "$OUT/1_2F/model_final.pt" "$OUT/model.pt" --half \
-      --note "tools/train_default_model.sh, --continue, --widen, --refine, --ground, --mixed, then --wide-stage2: stage 2 widened to 1/2 width, 2F 400 more iterations on the mixed scenes"
+      --note "tools/train_default_model.sh, --continue, --widen, --refine, --ground, --mixed, then --wide-stage2: stage 2 widened to 1/2 width, 2F 300 more iterations on the ground-plane scenes"
   exit 0
 fi
 if [ "$MODE" = refine ]; then
