@@ -273,6 +273,7 @@ def test_bench_net_compile_times_both_implementations_compiled(tmp_path, capsys,
     report = tmp_path / "bench.json"
     assert timing.main(["--stage1", "--divide", "16", "--size", "64x128", "--repeats", "1",
                         "--probe-repeats", "0", "--compile", "--json", str(report)]) == 0
-    assert len(wrapped) == 2 and "compiled" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert len(wrapped) == 2 and "compiled" in printed and "where the time goes" not in printed
     result = json.loads(report.read_text())
-    assert result["compiled"] is True and result["max_abs_diff"] == 0.0
+    assert result["compiled"] is True and result["max_abs_diff"] == 0.0 and result["profile"] == {}

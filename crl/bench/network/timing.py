@@ -184,7 +184,10 @@ def main(argv=None) -> int:
         print(f"max |graph - hand| over {', '.join(blobs)}: {diff:.3g}")
         time_alternating(runners, max(args.warmup - 1, 0))
         samples = time_alternating(runners, args.repeats)
-        profiles = {impl: profile_pass(runner, macs) for impl, runner in runners.items()}
+        # A compiled pass runs as one call of the compiled graph, which the profiler cannot
+        # split by kind of op.
+        profiles = {} if args.compile else {
+            impl: profile_pass(runner, macs) for impl, runner in runners.items()}
         probe = overhead_probe(args.stage1, args.probe_repeats) if args.probe_repeats else None
 
     medians = {impl: statistics.median(times) * 1e3 for impl, times in samples.items()}
@@ -200,7 +203,9 @@ def main(argv=None) -> int:
     paired = statistics.median(g / h for g, h in zip(samples["graph"], samples["hand"]))
     print(f"  graph / hand: {ratio:.3f} (ratio of medians), {paired:.3f} (median of the "
           f"rounds' ratios)")
-    for impl in runners:
+    if args.compile:
+        print("\n(compiled: no split by kind of op; the profiler sees one call of the compiled graph)")
+    for impl in profiles:
         print(f"\nwhere the time goes ({impl}, one profiled pass):")
         print(format_shares(*profiles[impl]))
     if probe:
