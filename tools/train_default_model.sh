@@ -9,9 +9,10 @@
 # on 2 AVX2 cores), then --refine (about 135 on 2 AVX2 cores, partly beside other jobs). Run
 # them in that order: each of --continue, --widen and --refine reads crl/models/default.pt as
 # the mode before left it. --detail (about 105 minutes on 2 AVX2 cores), --ground (about
-# 90), --mixed and --tilted (about 50 each) and --wide-stage2 (about 50) are experiments: each trains the shipped file on
-# further and writes its result to OUT/model.pt, leaving the shipped file as it is
-# (docs/model.md says what each measured; --mixed's result was copied over the shipped file).
+# 90), --mixed, --tilted and --wide-stage2 (about 50 each) are experiments: each trains the
+# shipped file on further and writes its result to OUT/model.pt, leaving the shipped file as
+# it is (docs/model.md says what each measured; --mixed's result was copied over the shipped
+# file).
 # Rerunning the same command continues where a killed run stopped; finished segments are
 # skipped.
 #

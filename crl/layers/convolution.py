@@ -15,6 +15,7 @@ from crl.ops.winograd import winograd_conv2d, winograd_weight
 
 from crl.layers.checks import (UNBOUNDED, expect_at_least, expect_bottoms, expect_parameters_fit,
                                expect_same_shapes)
+from crl.layers.elementwise import rectify
 from crl.layers.fillers import fill
 from crl.layers.registry import LAYERS, Built
 from crl.proto import LayerSpec
@@ -62,7 +63,8 @@ class Convolution(nn.Module):
 
     def _runs_fused(self, x: torch.Tensor) -> bool:
         return (self.activation_slope is not None and x.device.type == "cpu"
-                and torch.backends.mkldnn.is_available() and x.dtype == torch.float32 and self.weight.dtype == torch.float32
+                and torch.backends.mkldnn.is_available()
+                and x.dtype == torch.float32 and self.weight.dtype == torch.float32
                 and not torch.is_autocast_enabled("cpu")
                 and not (torch.is_grad_enabled() and (x.requires_grad or self.weight.requires_grad)))
 
@@ -70,12 +72,14 @@ class Convolution(nn.Module):
         """The weights in oneDNN's layout for inputs like `x`, repacked only when they changed."""
         key = (self.weight.data_ptr(), self.weight._version)
         if self._packed_cache is None or self._packed_cache[0] != key:
-            geometry = (list(self.pad), list(self.stride), list(self.dilation), self.group, list(x.shape))
+            weight, pad, stride, dilation = (self.weight.detach(), list(self.pad),
+                                             list(self.stride), list(self.dilation))
             if self.transposed:
                 packed = torch.ops.mkldnn._reorder_convolution_transpose_weight(
-                    self.weight.detach(), geometry[0], [0, 0], *geometry[1:])
+                    weight, pad, [0, 0], stride, dilation, self.group, list(x.shape))
             else:
-                packed = torch.ops.mkldnn._reorder_convolution_weight(self.weight.detach(), *geometry)
+                packed = torch.ops.mkldnn._reorder_convolution_weight(
+                    weight, pad, stride, dilation, self.group, list(x.shape))
             self._packed_cache = (key, packed)
         return self._packed_cache[1]
 
@@ -110,9 +114,7 @@ class Convolution(nn.Module):
 
     def _rectified(self, top: torch.Tensor) -> torch.Tensor:
         """The fused-in ReLU as the ReLU layer would apply it, where the kernel cannot."""
-        if self.activation_slope is None:
-            return top
-        return F.relu(top) if self.activation_slope == 0.0 else F.leaky_relu(top, self.activation_slope)
+        return top if self.activation_slope is None else rectify(top, self.activation_slope)
 
     @staticmethod
     def weight_shape(in_channels, out_channels, kernel, group, transposed) -> tuple:

@@ -9,6 +9,11 @@ from crl.layers.registry import LAYERS, Built
 from crl.proto import LayerSpec
 
 
+def rectify(x: torch.Tensor, negative_slope: float) -> torch.Tensor:
+    """Caffe's ReLU of `x`: x for x > 0, negative_slope * x otherwise."""
+    return F.relu(x) if negative_slope == 0.0 else F.leaky_relu(x, negative_slope)
+
+
 class ReLU(nn.Module):
     """Caffe ReLU: top = x for x > 0, negative_slope * x otherwise (leaky when slope != 0).
 
@@ -21,11 +26,7 @@ class ReLU(nn.Module):
         self.absorbed = False
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        if self.absorbed:
-            return x
-        if self.negative_slope == 0.0:
-            return F.relu(x)
-        return F.leaky_relu(x, self.negative_slope)
+        return x if self.absorbed else rectify(x, self.negative_slope)
 
     def extra_repr(self) -> str:
         return f"negative_slope={self.negative_slope}"

@@ -42,7 +42,8 @@ def _fusable_steps(network: nn.Module):
 
 def fuse_activations(network: nn.Module, enabled: bool = True) -> int:
     """Moves each convolution's following in-place ReLU into it (or back, `enabled=False`);
-    returns how many convolutions take one. The outputs are the same either way."""
+    returns how many convolutions take one. The outputs are the same either way, to float
+    rounding."""
     count = 0
     for convolution, relus in _fusable_steps(network):
         convolution.activation_slope = relus[0].negative_slope if enabled else None
