@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from crl.metrics.regions import REGIONS, errors_by_region, region_masks
+from crl.metrics.regions import REGIONS, disparity_bands, errors_by_region, region_masks
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -48,6 +48,32 @@ def test_errors_by_region_reports_each_region_on_its_own():
     assert sum(f["share"] for f in figures.values()) == pytest.approx(1.0)
 
 
+def test_disparity_bands_split_the_ground_truth_far_to_near():
+    _, truth = _scene()
+    bands = disparity_bands(truth, [15, 25])
+    assert list(bands) == ["< 15", "15-25", ">= 25"]
+    stacked = np.stack(list(bands.values())).sum(axis=0)
+    assert np.array_equal(stacked, (truth > 0).astype(stacked.dtype))
+    assert bands["< 15"][40, 10] and bands["15-25"][10, 60] and bands[">= 25"][63, 80]
+    assert not bands["< 15"][0, 0]  # no ground truth there
+
+
+def test_bias_is_the_signed_mean_error_of_each_band():
+    _, truth = _scene()
+    bands = disparity_bands(truth, [15])
+    predicted = np.where(truth < 15, truth + 2.0, truth - 1.0)
+    figures = errors_by_region(predicted, truth, bands)
+    assert figures["< 15"]["bias"] == pytest.approx(2.0) and figures["< 15"]["epe"] == pytest.approx(2.0)
+    assert figures[">= 15"]["bias"] == pytest.approx(-1.0) and figures[">= 15"]["epe"] == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize("edges", [[], [20, 10], [0, 10], [10, 10]])
+def test_disparity_bands_refuse_edges_that_do_not_increase(edges):
+    _, truth = _scene()
+    with pytest.raises(ValueError, match="increasing positive edges"):
+        disparity_bands(truth, edges)
+
+
 def test_region_masks_refuse_views_of_another_size():
     view, truth = _scene()
     with pytest.raises(ValueError, match="differ in size"):
@@ -63,11 +89,22 @@ def _tool():
 
 def test_the_tool_scores_the_shipped_model_on_motorcycle(capsys):
     assert _tool().main(["--no-sgbm"]) == 0
-    lines = capsys.readouterr().out.splitlines()
+    output = capsys.readouterr().out.splitlines()
+    lines, bands = output[:output.index("")], output[output.index("") + 1:]
     assert lines[0].startswith("| EPE / 3PE | depth edges (")
     assert [line.split("|")[1].strip() for line in lines[2:]] == ["default.pt pr_s1", "default.pt pr_s2"]
     epes = [float(cell.split("/")[0]) for cell in lines[3].split("|")[2:6]]
     assert all(0.0 < epe < 20.0 for epe in epes)
+    assert bands[0].startswith("| EPE / bias, true disparity (px) | < 20 (")
+    assert [line.split("|")[1].strip() for line in bands[2:]] == ["default.pt pr_s1", "default.pt pr_s2"]
+    # Both tables pool the same pixels: their "all" columns agree.
+    assert lines[3].split("|")[-2].split("/")[0] == bands[3].split("|")[-2].split("/")[0]
+
+
+def test_the_tool_refuses_bands_that_do_not_increase(capsys):
+    with pytest.raises(SystemExit):
+        _tool().main(["--bands", "40,20"])
+    assert "increasing positive disparities" in capsys.readouterr().err
 
 
 def test_the_tool_refuses_a_missing_checkpoint(tmp_path, capsys):

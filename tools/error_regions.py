@@ -2,10 +2,12 @@
 """Where a model goes wrong on the bundled Motorcycle pair (quarter scale): EPE and 3PE in
 four regions of the pixels with ground truth (depth edges, surfaces steep in y, weak
 texture, the rest; crl.metrics.regions) and over all of them, per stage of each model and
-for SGBM.
+for SGBM; then EPE and the mean signed error (bias: positive reads nearer than the truth)
+in bands of true disparity, far to near.
 
     python tools/error_regions.py                        # the shipped model and SGBM
     python tools/error_regions.py --checkpoint A.pt --checkpoint B.pt --no-sgbm
+    python tools/error_regions.py --bands 15,30,45       # other disparity bands (px)
 """
 
 import argparse
@@ -17,13 +19,20 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 
-def format_row(name: str, figures: dict) -> str:
-    cells = [f"{figures[region]['epe']:.2f} / {figures[region]['three_pe']:.1f}%" for region in figures]
-    return "| " + " | ".join([name, *cells]) + " |"
+def format_row(name: str, figures: dict, cell) -> str:
+    return "| " + " | ".join([name, *(cell(figures[region]) for region in figures)]) + " |"
+
+
+def region_cell(figures: dict) -> str:
+    return f"{figures['epe']:.2f} / {figures['three_pe']:.1f}%"
+
+
+def band_cell(figures: dict) -> str:
+    return f"{figures['epe']:.2f} / {figures['bias']:+.2f}"
 
 
 def scores(disparity, truth, masks) -> dict:
-    """The four regions' figures, then all of them pooled ("all")."""
+    """The masks' figures, then all of them pooled ("all")."""
     from crl.metrics.regions import errors_by_region
 
     figures = errors_by_region(disparity, truth, masks)
@@ -31,16 +40,38 @@ def scores(disparity, truth, masks) -> dict:
     return {**figures, **errors_by_region(disparity, truth, union)}
 
 
+def print_table(title: str, rows, truth, masks, cell) -> None:
+    shares = scores(truth, truth, masks)
+    print(f"| {title} | " + " | ".join(f"{name} ({100 * shares[name]['share']:.0f}%)" for name in masks)
+          + " | all |")
+    print("|---" + "|---:" * (len(masks) + 1) + "|")
+    for name, disparity in rows:
+        print(format_row(name, scores(disparity, truth, masks), cell))
+
+
+def parse_bands(text: str) -> list:
+    try:
+        edges = [float(part) for part in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated disparities, got {text!r}")
+    if any(edge <= 0 for edge in edges) or any(b <= a for a, b in zip(edges, edges[1:])):
+        raise argparse.ArgumentTypeError(f"expected increasing positive disparities, got {text!r}")
+    return edges
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--checkpoint", action="append", default=None, metavar="MODEL",
                         help="model file, repeatable (default: the shipped model)")
     parser.add_argument("--no-sgbm", action="store_true", help="leave out the SGBM row")
+    parser.add_argument("--bands", type=parse_bands, default=[20.0, 40.0], metavar="D1,D2,...",
+                        help="true disparities (px) that split the second table's bands "
+                             "(default 20,40: the pair's disparities run from 7 to 60)")
     args = parser.parse_args(argv)
     from crl.baselines import SGBM
     from crl.data.motorcycle import load_motorcycle
     from crl.inference import load_predictor
-    from crl.metrics.regions import REGIONS, region_masks
+    from crl.metrics.regions import disparity_bands, region_masks
     from crl.models import default_model_path
 
     checkpoints = args.checkpoint or [str(default_model_path())]
@@ -50,19 +81,16 @@ def main(argv=None) -> int:
     sample = load_motorcycle()
     left, right = sample["left"], sample["right"]
     truth = sample["disparity"][0].numpy()
-    masks = region_masks(left.permute(1, 2, 0).numpy(), truth)
     rows = []
     for path in checkpoints:
         prediction = load_predictor(path).predict(left, right)
         for blob, disparity in prediction.stages.items():
-            rows.append((f"{Path(path).name} {blob}", scores(disparity[0].numpy(), truth, masks)))
+            rows.append((f"{Path(path).name} {blob}", disparity[0].numpy()))
     if not args.no_sgbm:
-        rows.append(("SGBM (OpenCV)", scores(SGBM()(left, right)[0].numpy(), truth, masks)))
-    shares = scores(truth, truth, masks)
-    print("| EPE / 3PE | " + " | ".join(f"{r} ({100 * shares[r]['share']:.0f}%)" for r in REGIONS) + " | all |")
-    print("|---" + "|---:" * (len(REGIONS) + 1) + "|")
-    for name, figures in rows:
-        print(format_row(name, figures))
+        rows.append(("SGBM (OpenCV)", SGBM()(left, right)[0].numpy()))
+    print_table("EPE / 3PE", rows, truth, region_masks(left.permute(1, 2, 0).numpy(), truth), region_cell)
+    print()
+    print_table("EPE / bias, true disparity (px)", rows, truth, disparity_bands(truth, args.bands), band_cell)
     return 0
 
 

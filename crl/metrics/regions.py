@@ -7,6 +7,10 @@
 
 tools/scene_statistics.py uses the same thresholds, so a region's share here and the
 statistics of the training scenes speak of the same pixels.
+
+`disparity_bands` splits the same pixels by their true disparity instead (far to near), and
+each region's `bias` (the mean signed error) tells a net that reads far surfaces too near and
+near ones too far (a squeeze toward the middle of the range) from one that is only noisy.
 """
 
 from __future__ import annotations
@@ -55,10 +59,26 @@ def region_masks(view: np.ndarray, disparity: np.ndarray, radius: int = 2) -> di
     return {name: mask & valid for name, mask in zip(REGIONS, (edge, steep, weak, rest))}
 
 
+def disparity_bands(truth: np.ndarray, edges) -> dict[str, np.ndarray]:
+    """{band: H x W bool} of the pixels with ground truth, split at the increasing disparities
+    `edges` (px): "< e1", "e1-e2", ..., ">= en". The bands are disjoint and cover them all."""
+    edges = [float(edge) for edge in edges]
+    if not edges or any(b <= a for a, b in zip(edges, edges[1:])) or edges[0] <= 0:
+        raise ValueError(f"disparity_bands: expected increasing positive edges, got {edges}")
+    valid = np.isfinite(truth) & (truth > 0)
+    values = np.where(valid, truth, 0.0)
+    bounds = [0.0, *edges, np.inf]
+    names = [f"< {edges[0]:g}", *(f"{a:g}-{b:g}" for a, b in zip(edges, edges[1:])), f">= {edges[-1]:g}"]
+    return {name: valid & (values >= low) & (values < high)
+            for name, low, high in zip(names, bounds, bounds[1:])}
+
+
 def errors_by_region(disparity: np.ndarray, truth: np.ndarray, masks: dict[str, np.ndarray]) -> dict:
-    """{region: {"share", "epe", "three_pe"}} of a predicted H x W disparity; share is the
-    region's fraction of the pixels with ground truth, 3PE in percent."""
-    error = np.abs(disparity.astype(np.float64) - np.nan_to_num(truth))
+    """{region: {"share", "epe", "three_pe", "bias"}} of a predicted H x W disparity; share is
+    the region's fraction of the pixels with ground truth, 3PE in percent, bias the mean of
+    prediction - truth (px; positive: read nearer than it is)."""
+    signed = disparity.astype(np.float64) - np.nan_to_num(truth)
+    error = np.abs(signed)
     total = sum(int(mask.sum()) for mask in masks.values())
     result = {}
     for name, mask in masks.items():
@@ -67,5 +87,6 @@ def errors_by_region(disparity: np.ndarray, truth: np.ndarray, masks: dict[str, 
             "share": count / max(total, 1),
             "epe": float(error[mask].mean()) if count else float("nan"),
             "three_pe": 100.0 * float((error[mask] > 3.0).mean()) if count else float("nan"),
+            "bias": float(signed[mask].mean()) if count else float("nan"),
         }
     return result
