@@ -50,11 +50,13 @@ def print_table(title: str, rows, truth, masks, cell) -> None:
 
 
 def parse_bands(text: str) -> list:
+    from crl.metrics.regions import valid_band_edges
+
     try:
         edges = [float(part) for part in text.split(",")]
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected comma-separated disparities, got {text!r}")
-    if any(edge <= 0 for edge in edges) or any(b <= a for a, b in zip(edges, edges[1:])):
+    if not valid_band_edges(edges):
         raise argparse.ArgumentTypeError(f"expected increasing positive disparities, got {text!r}")
     return edges
 

@@ -59,11 +59,16 @@ def region_masks(view: np.ndarray, disparity: np.ndarray, radius: int = 2) -> di
     return {name: mask & valid for name, mask in zip(REGIONS, (edge, steep, weak, rest))}
 
 
+def valid_band_edges(edges) -> bool:
+    """Whether `edges` can split disparities into bands: at least one, positive, increasing."""
+    return bool(edges) and edges[0] > 0 and all(b > a for a, b in zip(edges, edges[1:]))
+
+
 def disparity_bands(truth: np.ndarray, edges) -> dict[str, np.ndarray]:
     """{band: H x W bool} of the pixels with ground truth, split at the increasing disparities
     `edges` (px): "< e1", "e1-e2", ..., ">= en". The bands are disjoint and cover them all."""
     edges = [float(edge) for edge in edges]
-    if not edges or any(b <= a for a, b in zip(edges, edges[1:])) or edges[0] <= 0:
+    if not valid_band_edges(edges):
         raise ValueError(f"disparity_bands: expected increasing positive edges, got {edges}")
     valid = np.isfinite(truth) & (truth > 0)
     values = np.where(valid, truth, 0.0)
