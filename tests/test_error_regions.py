@@ -7,7 +7,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from crl.metrics.regions import REGIONS, disparity_bands, errors_by_region, region_masks
+from crl.metrics.regions import (
+    REGIONS,
+    disparity_bands,
+    edge_distance_bands,
+    errors_by_region,
+    region_masks,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -74,6 +80,40 @@ def test_disparity_bands_refuse_edges_that_do_not_increase(edges):
         disparity_bands(truth, edges)
 
 
+def test_edge_distance_bands_measure_from_the_nearest_depth_edge():
+    _, truth = _scene()
+    bands = edge_distance_bands(truth, [2, 5, 10])
+    assert list(bands) == ["< 2", "2-5", "5-10", ">= 10"]
+    stacked = np.stack(list(bands.values())).sum(axis=0)
+    assert np.array_equal(stacked, (truth > 0).astype(stacked.dtype))
+    assert bands["< 2"][10, 47] and bands["< 2"][10, 48]  # the two sides of the step at column 48
+    assert bands["2-5"][10, 44] and bands["5-10"][10, 40] and bands[">= 10"][10, 20]
+
+
+def test_a_map_smoothed_across_its_edges_is_off_only_near_them():
+    import cv2
+
+    truth = np.full((32, 96), 10.0, np.float32)
+    truth[:, 48:] = 30.0
+    truth[20:, 70:80] = 50.0
+    smoothed = cv2.blur(truth, (7, 7), borderType=cv2.BORDER_REPLICATE)  # reaches 3 px
+    figures = errors_by_region(smoothed, truth, edge_distance_bands(truth, [2, 4]))
+    assert figures["< 2"]["epe"] > 1.0
+    assert figures[">= 4"]["epe"] < 1e-4
+
+
+def test_an_edgeless_map_is_all_far_from_edges():
+    truth = np.full((16, 24), 12.0, np.float32)
+    bands = edge_distance_bands(truth, [2, 5])
+    assert bands[">= 5"].all() and not bands["< 2"].any()
+
+
+@pytest.mark.parametrize("edges", [[], [0, 4], [5, 5]])
+def test_edge_distance_bands_refuse_edges_that_do_not_increase(edges):
+    with pytest.raises(ValueError, match="edge_distance_bands: expected increasing positive edges"):
+        edge_distance_bands(np.ones((4, 4), np.float32), edges)
+
+
 def test_region_masks_refuse_views_of_another_size():
     view, truth = _scene()
     with pytest.raises(ValueError, match="differ in size"):
@@ -90,21 +130,41 @@ def _tool():
 def test_the_tool_scores_the_shipped_model_on_motorcycle(capsys):
     assert _tool().main(["--no-sgbm"]) == 0
     output = capsys.readouterr().out.splitlines()
-    lines, bands = output[:output.index("")], output[output.index("") + 1:]
+    tables = "\n".join(output).split("\n\n")
+    lines, bands, distances, away = (table.splitlines() for table in tables)
     assert lines[0].startswith("| EPE / 3PE | depth edges (")
     assert [line.split("|")[1].strip() for line in lines[2:]] == ["default.pt pr_s1", "default.pt pr_s2"]
     epes = [float(cell.split("/")[0]) for cell in lines[3].split("|")[2:6]]
     assert all(0.0 < epe < 20.0 for epe in epes)
     assert bands[0].startswith("| EPE / bias, true disparity (px) | < 20 (")
-    assert [line.split("|")[1].strip() for line in bands[2:]] == ["default.pt pr_s1", "default.pt pr_s2"]
-    # Both tables pool the same pixels: their "all" columns agree.
-    assert lines[3].split("|")[-2].split("/")[0] == bands[3].split("|")[-2].split("/")[0]
+    assert distances[0].startswith("| EPE / 3PE, px from a depth edge | < 2 (")
+    assert away[0].startswith("| EPE / bias, true disparity (px), >= 20 px from edges | < 20 (")
+    for table in (bands, distances, away):
+        assert [line.split("|")[1].strip() for line in table[2:]] == ["default.pt pr_s1", "default.pt pr_s2"]
+    # The first three tables pool the same pixels: their "all" columns agree.
+    def overall(table):
+        return table[3].split("|")[-2].split("/")[0]
+    assert overall(lines) == overall(bands) == overall(distances)
+    # The pixels far from edges are a subset, and the easier part of the pair.
+    assert float(overall(away)) < float(overall(lines))
 
 
 def test_the_tool_refuses_bands_that_do_not_increase(capsys):
     with pytest.raises(SystemExit):
         _tool().main(["--bands", "40,20"])
     assert "increasing positive disparities" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["--edge-distances", "10,5"], "increasing positive distances"),
+    (["--edge-distances", "near"], "comma-separated distances"),
+    (["--away", "0"], "a positive distance"),
+    (["--away", "far"], "a positive distance"),
+])
+def test_the_tool_refuses_bad_distances(argv, words, capsys):
+    with pytest.raises(SystemExit):
+        _tool().main(argv)
+    assert words in capsys.readouterr().err
 
 
 def test_the_tool_refuses_a_missing_checkpoint(tmp_path, capsys):

@@ -3,11 +3,14 @@
 four regions of the pixels with ground truth (depth edges, surfaces steep in y, weak
 texture, the rest; crl.metrics.regions) and over all of them, per stage of each model and
 for SGBM; then EPE and the mean signed error (bias: positive reads nearer than the truth)
-in bands of true disparity, far to near.
+in bands of true disparity, far to near; then EPE and 3PE by distance from the nearest
+depth edge; then the disparity bands again over the pixels away from every depth edge
+(a bias that is gone there came from smoothing across the edges).
 
     python tools/error_regions.py                        # the shipped model and SGBM
     python tools/error_regions.py --checkpoint A.pt --checkpoint B.pt --no-sgbm
     python tools/error_regions.py --bands 15,30,45       # other disparity bands (px)
+    python tools/error_regions.py --edge-distances 3,10 --away 30
 """
 
 import argparse
@@ -49,16 +52,29 @@ def print_table(title: str, rows, truth, masks, cell) -> None:
         print(format_row(name, scores(disparity, truth, masks), cell))
 
 
-def parse_bands(text: str) -> list:
-    from crl.metrics.regions import valid_band_edges
+def band_edges(what: str):
+    """An argparse type: comma-separated increasing positive numbers of `what` (disparities, distances)."""
+    def parse(text: str) -> list:
+        from crl.metrics.regions import valid_band_edges
 
+        try:
+            edges = [float(part) for part in text.split(",")]
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected comma-separated {what}, got {text!r}")
+        if not valid_band_edges(edges):
+            raise argparse.ArgumentTypeError(f"expected increasing positive {what}, got {text!r}")
+        return edges
+    return parse
+
+
+def positive_distance(text: str) -> float:
     try:
-        edges = [float(part) for part in text.split(",")]
+        value = float(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated disparities, got {text!r}")
-    if not valid_band_edges(edges):
-        raise argparse.ArgumentTypeError(f"expected increasing positive disparities, got {text!r}")
-    return edges
+        value = float("nan")
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"expected a positive distance (px), got {text!r}")
+    return value
 
 
 def main(argv=None) -> int:
@@ -66,14 +82,20 @@ def main(argv=None) -> int:
     parser.add_argument("--checkpoint", action="append", default=None, metavar="MODEL",
                         help="model file, repeatable (default: the shipped model)")
     parser.add_argument("--no-sgbm", action="store_true", help="leave out the SGBM row")
-    parser.add_argument("--bands", type=parse_bands, default=[20.0, 40.0], metavar="D1,D2,...",
+    parser.add_argument("--bands", type=band_edges("disparities"), default=[20.0, 40.0], metavar="D1,D2,...",
                         help="true disparities (px) that split the second table's bands "
                              "(default 20,40: the pair's disparities run from 7 to 60)")
+    parser.add_argument("--edge-distances", type=band_edges("distances"), default=[2.0, 5.0, 10.0, 20.0, 40.0],
+                        metavar="R1,R2,...",
+                        help="distances (px) from the nearest depth edge that split the third table "
+                             "(default 2,5,10,20,40)")
+    parser.add_argument("--away", type=positive_distance, default=20.0, metavar="R",
+                        help="the last table keeps the pixels at least R px from every depth edge (default 20)")
     args = parser.parse_args(argv)
     from crl.baselines import SGBM
     from crl.data.motorcycle import load_motorcycle
     from crl.inference import load_predictor
-    from crl.metrics.regions import disparity_bands, region_masks
+    from crl.metrics.regions import disparity_bands, edge_distance, edge_distance_bands, region_masks
     from crl.models import default_model_path
 
     checkpoints = args.checkpoint or [str(default_model_path())]
@@ -92,7 +114,15 @@ def main(argv=None) -> int:
         rows.append(("SGBM (OpenCV)", SGBM()(left, right)[0].numpy()))
     print_table("EPE / 3PE", rows, truth, region_masks(left.permute(1, 2, 0).numpy(), truth), region_cell)
     print()
-    print_table("EPE / bias, true disparity (px)", rows, truth, disparity_bands(truth, args.bands), band_cell)
+    bands = disparity_bands(truth, args.bands)
+    print_table("EPE / bias, true disparity (px)", rows, truth, bands, band_cell)
+    print()
+    print_table("EPE / 3PE, px from a depth edge", rows, truth, edge_distance_bands(truth, args.edge_distances),
+                region_cell)
+    print()
+    away = edge_distance(truth) >= args.away
+    print_table(f"EPE / bias, true disparity (px), >= {args.away:g} px from edges", rows, truth,
+                {name: mask & away for name, mask in bands.items()}, band_cell)
     return 0
 
 

@@ -11,6 +11,8 @@ statistics of the training scenes speak of the same pixels.
 `disparity_bands` splits the same pixels by their true disparity instead (far to near), and
 each region's `bias` (the mean signed error) tells a net that reads far surfaces too near and
 near ones too far (a squeeze toward the middle of the range) from one that is only noisy.
+`edge_distance_bands` splits them by their distance from the nearest depth edge: a map
+smoothed across its edges is off near them and right far from them.
 """
 
 from __future__ import annotations
@@ -64,18 +66,40 @@ def valid_band_edges(edges) -> bool:
     return bool(edges) and edges[0] > 0 and all(b > a for a, b in zip(edges, edges[1:]))
 
 
-def disparity_bands(truth: np.ndarray, edges) -> dict[str, np.ndarray]:
-    """{band: H x W bool} of the pixels with ground truth, split at the increasing disparities
-    `edges` (px): "< e1", "e1-e2", ..., ">= en". The bands are disjoint and cover them all."""
+def _bands(values: np.ndarray, valid: np.ndarray, edges, caller: str) -> dict[str, np.ndarray]:
+    """{band: H x W bool} of the `valid` pixels split at the increasing `edges` of `values`."""
     edges = [float(edge) for edge in edges]
     if not valid_band_edges(edges):
-        raise ValueError(f"disparity_bands: expected increasing positive edges, got {edges}")
-    valid = np.isfinite(truth) & (truth > 0)
-    values = np.where(valid, truth, 0.0)
+        raise ValueError(f"{caller}: expected increasing positive edges, got {edges}")
+    values = np.where(valid, values, 0.0)
     bounds = [0.0, *edges, np.inf]
     names = [f"< {edges[0]:g}", *(f"{a:g}-{b:g}" for a, b in zip(edges, edges[1:])), f">= {edges[-1]:g}"]
     return {name: valid & (values >= low) & (values < high)
             for name, low, high in zip(names, bounds, bounds[1:])}
+
+
+def disparity_bands(truth: np.ndarray, edges) -> dict[str, np.ndarray]:
+    """{band: H x W bool} of the pixels with ground truth, split at the increasing disparities
+    `edges` (px): "< e1", "e1-e2", ..., ">= en". The bands are disjoint and cover them all."""
+    valid = np.isfinite(truth) & (truth > 0)
+    return _bands(truth, valid, edges, "disparity_bands")
+
+
+def edge_distance(truth: np.ndarray) -> np.ndarray:
+    """H x W float32: each pixel's distance (px) from the nearest depth edge of the ground
+    truth (a neighbour pair more than EDGE_STEP apart; as large as the image where there is none)."""
+    across, down = _steps(truth)
+    edge = (across > EDGE_STEP) | (down > EDGE_STEP)
+    if not edge.any():
+        return np.full(truth.shape, float(max(truth.shape)), np.float32)
+    return cv2.distanceTransform((~edge).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+
+
+def edge_distance_bands(truth: np.ndarray, edges) -> dict[str, np.ndarray]:
+    """{band: H x W bool} of the pixels with ground truth, split at the increasing distances
+    `edges` (px) from the nearest depth edge: "< e1", ..., ">= en"; disjoint, covering them all."""
+    valid = np.isfinite(truth) & (truth > 0)
+    return _bands(edge_distance(truth), valid, edges, "edge_distance_bands")
 
 
 def errors_by_region(disparity: np.ndarray, truth: np.ndarray, masks: dict[str, np.ndarray]) -> dict:
