@@ -237,6 +237,40 @@ def test_tilted_objects_slant_steeply_in_y_mostly_nearer_downwards_and_both_view
         SyntheticStereo(length=1, tilt=-0.1)
 
 
+def test_thin_objects_are_narrow_bars_that_add_depth_edges_and_both_views_match():
+    from crl.data.synthetic_scene import random_scene
+    from crl.metrics.regions import edge_distance
+
+    def scene(index, thin):
+        rng = np.random.default_rng([7, index])
+        return random_scene(rng, HEIGHT, WIDTH, MAX_DISPARITY, num_objects=(6, 6), far_background=0.0, thin=thin)
+
+    bars = []
+    for index in range(12):
+        plain, with_bars = scene(index, 0.0), scene(index, 1.0)
+        # The bars come on top of the same scene: its layers first, unchanged.
+        assert [layer.d0 for layer in with_bars[:len(plain)]] == [layer.d0 for layer in plain]
+        bars += with_bars[len(plain):]
+    assert len(bars) >= 12 * 5 and all(layer.shape == "rectangle" for layer in bars)
+    half_widths = np.array([layer.radius * layer.aspect for layer in bars])
+    assert half_widths.min() >= 0.75 and half_widths.max() <= 4.0
+
+    def edge_share(thin):
+        scenes = SyntheticStereo(length=4, seed=8, height=HEIGHT, width=WIDTH, max_disparity=MAX_DISPARITY,
+                                 num_objects=(8, 8), thin=thin)
+        return np.mean([(edge_distance(scenes[i]["disparity"][0].numpy()) < 1).mean() for i in range(4)])
+
+    assert edge_share(1.0) > 1.5 * edge_share(0.0)
+    scenes = SyntheticStereo(length=3, seed=9, height=HEIGHT, width=WIDTH, max_disparity=MAX_DISPARITY, thin=1.0)
+    for index in range(3):
+        sample = scenes[index]
+        visible = sample["noc_mask"][0]
+        warped = warp_right_to_left(sample["right"], sample["disparity"])
+        assert float((warped - sample["left"]).abs().amax(0)[visible].median()) < 0.03
+    with pytest.raises(ValueError, match="thin"):
+        SyntheticStereo(length=1, thin=1.5)
+
+
 def test_check_scene_options_names_the_keyword_or_the_flag():
     from crl.data.scene_options import check_scene_options
 
@@ -258,6 +292,7 @@ def test_check_scene_options_names_the_keyword_or_the_flag():
         (["--objects", "5", "2"], "--objects needs 0 <= LOW <= HIGH"),
         (["--ground", "-0.5"], "--ground must be in [0, 1]"),
         (["--tilt", "1.5"], "--tilt must be in [0, 1]"),
+        (["--thin", "-1"], "--thin must be in [0, 1]"),
     ],
 )
 def test_write_synthetic_cli_refuses_bad_grain_and_objects(tmp_path, capsys, arguments, message):
@@ -273,10 +308,10 @@ def test_write_synthetic_cli_writes_scenes_with_grain_objects_and_ground(tmp_pat
     from crl.data.write_synthetic import main
 
     main(["--root", str(tmp_path), "--count", "2", "--height", "48", "--width", "96", "--max-disparity", "30",
-          "--objects", "6", "8", "--grain", "1", "--far-background", "0", "--ground", "1", "--tilt", "1"])
+          "--objects", "6", "8", "--grain", "1", "--far-background", "0", "--ground", "1", "--tilt", "1", "--thin", "0.5"])
     written = FlyingThings3D(str(tmp_path), split="train")
     expected = SyntheticStereo(length=2, seed=0, height=48, width=96, max_disparity=30.0,
-                               num_objects=(6, 8), far_background=0.0, grain=1.0, ground=1.0, tilt=1.0)
+                               num_objects=(6, 8), far_background=0.0, grain=1.0, ground=1.0, tilt=1.0, thin=0.5)
     assert len(written) == 2
     for index in range(2):
         assert torch.equal(written[index]["left"], expected[index]["left"])

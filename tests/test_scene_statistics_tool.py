@@ -60,11 +60,19 @@ def test_tilted_objects_raise_the_share_steep_in_y(capsys):
     assert "tilt 1" in lines[1] and steep[1] > 5 * steep[0] and steep[1] > 10.0
 
 
+def test_thin_bars_raise_the_share_of_depth_edges(capsys):
+    assert tool.main(["--count", "6", "--far-background", "0"]) == 0
+    assert tool.main(["--count", "6", "--far-background", "0", "--thin", "1"]) == 0
+    lines = [line for line in capsys.readouterr().out.splitlines() if line.startswith("| synthetic")]
+    edges = [float(line.split("|")[8].strip().rstrip("%")) for line in lines]
+    assert "thin 1" in lines[1] and edges[1] > 1.3 * edges[0]
+
+
 @pytest.mark.parametrize(
     "arguments",
     [
         ["--count", "0"], ["--far-background", "2"], ["--grain", "-1"], ["--objects", "3", "1"], ["--ground", "7"],
-        ["--tilt", "-1"],
+        ["--tilt", "-1"], ["--thin", "2"],
     ],
 )
 def test_bad_arguments_are_refused(arguments, capsys):

@@ -54,6 +54,8 @@ def test_widen_copies_the_shipped_stage_one_before_training_it(tmp_path):
          "out/model.pt"),
         ("--tilted", "--far-background 0.25 --ground 0.5 --objects 8 20 --grain 0.3 --tilt 0.75", "--iters 400 ",
          (800, 1000), "out/model.pt"),
+        ("--thin", "--far-background 0.25 --ground 0.5 --objects 8 20 --grain 0.3 --thin 0.75", "--iters 400 ",
+         (800, 1000), "out/model.pt"),
     ],
 )
 def test_the_half_width_modes_train_the_shipped_file_on_their_scenes(

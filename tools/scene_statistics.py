@@ -113,6 +113,8 @@ def main(argv=None) -> int:
         scenes += f", ground {args.ground:g}"
     if args.tilt:
         scenes += f", tilt {args.tilt:g}"
+    if args.thin:
+        scenes += f", thin {args.thin:g}"
     for fraction in args.far_background:
         row = synthetic_row(args.count, fraction, **scene_knobs(args))
         print(format_row(f"synthetic, {args.count} scenes, {scenes}, far background {fraction:g}", row))

@@ -9,7 +9,7 @@
 # on 2 AVX2 cores), then --refine (about 135 on 2 AVX2 cores, partly beside other jobs). Run
 # them in that order: each of --continue, --widen and --refine reads crl/models/default.pt as
 # the mode before left it. --detail (about 105 minutes on 2 AVX2 cores), --ground (about
-# 90), --mixed, --tilted and --wide-stage2 (about 50 each) are experiments: each trains the
+# 90), --mixed, --tilted, --thin and --wide-stage2 (about 50 each) are experiments: each trains the
 # shipped file on further and writes its result to OUT/model.pt, leaving the shipped file as
 # it is (docs/model.md says what each measured; --mixed's result was copied over the shipped
 # file).
@@ -24,6 +24,7 @@
 #   tools/train_default_model.sh --ground [OUT]    (default OUT: runs/default_model_ground)
 #   tools/train_default_model.sh --mixed [OUT]     (default OUT: runs/default_model_mixed)
 #   tools/train_default_model.sh --tilted [OUT]    (default OUT: runs/default_model_tilted)
+#   tools/train_default_model.sh --thin [OUT]      (default OUT: runs/default_model_thin)
 #   tools/train_default_model.sh --wide-stage2 [OUT] (default OUT: runs/default_model_wide_stage2)
 #
 # --continue trains the shipped file further instead of from scratch: stage 1 for 9000 more
@@ -54,6 +55,10 @@
 # objects in four tilted steeply in y (0.1 to 0.6 px a row, like a table top), which brings
 # the share of surfaces steep in y near Motorcycle's (docs/data.md): stage 1 for 1200
 # iterations (solver_default_model_tilted.prototxt), averaged as --mixed, stage 2 for 400.
+# --thin trains the shipped file on (the --mixed result) on the --mixed scenes with a thin bar
+# (1.5 to 8 px wide: a spoke, a pole) brought by three objects in four, which brings the
+# density of depth edges to Motorcycle's (docs/data.md): stage 1 for 1200 iterations
+# (solver_default_model_thin.prototxt), averaged as --mixed, stage 2 for 400.
 # --wide-stage2 copies the shipped stage 2 into the 1/2-width spec (crl convert --widen: the
 # same outputs) and trains only it, for 300 iterations against the shipped stage 1 (frozen),
 # on the --ground scenes (solver_default_model_wide2_stage2.prototxt). The file grows from
@@ -77,7 +82,7 @@ MODE=scratch
 case "${1:-}" in
   --continue) MODE=continue; shift ;; --widen) MODE=widen; shift ;; --refine) MODE=refine; shift ;;
   --detail) MODE=detail; shift ;; --ground) MODE=ground; shift ;; --mixed) MODE=mixed; shift ;;
-  --tilted) MODE=tilted; shift ;; --wide-stage2) MODE=wide_stage2; shift ;;
+  --tilted) MODE=tilted; shift ;; --thin) MODE=thin; shift ;; --wide-stage2) MODE=wide_stage2; shift ;;
 esac
 case "$MODE" in
   continue) OUT="${1:-runs/default_model_continued}" ;;
@@ -87,6 +92,7 @@ case "$MODE" in
   ground) OUT="${1:-runs/default_model_ground}" ;;
   mixed) OUT="${1:-runs/default_model_mixed}" ;;
   tilted) OUT="${1:-runs/default_model_tilted}" ;;
+  thin) OUT="${1:-runs/default_model_thin}" ;;
   wide_stage2) OUT="${1:-runs/default_model_wide_stage2}" ;;
   *) OUT="${1:-runs/default_model}" ;;
 esac
@@ -103,6 +109,7 @@ case "$MODE" in
   ground|wide_stage2) SCENES=(--far-background 0.25 --ground 0.5) ;;
   mixed) SCENES=(--far-background 0.25 --ground 0.5 --objects 8 20 --grain 0.3) ;;
   tilted) SCENES=(--far-background 0.25 --ground 0.5 --objects 8 20 --grain 0.3 --tilt 0.75) ;;
+  thin) SCENES=(--far-background 0.25 --ground 0.5 --objects 8 20 --grain 0.3 --thin 0.75) ;;
 esac
 write_scenes() {  # split count
   local marker="$DATA/.complete_$1"
@@ -116,7 +123,7 @@ write_scenes test 16
 
 NARROW="$ROOT/prototxt/narrow"
 NET1="$NARROW/dispfulnet_w4.prototxt"
-case "$MODE" in widen|refine|detail|ground|mixed|tilted|wide_stage2) NET1="$NARROW/dispfulnet_w2.prototxt" ;; esac
+case "$MODE" in widen|refine|detail|ground|mixed|tilted|thin|wide_stage2) NET1="$NARROW/dispfulnet_w2.prototxt" ;; esac
 NET2="$NARROW/dispresnet_w4.prototxt"
 if [ "$MODE" = wide_stage2 ]; then NET2="$NARROW/dispresnet_w2.prototxt"; fi
 COMMON=(--net1 "$NET1" --net2 "$NET2"
@@ -164,6 +171,12 @@ fi
 if [ "$MODE" = tilted ]; then
   train_half_width "$SHIPPED" "$ROOT/prototxt/solver_default_model_tilted.prototxt" \
       "tools/train_default_model.sh, --continue, --widen, --refine, --ground, --mixed, then --tilted: 1F 1200 (its snapshots at 800, 1000 and 1200 averaged) + 2F 400 more iterations, the mixed scenes with tilted objects" \
+      "$OUT/model.pt" 400 "800 1000"
+  exit 0
+fi
+if [ "$MODE" = thin ]; then
+  train_half_width "$SHIPPED" "$ROOT/prototxt/solver_default_model_thin.prototxt" \
+      "tools/train_default_model.sh, --continue, --widen, --refine, --ground, --mixed, then --thin: 1F 1200 (its snapshots at 800, 1000 and 1200 averaged) + 2F 400 more iterations, the mixed scenes with thin bars" \
       "$OUT/model.pt" 400 "800 1000"
   exit 0
 fi

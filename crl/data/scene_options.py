@@ -8,13 +8,13 @@ from __future__ import annotations
 
 import argparse
 
-_FRACTIONS = ("far_background", "grain", "ground", "tilt")
+_FRACTIONS = ("far_background", "grain", "ground", "tilt", "thin")
 
 
 def check_scene_options(*, num_objects=(4, 12), flags: bool = False, **fractions: float) -> None:
     """Raises ValueError for a fraction outside [0, 1] or a bad objects range.
 
-    `fractions` are any of far_background, grain, ground and tilt. With `flags`, the message names
+    `fractions` are any of far_background, grain, ground, tilt and thin. With `flags`, the message names
     the command-line flag (--far-background) instead of the keyword (far_background).
     """
     for name, value in fractions.items():
@@ -31,11 +31,12 @@ def check_scene_options(*, num_objects=(4, 12), flags: bool = False, **fractions
 
 def scene_knobs(args: argparse.Namespace) -> dict:
     """The knobs that `add_scene_arguments` parsed, as keywords of SyntheticStereo and random_scene."""
-    return {"num_objects": tuple(args.objects), "grain": args.grain, "ground": args.ground, "tilt": args.tilt}
+    return {"num_objects": tuple(args.objects), "grain": args.grain, "ground": args.ground, "tilt": args.tilt,
+            "thin": args.thin}
 
 
 def add_scene_arguments(parser: argparse.ArgumentParser) -> None:
-    """--objects, --grain, --ground and --tilt (each CLI adds its own --far-background)."""
+    """--objects, --grain, --ground, --tilt and --thin (each CLI adds its own --far-background)."""
     parser.add_argument(
         "--objects", type=int, nargs=2, default=(4, 12), metavar=("LOW", "HIGH"),
         help="inclusive range of the number of foreground objects per scene (default 4 12)",
@@ -51,4 +52,8 @@ def add_scene_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--tilt", type=float, default=0.0,
         help="fraction of objects tilted steeply in y, 0.1 to 0.6 px a row, like a table top (default 0)",
+    )
+    parser.add_argument(
+        "--thin", type=float, default=0.0,
+        help="chance that each object brings a thin bar, 1.5 to 8 px wide, like a spoke or a pole (default 0)",
     )

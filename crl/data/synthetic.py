@@ -33,6 +33,7 @@ class SyntheticStereo(Dataset):
         grain: fraction of surfaces whose texture carries fine, pixel-scale grain.
         ground: fraction of scenes with a ground plane (a floor or road) from a horizon row down.
         tilt: fraction of objects tilted steeply in y (0.1 to 0.6 px a row).
+        thin: chance that each object brings a thin bar, 1.5 to 8 px wide (a spoke, a pole).
 
     Items: the contract dict plus `noc_mask` (visible in the right view) and `occ_mask`.
     """
@@ -50,12 +51,14 @@ class SyntheticStereo(Dataset):
         grain=0.0,
         ground=0.0,
         tilt=0.0,
+        thin=0.0,
     ):
         if split not in _SPLIT_CODES:
             raise ValueError(f"SyntheticStereo: split must be one of {sorted(_SPLIT_CODES)}, got {split!r}")
         try:
             check_scene_options(
-                num_objects=num_objects, far_background=far_background, grain=grain, ground=ground, tilt=tilt
+                num_objects=num_objects, far_background=far_background, grain=grain, ground=ground, tilt=tilt,
+                thin=thin,
             )
         except ValueError as error:
             raise ValueError(f"SyntheticStereo: {error}") from None
@@ -71,6 +74,7 @@ class SyntheticStereo(Dataset):
         self.grain = float(grain)
         self.ground = float(ground)
         self.tilt = float(tilt)
+        self.thin = float(thin)
 
     def __len__(self) -> int:
         return self.length
@@ -85,7 +89,7 @@ class SyntheticStereo(Dataset):
         rng = np.random.default_rng([self.seed, _SPLIT_CODES[self.split], index])
         layers = random_scene(
             rng, self.height, self.width, self.max_disparity, self.num_objects, self.far_background, self.grain,
-            self.ground, self.tilt,
+            self.ground, self.tilt, self.thin,
         )
         result = render(layers, self.height, self.width)
         result.left = quantise(result.left)

@@ -23,6 +23,9 @@ _MAX_SLOPE = 0.15  # |gx| < 1 keeps x -> x - d(x) invertible; FlyingThings3D sla
 # the eye line. Only gx bounds invertibility, so gy may be steep; most tilt like a floor.
 _TILT_SLOPE = (0.1, 0.6)
 _TILT_DOWNWARDS = 0.75
+# A thin object's half width, px: a spoke, a pole, a frame tube, a shelf's edge. Real scenes
+# are full of them and of the depth edges on both their sides; the net blurs them away.
+_THIN_HALF_WIDTH = (0.75, 4.0)
 
 
 @dataclasses.dataclass
@@ -163,14 +166,16 @@ def _ground(rng, height, width, max_disparity, background: Layer, grain: float) 
     return Layer("plane", d0, gx, gy, 0, horizon, width + margin, height, texture=texture, cx=cx, cy=horizon)
 
 
-def _object(rng, height, width, max_disparity, floor, grain: float, tilt: float) -> Layer | None:
-    shape = SHAPES[int(rng.integers(len(SHAPES)))]
+def _object(rng, height, width, max_disparity, floor, grain: float, tilt: float, bar: bool = False) -> Layer | None:
+    """A random object; with `bar`, a thin bar (a rectangle `_THIN_HALF_WIDTH` px wide)."""
+    shape = "rectangle" if bar else SHAPES[int(rng.integers(len(SHAPES)))]
     radius = float(np.exp(rng.uniform(np.log(0.03), np.log(0.3))) * width)
-    aspect = (
-        float(rng.uniform(0.02, 0.2))
-        if shape == "rectangle" and rng.random() < 0.3
-        else float(rng.uniform(0.3, 1.0))
-    )
+    if bar:
+        aspect = min(float(rng.uniform(*_THIN_HALF_WIDTH)) / radius, 1.0)
+    elif shape == "rectangle" and rng.random() < 0.3:
+        aspect = float(rng.uniform(0.02, 0.2))
+    else:
+        aspect = float(rng.uniform(0.3, 1.0))
     wobble = rng.uniform(0.0, 0.12, size=4) if shape == "blob" else np.zeros(0)
     phases = rng.uniform(0.0, 2 * np.pi, size=wobble.size)
     d0 = float(rng.uniform(floor, max_disparity))
@@ -217,13 +222,16 @@ def random_scene(
     grain: float = 0.0,
     ground: float = 0.0,
     tilt: float = 0.0,
+    thin: float = 0.0,
 ) -> list[Layer]:
     """A background plane and a random number (within `num_objects`, inclusive) of objects.
 
     With probability `far_background` the background is far: disparity within [0, 2] px.
     Each surface's texture gets fine grain with probability `grain`. With probability
     `ground` a ground plane covers the view from a horizon row down. Each object is tilted
-    (steeply slanted in y, 0.1 to 0.6 px a row) with probability `tilt`.
+    (steeply slanted in y, 0.1 to 0.6 px a row) with probability `tilt`, and brings a thin bar
+    (1.5 to 8 px wide, drawn after all the objects, so the objects stay those of `thin=0`)
+    with probability `thin`.
     """
     # No draw at all for a knob at 0: those scenes stay the ones of earlier releases.
     far = far_background > 0 and rng.random() < far_background
@@ -234,4 +242,6 @@ def random_scene(
         surfaces.append(_ground(rng, height, width, max_disparity, background, grain))
     count = int(rng.integers(num_objects[0], num_objects[1] + 1))
     objects = [_object(rng, height, width, max_disparity, floor, grain, tilt) for _ in range(count)]
+    bars = int(rng.binomial(count, thin)) if thin > 0 else 0  # no draw at 0: the scenes of earlier releases
+    objects += [_object(rng, height, width, max_disparity, floor, grain, tilt, bar=True) for _ in range(bars)]
     return surfaces + [layer for layer in objects if layer is not None]

@@ -1,7 +1,7 @@
 """Writes synthetic scenes to disk in the SceneFlow FlyingThings3D layout.
 
     python -m crl.data.write_synthetic --root DIR --count 200 [--split train] [--seed 0]
-        [--far-background F] [--objects LOW HIGH] [--grain G] [--ground G] [--tilt T]
+        [--far-background F] [--objects LOW HIGH] [--grain G] [--ground G] [--tilt T] [--thin T]
 
 Files (10 frames, 0006..0015, per sequence, like FlyingThings3D; letter A):
     frames_cleanpass/TRAIN/A/0000/{left,right}/0006.png
