@@ -52,6 +52,16 @@ def parse_crop(text):
     return (height, width)
 
 
+def parse_edge_weight(text):
+    try:
+        weight = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--edge-weight expects a number, got {text!r}") from None
+    if not weight >= 0:
+        raise argparse.ArgumentTypeError(f"--edge-weight must be >= 0, got {text}")
+    return weight
+
+
 def parse_key_values(items):
     """['length=8', 'height=128'] -> {'length': 8, 'height': 128} (ints / floats when they parse)."""
     result = {}
@@ -119,6 +129,9 @@ def build_parser():
     p.add_argument("--winograd", action="store_true",
                    help="the forward's wide 3 x 3 convolutions by Winograd F(4x4, 3x3) on the CPU "
                         "(float32; the backward stays direct; docs/inference.md)")
+    p.add_argument("--edge-weight", type=parse_edge_weight, default=0.0, metavar="W",
+                   help="weigh the loss's errors within 2 px of a depth edge of the ground truth "
+                        "by 1 + W (default 0: the paper's plain L1; docs/training.md)")
     return p
 
 
@@ -137,7 +150,7 @@ def options_from_args(args):
         image_every=args.image_every, snapshot=args.snapshot,
         keep_checkpoints=args.keep_checkpoints, display=args.display,
         device=args.device, channels_last=not args.no_channels_last, bf16=args.bf16,
-        winograd=args.winograd)
+        winograd=args.winograd, edge_weight=args.edge_weight)
 
 
 def main(argv=None):

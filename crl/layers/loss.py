@@ -7,14 +7,38 @@ locations of sqrt(sum_c diff^2 + epsilon). The normalizer is the batch size N, o
 disparity, the mean over valid pixels: SPEC §4). `plateau` zeroes errors below it.
 One deviation: with no valid entry Caffe divides 0 by 0; we hold the normalizer at 1
 (loss 0, not NaN), so a batch without ground truth at some scale does not poison training.
+
+`edge_weight` (0 in every spec; set by training's --edge-weight, never by a prototxt) weighs
+each error within EDGE_RADIUS px of a depth edge of the target by 1 + edge_weight: a
+neighbour pair of the target more than EDGE_STEP px apart, as crl.metrics.regions defines
+its "depth edges" region. The steps are the target's values at its own scale, so at 1/k a
+slope steeper than 1/k px a row counts as an edge too. The normalizer is unchanged.
 """
 
 import torch
 import torch.nn as nn
+import torch.nn.functional as F
 
 from crl.layers.checks import expect_bottoms, expect_same_shapes, expect_tops
 from crl.layers.registry import LAYERS, Built
+from crl.metrics.regions import EDGE_STEP
 from crl.proto import LayerSpec
+
+EDGE_RADIUS = 2  # px around one (the "depth edges" region's radius)
+
+
+def depth_edge_mask(target: torch.Tensor) -> torch.Tensor:
+    """N x C x H x W bool: within EDGE_RADIUS px of a neighbour pair of `target` more than
+    EDGE_STEP apart (pairs with a NaN side are no edge)."""
+    across = (target[..., :, 1:] - target[..., :, :-1]).abs() > EDGE_STEP
+    down = (target[..., 1:, :] - target[..., :-1, :]).abs() > EDGE_STEP
+    edge = torch.zeros(target.shape, dtype=torch.bool, device=target.device)
+    edge[..., :, :-1] |= across
+    edge[..., :, 1:] |= across
+    edge[..., :-1, :] |= down
+    edge[..., 1:, :] |= down
+    size = 2 * EDGE_RADIUS + 1
+    return F.max_pool2d(edge.float(), size, stride=1, padding=EDGE_RADIUS) > 0
 
 
 class L1Loss(nn.Module):
@@ -26,6 +50,7 @@ class L1Loss(nn.Module):
         self.l2_per_location = l2_per_location
         self.normalize_by_num_entries = normalize_by_num_entries
         self.epsilon, self.plateau = epsilon, plateau
+        self.edge_weight = 0.0
 
     def forward(self, prediction: torch.Tensor, target: torch.Tensor | None = None) -> torch.Tensor:
         diff = prediction if target is None else prediction - target
@@ -39,15 +64,25 @@ class L1Loss(nn.Module):
             squared = diff.square().sum(1)
             if self.plateau > 0:
                 squared = torch.where(squared < self.plateau ** 2, torch.zeros_like(squared), squared)
-            return (squared + self.epsilon).sqrt().sum() / normalizer
+            error = (squared + self.epsilon).sqrt()
+            return self._weigh_edges(error, target, per_location=True).sum() / normalizer
         error = diff.abs()
         if self.plateau > 0:
             error = torch.where(error < self.plateau, torch.zeros_like(error), error)
-        return error.sum() / normalizer
+        return self._weigh_edges(error, target).sum() / normalizer
+
+    def _weigh_edges(self, error, target, per_location=False):
+        if self.edge_weight == 0 or target is None:
+            return error
+        near_edge = depth_edge_mask(target.detach())
+        if per_location:
+            near_edge = near_edge.any(1)
+        return error * (1 + self.edge_weight * near_edge.to(error.dtype))
 
     def extra_repr(self) -> str:
-        return (f"l2_per_location={self.l2_per_location}, "
+        text = (f"l2_per_location={self.l2_per_location}, "
                 f"normalize_by_num_entries={self.normalize_by_num_entries}")
+        return text + (f", edge_weight={self.edge_weight}" if self.edge_weight else "")
 
 
 @LAYERS.register("L1Loss", is_loss=True)

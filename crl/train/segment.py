@@ -13,6 +13,7 @@ import numpy as np
 import torch
 
 from crl.inference.device import bf16_emulation_warning
+from crl.layers.loss import L1Loss
 from crl.ops.winograd import use_winograd
 from crl.train import checkpoint as ckpt
 from crl.train.batches import training_batches
@@ -67,6 +68,7 @@ class SegmentOptions:
     channels_last: bool = True         # NHWC weights and batches: oneDNN's faster convolutions
     bf16: bool = False                 # the forward's convolutions in bfloat16 (torch.autocast)
     winograd: bool = False             # the forward's wide 3 x 3 convolutions by Winograd (CPU fp32)
+    edge_weight: float = 0.0           # errors near depth edges weigh 1 + this (crl.layers.loss)
 
 
 def set_seeds(seed):
@@ -92,6 +94,17 @@ def build_segment_model(segment, net1, net2="", phase="TRAIN"):
     frozen = (0,) if segment.freezes_stage1 else ()
     return SegmentModel(network, list(network.stages), frozen=frozen,
                         spec_text={f"stage1:{name1}": text1, f"stage2:{name2}": text2})
+
+
+def weigh_depth_edges(model, weight):
+    """Every L1Loss of the stages that learn weighs errors near the target's depth edges by
+    1 + weight; returns how many losses it set."""
+    if weight < 0:
+        raise ValueError(f"--edge-weight must be >= 0, got {weight}")
+    losses = [m for stage in model.learning_stages() for m in stage.modules() if isinstance(m, L1Loss)]
+    for loss in losses:
+        loss.edge_weight = float(weight)
+    return len(losses)
 
 
 def make_training_data(options, segment):
@@ -187,6 +200,8 @@ def _train(options, segment, context):
         load_initial_weights(model, options.weights)
     if options.winograd:
         use_winograd(model)
+    if options.edge_weight:
+        weigh_depth_edges(model, options.edge_weight)
     train_data, val_data = make_training_data(options, segment)
     batch_size = options.batch or segment.default_batch_size
     transform = make_transform(options)
