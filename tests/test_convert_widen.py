@@ -1,7 +1,8 @@
 """`crl convert --widen`: a model copied into a wider spec of the same nets computes the same
-disparities at every scale, its copied channels can part ways when trained, and specs that do
-not fit are refused."""
+disparities at every scale, by a whole ratio of widths or not, its copied channels can part
+ways when trained, and specs that do not fit are refused."""
 
+from fractions import Fraction
 from pathlib import Path
 
 import pytest
@@ -97,12 +98,38 @@ def test_the_split_is_what_keeps_outputs_equal(narrow_cascade):
 def test_channel_maps_count_copies():
     doubled = ChannelMap.widening(3, 6)
     assert doubled.source.tolist() == [0, 1, 2, 0, 1, 2] and doubled.is_uniform()
+    assert torch.equal(doubled.scale, torch.ones(6, dtype=torch.float64))
     uneven = ChannelMap.widening(4, 6)
     assert uneven.copies.tolist() == [2, 2, 1, 1] and not uneven.is_uniform()
+    # copies of a channel copied twice carry sqrt(1.5 / 2), of one copied once sqrt(1.5)
+    torch.testing.assert_close(uneven.scale ** 2, torch.tensor([0.75, 0.75, 1.5, 1.5, 0.75, 0.75],
+                                                                dtype=torch.float64))
     joined = ChannelMap.concatenation([doubled, ChannelMap.widening(1, 1)])
     assert joined.source.tolist() == [0, 1, 2, 0, 1, 2, 3]
     with pytest.raises(ValueError, match="narrower"):
         ChannelMap.widening(6, 3)
+
+
+def test_a_widening_by_a_ratio_that_is_not_whole_gives_the_same_outputs(narrow_cascade):
+    """1/16 -> 3/16 width: some channels are copied once, some twice, the correlation's input
+    among them; the copies' scales keep its channel average and every output as they were."""
+    text = narrow((SPECS / "dispfulnet.prototxt").read_text(), Fraction(16, 3), min_channels=2)
+    wide = widen_payload(narrow_cascade, [("stage1:uneven", text), (None, None)])
+    before, after = run(narrow_cascade, BLOBS), run(wide, BLOBS)
+    for name in [*BLOBS, "pr_s1", "pr_s2"]:
+        torch.testing.assert_close(after[name], before[name], rtol=1e-4, atol=1e-4)
+
+
+def test_without_the_copies_scales_an_uneven_correlation_input_changes_the_outputs(narrow_cascade):
+    """The check above can fail: conv2 at 12 channels, not 8, widened with every copy's scale
+    undone, gives another cost volume."""
+    wide = widen_payload(narrow_cascade, [("stage1:uneven", uneven_conv2()), (None, None)])
+    torch.testing.assert_close(run(wide)["pr_s1"], run(narrow_cascade)["pr_s1"], rtol=1e-4, atol=1e-4)
+    narrow_weight = narrow_cascade["model"]["stages.0.conv2.weight"]
+    copies = torch.arange(12) % narrow_weight.shape[0]
+    wide["model"]["stages.0.conv2.weight"] = narrow_weight[copies].clone()
+    wide["model"]["stages.0.conv2.bias"] = narrow_cascade["model"]["stages.0.conv2.bias"][copies].clone()
+    assert (run(wide)["pr_s1"] - run(narrow_cascade)["pr_s1"]).abs().max() > 1e-3
 
 
 def uneven_conv2():
@@ -119,8 +146,6 @@ def test_specs_that_do_not_fit_are_refused(narrow_cascade):
         widen_payload(wider_cascade, [("stage1:thin", spec("dispfulnet", 16)), (None, None)])
     with pytest.raises(ValueError, match="layers are not the narrow spec's"):
         widen_payload(narrow_cascade, [("stage1:other", spec("dispresnet", 8)), (None, None)])
-    with pytest.raises(ValueError, match="copies unevenly"):  # 8 -> 12 channels into the correlation
-        widen_payload(narrow_cascade, [("stage1:uneven", uneven_conv2()), (None, None)])
     with pytest.raises(ValueError, match="2 stage"):
         widen_payload(narrow_cascade, wide_specs()[:1])
     old = {key: value for key, value in narrow_cascade.items() if key != "layout"}

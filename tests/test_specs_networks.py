@@ -1,6 +1,9 @@
 """Every network spec builds in both phases and predicts at the scales SPEC §3 gives."""
 
 import copy
+import importlib.util
+import re
+from fractions import Fraction
 from pathlib import Path
 
 import pytest
@@ -189,16 +192,44 @@ def test_concats_follow_the_releases_order(name):
     assert found == RELEASE_CONCATS[name]
 
 
-@pytest.mark.parametrize("narrow", ["dispfulnet_w2", "dispfulnet_w4", "dispfulnet_w8", "dispresnet_w2",
-                                    "dispresnet_w4", "dispresnet_w8"])
+@pytest.mark.parametrize("narrow", ["dispfulnet_w2", "dispfulnet_w4", "dispfulnet_w8", "dispfulnet_w5_8",
+                                    "dispresnet_w2", "dispresnet_w4", "dispresnet_w8"])
 def test_narrow_specs_are_generated_from_the_current_sources(narrow):
     from crl.proto.narrow import narrow as narrowed
 
     text = (PROTOTXT / "narrow" / f"{narrow}.prototxt").read_text()
-    source, _, width = narrow.rpartition("_w")
+    source, width = narrow.split("_w")
+    # dispfulnet_w4: 1/4 width; dispfulnet_w5_8: 5/8 width
+    kept = Fraction(*map(int, width.split("_"))) if "_" in width else Fraction(1, int(width))
     floor = 16 if "--min-channels 16" in text.splitlines()[0] else 1
-    body = narrowed((PROTOTXT / f"{source}.prototxt").read_text(), int(width), min_channels=floor)
+    body = narrowed((PROTOTXT / f"{source}.prototxt").read_text(), 1 / kept, min_channels=floor)
     assert text.split("\n", 2)[2] == body
+
+
+def narrow_spec_main(argv):
+    """tools/narrow_spec.py's main, loaded from its file (tools/ is not a package)."""
+    spec = importlib.util.spec_from_file_location("narrow_spec_tool", PROTOTXT.parent / "tools" / "narrow_spec.py")
+    tool = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tool)
+    return tool.main(argv)
+
+
+def test_narrow_spec_keeps_a_fraction_of_the_width_or_says_which_layer_cannot(tmp_path, capsys):
+    out = tmp_path / "w5_8.prototxt"
+    narrow_spec_main([str(PROTOTXT / "dispfulnet.prototxt"), "--width", "5/8", "--min-channels", "16",
+                      "-o", str(out)])
+    full = build_net(PROTOTXT / "dispfulnet.prototxt", "TEST", shapes("dispfulnet"))
+    kept = build_net(out, "TEST", shapes("dispfulnet"))
+    for name in ("conv1", "conv6", "iconv0", "pr_s1"):
+        full_width = getattr(full, name).out_channels
+        assert getattr(kept, name).out_channels == max(full_width * 5 // 8, min(full_width, 16)), name
+    for bad, message in (("2/3", r"dispfulnet.prototxt:\d+:\d+: num_output 64 is not a whole number of "
+                                 r"channels at 2/3 width"),
+                         ("3/2", "--width must be a fraction in"), ("x", "invalid _fraction value")):
+        with pytest.raises(SystemExit):
+            narrow_spec_main([str(PROTOTXT / "dispfulnet.prototxt"), "--width", bad,
+                              "-o", str(tmp_path / "bad.prototxt")])
+        assert re.search(message, capsys.readouterr().err)
 
 
 def test_signed_error_variant_is_dispresnet_without_the_absval():

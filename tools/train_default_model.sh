@@ -26,6 +26,7 @@
 #   tools/train_default_model.sh --tilted [OUT]    (default OUT: runs/default_model_tilted)
 #   tools/train_default_model.sh --thin [OUT]      (default OUT: runs/default_model_thin)
 #   tools/train_default_model.sh --wide-stage2 [OUT] (default OUT: runs/default_model_wide_stage2)
+#   tools/train_default_model.sh --wider [OUT]     (default OUT: runs/default_model_wider)
 #
 # --continue trains the shipped file further instead of from scratch: stage 1 for 9000 more
 # iterations (solver_default_model_continue.prototxt), then stage 2 for 2000 from the new
@@ -63,6 +64,12 @@
 # same outputs) and trains only it, for 300 iterations against the shipped stage 1 (frozen),
 # on the --ground scenes (solver_default_model_wide2_stage2.prototxt). The file grows from
 # 26 to about 40 MB in float16.
+# --wider copies the shipped stage 1 into the 5/8-width spec (crl convert --widen: the same
+# outputs; 5/8 of 1/2 is not a whole ratio, so some channels are copied once and some twice,
+# each copy scaled to keep the correlation's average) and trains it on the --thin scenes for
+# 3000 iterations (solver_default_model_wider.prototxt), its snapshots at 2600, 2800 and 3000
+# averaged, then the shipped stage 2 for 300 against the average. About 38 MB in float16,
+# about 100 minutes in bfloat16 on 2 Zen 4 cores.
 #
 # The synthetic scenes (5000 train, 16 validation, 320 x 640, disparities up to 96 px) are
 # rendered once into OUT/synthetic in the FlyingThings3D layout (about 5 minutes) and read
@@ -83,6 +90,7 @@ case "${1:-}" in
   --continue) MODE=continue; shift ;; --widen) MODE=widen; shift ;; --refine) MODE=refine; shift ;;
   --detail) MODE=detail; shift ;; --ground) MODE=ground; shift ;; --mixed) MODE=mixed; shift ;;
   --tilted) MODE=tilted; shift ;; --thin) MODE=thin; shift ;; --wide-stage2) MODE=wide_stage2; shift ;;
+  --wider) MODE=wider; shift ;;
 esac
 case "$MODE" in
   continue) OUT="${1:-runs/default_model_continued}" ;;
@@ -94,6 +102,7 @@ case "$MODE" in
   tilted) OUT="${1:-runs/default_model_tilted}" ;;
   thin) OUT="${1:-runs/default_model_thin}" ;;
   wide_stage2) OUT="${1:-runs/default_model_wide_stage2}" ;;
+  wider) OUT="${1:-runs/default_model_wider}" ;;
   *) OUT="${1:-runs/default_model}" ;;
 esac
 SHIPPED="$ROOT/crl/models/default.pt"
@@ -109,7 +118,7 @@ case "$MODE" in
   ground|wide_stage2) SCENES=(--far-background 0.25 --ground 0.5) ;;
   mixed) SCENES=(--far-background 0.25 --ground 0.5 --objects 8 20 --grain 0.3) ;;
   tilted) SCENES=(--far-background 0.25 --ground 0.5 --objects 8 20 --grain 0.3 --tilt 0.75) ;;
-  thin) SCENES=(--far-background 0.25 --ground 0.5 --objects 8 20 --grain 0.3 --thin 0.75) ;;
+  thin|wider) SCENES=(--far-background 0.25 --ground 0.5 --objects 8 20 --grain 0.3 --thin 0.75) ;;
 esac
 write_scenes() {  # split count
   local marker="$DATA/.complete_$1"
@@ -126,18 +135,19 @@ NET1="$NARROW/dispfulnet_w4.prototxt"
 case "$MODE" in widen|refine|detail|ground|mixed|tilted|thin|wide_stage2) NET1="$NARROW/dispfulnet_w2.prototxt" ;; esac
 NET2="$NARROW/dispresnet_w4.prototxt"
 if [ "$MODE" = wide_stage2 ]; then NET2="$NARROW/dispresnet_w2.prototxt"; fi
+if [ "$MODE" = wider ]; then NET1="$NARROW/dispfulnet_w5_8.prototxt"; fi
 COMMON=(--net1 "$NET1" --net2 "$NET2"
         --data "F=$DATA" --crop 256x512 --out "$OUT")
 TRAIN_PY=(--augment dispnet --workers 0 --val-every 1000
           --val-samples 16 --val-real motorcycle --no-progress)
 if grep -q -w -E "avx512_bf16|amx_bf16" /proc/cpuinfo 2>/dev/null; then TRAIN_PY+=(--bf16); fi
-# 1F of the 1/2-width stage 1 from START with SOLVER, then 2F of the shipped 1/4-width
+# 1F of the wide stage 1 (NET1) from START with SOLVER, then 2F of the shipped 1/4-width
 # stage 2 against it (for STAGE2_ITERS iterations if given, else the solver's 800), then the
 # result slimmed to RESULT. With AVERAGE ("1600 1800"), stage 2 trains against the average of
 # stage 1's snapshots at those iterations and its final weights (crl slim with several
 # checkpoints): at the low rates of the run's end, one snapshot's Motorcycle and synthetic
 # errors move by 0.1-0.4 px from the next one's, and the average smooths that out.
-train_half_width() {  # START SOLVER NOTE RESULT [STAGE2_ITERS] [AVERAGE]
+train_stage1_then_stage2() {  # START SOLVER NOTE RESULT [STAGE2_ITERS] [AVERAGE]
   "$ROOT/tools/train.sh" 1F "${COMMON[@]}" --solver "$2" --weights "$1" -- "${TRAIN_PY[@]}" --val-every 400
   local stage1="$OUT/1_1F/model_final.pt"
   if [ -n "${6:-}" ]; then
@@ -151,33 +161,41 @@ train_half_width() {  # START SOLVER NOTE RESULT [STAGE2_ITERS] [AVERAGE]
   "$PYTHON" -m crl.cli slim "$OUT/1_2F/model_final.pt" "$4" --half --note "$3"
 }
 if [ "$MODE" = detail ]; then
-  train_half_width "$SHIPPED" "$ROOT/prototxt/solver_default_model_detail.prototxt" \
+  train_stage1_then_stage2 "$SHIPPED" "$ROOT/prototxt/solver_default_model_detail.prototxt" \
       "tools/train_default_model.sh, --continue, --widen, --refine, then --detail: 1F 2400 + 2F 800 more iterations on scenes with more objects and surface grain" \
       "$OUT/model.pt"
   exit 0
 fi
 if [ "$MODE" = ground ]; then
-  train_half_width "$SHIPPED" "$ROOT/prototxt/solver_default_model_ground.prototxt" \
+  train_stage1_then_stage2 "$SHIPPED" "$ROOT/prototxt/solver_default_model_ground.prototxt" \
       "tools/train_default_model.sh, --continue, --widen, --refine, then --ground: 1F 2000 (its snapshots at 1600, 1800 and 2000 averaged) + 2F 400 more iterations, half the scenes on a ground plane" \
       "$OUT/model.pt" 400 "1600 1800"
   exit 0
 fi
 if [ "$MODE" = mixed ]; then
-  train_half_width "$SHIPPED" "$ROOT/prototxt/solver_default_model_mixed.prototxt" \
+  train_stage1_then_stage2 "$SHIPPED" "$ROOT/prototxt/solver_default_model_mixed.prototxt" \
       "tools/train_default_model.sh, --continue, --widen, --refine, --ground, then --mixed: 1F 1200 (its snapshots at 800, 1000 and 1200 averaged) + 2F 400 more iterations, ground planes, more objects and grain" \
       "$OUT/model.pt" 400 "800 1000"
   exit 0
 fi
 if [ "$MODE" = tilted ]; then
-  train_half_width "$SHIPPED" "$ROOT/prototxt/solver_default_model_tilted.prototxt" \
+  train_stage1_then_stage2 "$SHIPPED" "$ROOT/prototxt/solver_default_model_tilted.prototxt" \
       "tools/train_default_model.sh, --continue, --widen, --refine, --ground, --mixed, then --tilted: 1F 1200 (its snapshots at 800, 1000 and 1200 averaged) + 2F 400 more iterations, the mixed scenes with tilted objects" \
       "$OUT/model.pt" 400 "800 1000"
   exit 0
 fi
 if [ "$MODE" = thin ]; then
-  train_half_width "$SHIPPED" "$ROOT/prototxt/solver_default_model_thin.prototxt" \
+  train_stage1_then_stage2 "$SHIPPED" "$ROOT/prototxt/solver_default_model_thin.prototxt" \
       "tools/train_default_model.sh, --continue, --widen, --refine, --ground, --mixed, then --thin: 1F 1200 (its snapshots at 800, 1000 and 1200 averaged) + 2F 400 more iterations, the mixed scenes with thin bars" \
       "$OUT/model.pt" 400 "800 1000"
+  exit 0
+fi
+if [ "$MODE" = wider ]; then
+  WIDENED="$OUT/widened.pt"
+  [ -f "$WIDENED" ] || "$PYTHON" -m crl.cli convert --widen "$SHIPPED" "$WIDENED" --net1 "$NET1"
+  train_stage1_then_stage2 "$WIDENED" "$ROOT/prototxt/solver_default_model_wider.prototxt" \
+      "tools/train_default_model.sh, --continue, --widen, --refine, --ground, --mixed, then --wider: stage 1 widened to 5/8 width, 1F 3000 (its snapshots at 2600, 2800 and 3000 averaged) + 2F 300 more iterations on the --thin scenes" \
+      "$OUT/model.pt" 300 "2600 2800"
   exit 0
 fi
 if [ "$MODE" = wide_stage2 ]; then
@@ -190,7 +208,7 @@ if [ "$MODE" = wide_stage2 ]; then
   exit 0
 fi
 if [ "$MODE" = refine ]; then
-  train_half_width "$SHIPPED" "$ROOT/prototxt/solver_default_model_refine.prototxt" \
+  train_stage1_then_stage2 "$SHIPPED" "$ROOT/prototxt/solver_default_model_refine.prototxt" \
       "tools/train_default_model.sh, --continue, --widen, then --refine: 1F 3600 + 2F 400 more iterations, a quarter of the scenes with far backgrounds" \
       "$SHIPPED" 400
   exit 0
@@ -198,7 +216,7 @@ fi
 if [ "$MODE" = widen ]; then
   WIDENED="$OUT/widened.pt"
   [ -f "$WIDENED" ] || "$PYTHON" -m crl.cli convert --widen "$SHIPPED" "$WIDENED" --net1 "$NET1"
-  train_half_width "$WIDENED" "$ROOT/prototxt/solver_default_model_wide.prototxt" \
+  train_stage1_then_stage2 "$WIDENED" "$ROOT/prototxt/solver_default_model_wide.prototxt" \
       "tools/train_default_model.sh, --continue, then --widen: stage 1 at 1/2 width 1F 3200 + 2F 800 more iterations" \
       "$SHIPPED"
   exit 0

@@ -9,9 +9,13 @@ narrow channel k times; its input weights for those k copies are split so that t
 the narrow weight, and the wide net's outputs equal the narrow net's (up to float
 rounding). The split is uneven on purpose: with equal halves the copies would get equal
 gradients and stay copies forever, and the extra width would never learn anything. The
-correlation averages its product over channels, so copying every channel the same number
-of times leaves it unchanged; a widening that copies some channels more often than others
-changes it, and is refused.
+correlation averages its product over C channels, so copying every channel the same number
+of times leaves it unchanged. A widening by a ratio that is not whole (1/2 -> 5/8 width)
+copies some channels once and others twice; each copy of narrow channel k is then scaled by
+sqrt(C_wide / (C_narrow * copies_k)) (its weights and bias: every layer between a
+convolution and its readers, ReLU included, is positively homogeneous), which makes the
+correlation's channel average what it was, and its readers' input weights are divided by
+the same scale, which makes every other output what it was.
 """
 
 from pathlib import Path
@@ -23,16 +27,20 @@ from crl.train.checkpoint import LAYOUT, atomic_torch_save
 
 # The learnable layers, and which axis of their weight is the output channel axis.
 OUTPUT_AXIS = {"Convolution": 0, "Deconvolution": 1}
-AVERAGES_CHANNELS = ("Correlation1D",)
 
 
 class ChannelMap:
     """Where each channel of a wide blob comes from: `source[j]`, a narrow channel index,
-    and `copies[k]`, how many wide channels copy narrow channel k."""
+    `copies[k]`, how many wide channels copy narrow channel k, and `scale[j]`, the factor
+    wide channel j carries over its narrow source (1 where every channel has as many copies)."""
 
-    def __init__(self, source, narrow_channels):
+    def __init__(self, source, narrow_channels, scale=None):
         self.source = source
         self.copies = torch.bincount(source, minlength=narrow_channels)
+        if scale is None:
+            ratio = source.numel() / max(narrow_channels, 1)
+            scale = torch.sqrt(ratio / self.copies[source].to(torch.float64))
+        self.scale = scale
 
     @classmethod
     def widening(cls, narrow_channels, wide_channels):
@@ -47,7 +55,7 @@ class ChannelMap:
         for channel_map in maps:
             sources.append(channel_map.source + offset)
             offset += channel_map.copies.numel()
-        return cls(torch.cat(sources), offset)
+        return cls(torch.cat(sources), offset, torch.cat([m.scale for m in maps]))
 
     def is_uniform(self):
         return bool((self.copies == self.copies[0]).all())
@@ -73,8 +81,16 @@ def _widen_layer(narrow_weight, narrow_bias, entry_type, in_map, out_map, noise,
     weight = narrow_weight.double().index_select(out_axis, out_map.source)
     weight = weight.index_select(in_axis, in_map.source)
     weight = weight * _split_fractions(in_map, weight.shape, in_axis, noise, generator)
-    bias = None if narrow_bias is None else narrow_bias.double().index_select(0, out_map.source)
+    weight = weight * _along(out_map.scale, weight.dim(), out_axis) / _along(in_map.scale, weight.dim(), in_axis)
+    bias = None if narrow_bias is None else narrow_bias.double().index_select(0, out_map.source) * out_map.scale
     return weight, bias
+
+
+def _along(values, dims, axis):
+    """A 1-D tensor shaped to broadcast along `axis` of a `dims`-dimensional weight."""
+    shape = [1] * dims
+    shape[axis] = values.numel()
+    return values.view(shape)
 
 
 def _channels(net, blob):
@@ -125,11 +141,6 @@ def widen_stage(narrow_net, wide_net, state, prefix, noise, generator, stage_nam
         if kind == "Concat":
             maps[tops[0]] = ChannelMap.concatenation([map_of(b) for b in bottoms])
             continue
-        if kind in AVERAGES_CHANNELS:
-            for bottom in bottoms:
-                if not map_of(bottom).is_uniform():
-                    raise ValueError(f"{stage_name}: '{wide_entry.name}' ({kind}) averages over "
-                                     f"channels of '{bottom}', which the widening copies unevenly")
         if kind in OUTPUT_AXIS:
             widened.update(_widen_learnable(wide_entry, narrow_net, wide_net, state, prefix,
                                             map_of, maps, noise, generator, stage_name))

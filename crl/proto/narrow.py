@@ -27,7 +27,7 @@ def num_output_fields(message):
 def narrowed_width(width, divide, min_channels=1):
     """`width` / `divide`, but not below `min_channels` (nor above `width`): a floor keeps the
     thin full-resolution layers (16 and 32 channels at full width) from becoming 2 or 4."""
-    return max(width // divide, min(width, min_channels))
+    return max(int(width // divide), min(width, min_channels))
 
 
 def narrow(text, divide, filename="<string>", min_channels=1):
@@ -39,8 +39,9 @@ def narrow(text, divide, filename="<string>", min_channels=1):
         if entry.value <= 1:
             continue
         if entry.value % divide:
-            raise ValueError(f"{filename}:{entry.line}:{entry.col}: num_output {entry.value} is not "
-                             f"divisible by {divide}")
+            what = (f"divisible by {divide}" if divide == int(divide)
+                    else f"a whole number of channels at {1 / divide} width")
+            raise ValueError(f"{filename}:{entry.line}:{entry.col}: num_output {entry.value} is not {what}")
         line, start = lines[entry.line - 1], entry.col - 1
         match = NUM_OUTPUT.match(line, start)
         new = f"num_output: {narrowed_width(entry.value, divide, min_channels)}"
