@@ -110,12 +110,15 @@ def test_channel_maps_count_copies():
         ChannelMap.widening(6, 3)
 
 
-def test_a_widening_by_a_ratio_that_is_not_whole_gives_the_same_outputs(narrow_cascade):
-    """1/16 -> 3/16 width: some channels are copied once, some twice, the correlation's input
-    among them; the copies' scales keep its channel average and every output as they were."""
+def test_a_widening_by_a_ratio_that_is_not_whole_gives_the_same_outputs():
+    """1/8 -> 3/16 width: every channel of conv2 (the correlation's input, 16 -> 24) and of
+    most layers is copied once or twice; the copies' scales keep the correlation's channel
+    average and every output as they were."""
+    eighth = payload_for([spec("dispfulnet", 8), spec("dispresnet", 16)])
     text = narrow((SPECS / "dispfulnet.prototxt").read_text(), Fraction(16, 3), min_channels=2)
-    wide = widen_payload(narrow_cascade, [("stage1:uneven", text), (None, None)])
-    before, after = run(narrow_cascade, BLOBS), run(wide, BLOBS)
+    wide = widen_payload(eighth, [("stage1:uneven", text), (None, None)])
+    assert wide["model"]["stages.0.conv2.weight"].shape[0] == 24
+    before, after = run(eighth, BLOBS), run(wide, BLOBS)
     for name in [*BLOBS, "pr_s1", "pr_s2"]:
         torch.testing.assert_close(after[name], before[name], rtol=1e-4, atol=1e-4)
 
@@ -130,6 +133,21 @@ def test_without_the_copies_scales_an_uneven_correlation_input_changes_the_outpu
     wide["model"]["stages.0.conv2.weight"] = narrow_weight[copies].clone()
     wide["model"]["stages.0.conv2.bias"] = narrow_cascade["model"]["stages.0.conv2.bias"][copies].clone()
     assert (run(wide)["pr_s1"] - run(narrow_cascade)["pr_s1"]).abs().max() > 1e-3
+
+
+def test_a_layer_that_would_not_keep_scaled_copies_is_refused():
+    """Power with a shift is not positively homogeneous: scaled copies would change its output."""
+    def with_power(text):
+        anchor = text.index("layer {", text.index('name: "relu_conv2a"'))
+        power = ('layer {\n  name: "shift_conv2a"\n  type: "Power"\n  bottom: "conv2a"\n  top: "conv2a"\n'
+                 '  power_param { shift: 0.5 }\n}\n\n')
+        return text[:anchor] + power + text[anchor:]
+
+    source = (SPECS / "dispfulnet.prototxt").read_text()
+    narrow_with_power = payload_for([with_power(spec("dispfulnet", 8)), spec("dispresnet", 16)])
+    wide_text = with_power(narrow(source, Fraction(16, 3), min_channels=2))
+    with pytest.raises(ValueError, match="'shift_conv2a' \\(Power\\) reads 'conv2a'.*whole ratio"):
+        widen_payload(narrow_with_power, [("stage1:uneven", wide_text), (None, None)])
 
 
 def uneven_conv2():

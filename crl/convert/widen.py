@@ -27,6 +27,11 @@ from crl.train.checkpoint import LAYOUT, atomic_torch_save
 
 # The learnable layers, and which axis of their weight is the output channel axis.
 OUTPUT_AXIS = {"Convolution": 0, "Deconvolution": 1}
+# Layers that commute with a positive per-channel scale (f(s x) = s f(x)), or, the
+# correlation, average over channels in a way the copies' scales are chosen to keep: the
+# only ones allowed to read a blob whose copies are scaled.
+TAKES_SCALED_COPIES = ("Concat", "ReLU", "NegReLU", "AbsVal", "Downsample", "Resample", "Warp",
+                       "Correlation1D", "Silence")
 
 
 class ChannelMap:
@@ -138,6 +143,10 @@ def widen_stage(narrow_net, wide_net, state, prefix, noise, generator, stage_nam
 
     for wide_entry in wide_net.setup_log:
         kind, tops, bottoms = wide_entry.type, wide_entry.tops, wide_entry.bottoms
+        scaled = [b for b in bottoms if not bool((map_of(b).scale == 1).all())]
+        if scaled and kind not in OUTPUT_AXIS and kind not in TAKES_SCALED_COPIES:
+            raise ValueError(f"{stage_name}: '{wide_entry.name}' ({kind}) reads '{scaled[0]}', whose "
+                             f"channels this widening copies unevenly; widen by a whole ratio")
         if kind == "Concat":
             maps[tops[0]] = ChannelMap.concatenation([map_of(b) for b in bottoms])
             continue
