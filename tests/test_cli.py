@@ -1,7 +1,6 @@
 """The crl command as a user runs it: infer on files, folders and globs; demo; slim."""
 
 import argparse
-import importlib.util
 import os
 from pathlib import Path
 
@@ -18,6 +17,7 @@ from crl.data.kitti_png import read_kitti_disparity
 from crl.data.pfm import read_pfm, write_pfm
 
 from inference_fixtures import write_checkpoint
+from tool_scripts import load_tool
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -328,7 +328,4 @@ def test_infer_over_a_middlebury_folder_writes_what_evaluate_reads(checkpoint, t
 
 
 def load_evaluate_tool():
-    spec = importlib.util.spec_from_file_location("evaluate_tool", ROOT / "tools" / "evaluate.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_tool("evaluate")

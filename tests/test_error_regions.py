@@ -1,9 +1,6 @@
 """crl.metrics.regions and tools/error_regions.py: the four regions of a disparity map's
 errors, on a hand-made scene whose regions are known, and the tool on the bundled pair."""
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 import pytest
 
@@ -14,8 +11,7 @@ from crl.metrics.regions import (
     errors_by_region,
     region_masks,
 )
-
-ROOT = Path(__file__).resolve().parents[1]
+from tool_scripts import load_tool
 
 
 def _scene():
@@ -121,10 +117,7 @@ def test_region_masks_refuse_views_of_another_size():
 
 
 def _tool():
-    spec = importlib.util.spec_from_file_location("error_regions", ROOT / "tools" / "error_regions.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_tool("error_regions")
 
 
 def test_the_tool_scores_the_shipped_model_on_motorcycle(capsys):

@@ -1,7 +1,6 @@
 """tools/evaluate.py end to end: predictions directories (PFM and KITTI PNG), JSON, maps,
 SGBM, and the checkpoint path through crl.inference.load_predictor."""
 
-import importlib.util
 import json
 import sys
 import types
@@ -14,16 +13,14 @@ import skimage.data
 import torch
 
 from crl.data import write_kitti_disparity, write_pfm
+from tool_scripts import load_tool
 
 TOOL = Path(__file__).resolve().parents[1] / "tools" / "evaluate.py"
 
 
 @pytest.fixture(scope="module")
 def evaluate_tool():
-    spec = importlib.util.spec_from_file_location("evaluate_tool", TOOL)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_tool("evaluate")
 
 
 @pytest.fixture(scope="module")

@@ -1,14 +1,13 @@
 """tools/build_net.py: the Table-1-style listing, totals, and argument errors."""
 
-import importlib.util
 from pathlib import Path
 
 import pytest
 
+from tool_scripts import load_tool
+
 ROOT = Path(__file__).resolve().parents[1]
-spec = importlib.util.spec_from_file_location("build_net_tool", ROOT / "tools" / "build_net.py")
-tool = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(tool)
+tool = load_tool("build_net")
 
 
 def test_prints_the_table_with_totals(capsys):

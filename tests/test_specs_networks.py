@@ -1,7 +1,6 @@
 """Every network spec builds in both phases and predicts at the scales SPEC §3 gives."""
 
 import copy
-import importlib.util
 import re
 from fractions import Fraction
 from pathlib import Path
@@ -11,6 +10,7 @@ import torch
 
 import crl.ops
 from crl.net import build_net
+from tool_scripts import load_tool
 
 PROTOTXT = Path(__file__).resolve().parents[1] / "prototxt"
 HEIGHT, WIDTH = 64, 128   # the smallest input with all six stride-2 levels (1/64 = 1 x 2)
@@ -207,11 +207,7 @@ def test_narrow_specs_are_generated_from_the_current_sources(narrow):
 
 
 def narrow_spec_main(argv):
-    """tools/narrow_spec.py's main, loaded from its file (tools/ is not a package)."""
-    spec = importlib.util.spec_from_file_location("narrow_spec_tool", PROTOTXT.parent / "tools" / "narrow_spec.py")
-    tool = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(tool)
-    return tool.main(argv)
+    return load_tool("narrow_spec").main(argv)
 
 
 def test_narrow_spec_keeps_a_fraction_of_the_width_or_says_which_layer_cannot(tmp_path, capsys):

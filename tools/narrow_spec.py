@@ -31,9 +31,9 @@ def _fraction(text):
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("spec", type=Path)
-    scale = parser.add_mutually_exclusive_group(required=True)
-    scale.add_argument("--divide", type=int, help="width divisor, e.g. 4")
-    scale.add_argument("--width", type=_fraction, help="fraction of the width kept, e.g. 5/8")
+    width_flags = parser.add_mutually_exclusive_group(required=True)
+    width_flags.add_argument("--divide", type=int, help="width divisor, e.g. 4")
+    width_flags.add_argument("--width", type=_fraction, help="fraction of the width kept, e.g. 5/8")
     parser.add_argument("--min-channels", type=int, default=1,
                         help="no layer narrower than this (nor than at full width); default 1")
     parser.add_argument("--signed-error", action="store_true",

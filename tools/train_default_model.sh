@@ -68,8 +68,8 @@
 # outputs; 5/8 of 1/2 is not a whole ratio, so some channels are copied once and some twice,
 # each copy scaled to keep the correlation's average) and trains it on the --thin scenes for
 # 3000 iterations (solver_default_model_wider.prototxt), its snapshots at 2600, 2800 and 3000
-# averaged, then the shipped stage 2 for 300 against the average. About 38 MB in float16,
-# about 100 minutes in bfloat16 on 2 Zen 4 cores.
+# averaged, then the shipped stage 2 for 300 against the average. About 38 MB in float16;
+# 72 + 8 minutes of training in bfloat16 on 2 Zen 4 cores, after the scenes.
 #
 # The synthetic scenes (5000 train, 16 validation, 320 x 640, disparities up to 96 px) are
 # rendered once into OUT/synthetic in the FlyingThings3D layout (about 5 minutes) and read
