@@ -271,6 +271,46 @@ def test_thin_objects_are_narrow_bars_that_add_depth_edges_and_both_views_match(
         SyntheticStereo(length=1, thin=1.5)
 
 
+def test_lens_blur_softens_both_views_alike_and_keeps_the_scene():
+    def scenes(blur):
+        return SyntheticStereo(length=6, seed=11, height=HEIGHT, width=WIDTH, max_disparity=MAX_DISPARITY, blur=blur)
+
+    sharp, blurred = scenes(0.0), scenes(1.0)
+
+    def detail(image):  # the second difference along rows: what a blur takes away first
+        return float(image.diff(dim=-1).diff(dim=-1).abs().mean())
+
+    for index in range(6):
+        plain, soft = sharp[index], blurred[index]
+        # The same scene: geometry, masks and every disparity; only the views change.
+        assert torch.equal(plain["disparity"], soft["disparity"]) and torch.equal(plain["occ_mask"], soft["occ_mask"])
+        kept = [detail(soft[view]) / detail(plain[view]) for view in ("left", "right")]
+        assert max(kept) < 0.95 and abs(kept[0] - kept[1]) < 0.1, kept
+        # Both views through one lens: the blurred right view still matches the blurred left one.
+        visible = soft["noc_mask"][0]
+        warped = warp_right_to_left(soft["right"], soft["disparity"])
+        assert float((warped - soft["left"]).abs().amax(0)[visible].median()) < 0.03
+    some = scenes(0.5)
+    changed = [not torch.equal(some[i]["left"], sharp[i]["left"]) for i in range(6)]
+    assert 0 < sum(changed) < 6
+    with pytest.raises(ValueError, match="blur"):
+        SyntheticStereo(length=1, blur=1.5)
+
+
+def test_photos_sets_the_chance_of_a_photo_texture():
+    from crl.data.synthetic_textures import _texture_kind, photo_patch
+
+    def photo_share(photos, draws=2000):
+        rng = np.random.default_rng(5)
+        return np.mean([_texture_kind(rng, photos) is photo_patch for _ in range(draws)])
+
+    assert photo_share(1.0) == 1.0 and photo_share(0.0) == 0.0
+    assert 0.27 < photo_share(None) < 0.33  # the mixture's own 30%
+    assert 0.72 < photo_share(0.75) < 0.78
+    with pytest.raises(ValueError, match="photos"):
+        SyntheticStereo(length=1, photos=-0.2)
+
+
 def test_check_scene_options_names_the_keyword_or_the_flag():
     from crl.data.scene_options import check_scene_options
 
@@ -293,6 +333,8 @@ def test_check_scene_options_names_the_keyword_or_the_flag():
         (["--ground", "-0.5"], "--ground must be in [0, 1]"),
         (["--tilt", "1.5"], "--tilt must be in [0, 1]"),
         (["--thin", "-1"], "--thin must be in [0, 1]"),
+        (["--photos", "2"], "--photos must be in [0, 1]"),
+        (["--blur", "-0.5"], "--blur must be in [0, 1]"),
     ],
 )
 def test_write_synthetic_cli_refuses_bad_grain_and_objects(tmp_path, capsys, arguments, message):

@@ -27,6 +27,8 @@
 #   tools/train_default_model.sh --thin [OUT]      (default OUT: runs/default_model_thin)
 #   tools/train_default_model.sh --wide-stage2 [OUT] (default OUT: runs/default_model_wide_stage2)
 #   tools/train_default_model.sh --wider [OUT]     (default OUT: runs/default_model_wider)
+#   tools/train_default_model.sh --lens [OUT]      (default OUT: runs/default_model_lens)
+#   tools/train_default_model.sh --photos [OUT]    (default OUT: runs/default_model_photos)
 #
 # --continue trains the shipped file further instead of from scratch: stage 1 for 9000 more
 # iterations (solver_default_model_continue.prototxt), then stage 2 for 2000 from the new
@@ -70,6 +72,11 @@
 # 3000 iterations (solver_default_model_wider.prototxt), its snapshots at 2600, 2800 and 3000
 # averaged, then the shipped stage 2 for 300 against the average. About 38 MB in float16;
 # 72 + 8 minutes of training in bfloat16 on 2 Zen 4 cores, after the scenes.
+# --lens and --photos train the shipped file as --thin does (the same solver, average and
+# stage 2), on the --thin scenes changed in one way each toward a real camera's pictures:
+# --lens sees three scenes in four through a lens blur (both views alike, 0.4 to 1.0 px:
+# soft edges, not the renderer's staircase ones; the scenes otherwise the --thin ones),
+# --photos textures 70% of the surfaces with patches of natural photos (the mixture: 30%).
 #
 # The synthetic scenes (5000 train, 16 validation, 320 x 640, disparities up to 96 px) are
 # rendered once into OUT/synthetic in the FlyingThings3D layout (about 5 minutes) and read
@@ -90,7 +97,7 @@ case "${1:-}" in
   --continue) MODE=continue; shift ;; --widen) MODE=widen; shift ;; --refine) MODE=refine; shift ;;
   --detail) MODE=detail; shift ;; --ground) MODE=ground; shift ;; --mixed) MODE=mixed; shift ;;
   --tilted) MODE=tilted; shift ;; --thin) MODE=thin; shift ;; --wide-stage2) MODE=wide_stage2; shift ;;
-  --wider) MODE=wider; shift ;;
+  --wider) MODE=wider; shift ;; --lens) MODE=lens; shift ;; --photos) MODE=photos; shift ;;
 esac
 case "$MODE" in
   continue) OUT="${1:-runs/default_model_continued}" ;;
@@ -103,6 +110,8 @@ case "$MODE" in
   thin) OUT="${1:-runs/default_model_thin}" ;;
   wide_stage2) OUT="${1:-runs/default_model_wide_stage2}" ;;
   wider) OUT="${1:-runs/default_model_wider}" ;;
+  lens) OUT="${1:-runs/default_model_lens}" ;;
+  photos) OUT="${1:-runs/default_model_photos}" ;;
   *) OUT="${1:-runs/default_model}" ;;
 esac
 SHIPPED="$ROOT/crl/models/default.pt"
@@ -119,6 +128,8 @@ case "$MODE" in
   mixed) SCENES=(--far-background 0.25 --ground 0.5 --objects 8 20 --grain 0.3) ;;
   tilted) SCENES=(--far-background 0.25 --ground 0.5 --objects 8 20 --grain 0.3 --tilt 0.75) ;;
   thin|wider) SCENES=(--far-background 0.25 --ground 0.5 --objects 8 20 --grain 0.3 --thin 0.75) ;;
+  lens) SCENES=(--far-background 0.25 --ground 0.5 --objects 8 20 --grain 0.3 --thin 0.75 --blur 0.75) ;;
+  photos) SCENES=(--far-background 0.25 --ground 0.5 --objects 8 20 --grain 0.3 --thin 0.75 --photos 0.7) ;;
 esac
 write_scenes() {  # split count
   local marker="$DATA/.complete_$1"
@@ -132,7 +143,7 @@ write_scenes test 16
 
 NARROW="$ROOT/prototxt/narrow"
 NET1="$NARROW/dispfulnet_w4.prototxt"
-case "$MODE" in widen|refine|detail|ground|mixed|tilted|thin|wide_stage2) NET1="$NARROW/dispfulnet_w2.prototxt" ;; esac
+case "$MODE" in widen|refine|detail|ground|mixed|tilted|thin|wide_stage2|lens|photos) NET1="$NARROW/dispfulnet_w2.prototxt" ;; esac
 NET2="$NARROW/dispresnet_w4.prototxt"
 if [ "$MODE" = wide_stage2 ]; then NET2="$NARROW/dispresnet_w2.prototxt"; fi
 if [ "$MODE" = wider ]; then NET1="$NARROW/dispfulnet_w5_8.prototxt"; fi
@@ -187,6 +198,12 @@ fi
 if [ "$MODE" = thin ]; then
   train_stage1_then_stage2 "$SHIPPED" "$ROOT/prototxt/solver_default_model_thin.prototxt" \
       "tools/train_default_model.sh, --continue, --widen, --refine, --ground, --mixed, then --thin: 1F 1200 (its snapshots at 800, 1000 and 1200 averaged) + 2F 400 more iterations, the mixed scenes with thin bars" \
+      "$OUT/model.pt" 400 "800 1000"
+  exit 0
+fi
+if [ "$MODE" = lens ] || [ "$MODE" = photos ]; then
+  train_stage1_then_stage2 "$SHIPPED" "$ROOT/prototxt/solver_default_model_thin.prototxt" \
+      "tools/train_default_model.sh, --continue, --widen, --refine, --ground, --mixed, then --$MODE: 1F 1200 (its snapshots at 800, 1000 and 1200 averaged) + 2F 400 more iterations, the --thin scenes with ${SCENES[*]: -2}" \
       "$OUT/model.pt" 400 "800 1000"
   exit 0
 fi

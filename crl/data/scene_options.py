@@ -8,18 +8,21 @@ from __future__ import annotations
 
 import argparse
 
-_FRACTIONS = ("far_background", "grain", "ground", "tilt", "thin")
+_FRACTIONS = ("far_background", "grain", "ground", "tilt", "thin", "photos", "blur")
 
 
 def check_scene_options(*, num_objects=(4, 12), flags: bool = False, **fractions: float) -> None:
     """Raises ValueError for a fraction outside [0, 1] or a bad objects range.
 
-    `fractions` are any of far_background, grain, ground, tilt and thin. With `flags`, the message names
-    the command-line flag (--far-background) instead of the keyword (far_background).
+    `fractions` are any of far_background, grain, ground, tilt, thin, photos and blur (photos
+    may be None: the texture mixture's own share). With `flags`, the message names the
+    command-line flag (--far-background) instead of the keyword (far_background).
     """
     for name, value in fractions.items():
         if name not in _FRACTIONS:
             raise TypeError(f"check_scene_options: unknown scene knob {name!r}")
+        if value is None and name == "photos":
+            continue
         if not 0.0 <= value <= 1.0:
             label = "--" + name.replace("_", "-") if flags else name
             raise ValueError(f"{label} must be in [0, 1], got {value:g}")
@@ -32,11 +35,12 @@ def check_scene_options(*, num_objects=(4, 12), flags: bool = False, **fractions
 def scene_knobs(args: argparse.Namespace) -> dict:
     """The knobs that `add_scene_arguments` parsed, as keywords of SyntheticStereo and random_scene."""
     return {"num_objects": tuple(args.objects), "grain": args.grain, "ground": args.ground, "tilt": args.tilt,
-            "thin": args.thin}
+            "thin": args.thin, "photos": args.photos, "blur": args.blur}
 
 
 def add_scene_arguments(parser: argparse.ArgumentParser) -> None:
-    """--objects, --grain, --ground, --tilt and --thin (each CLI adds its own --far-background)."""
+    """--objects, --grain, --ground, --tilt, --thin, --photos and --blur (each CLI adds its own
+    --far-background)."""
     parser.add_argument(
         "--objects", type=int, nargs=2, default=(4, 12), metavar=("LOW", "HIGH"),
         help="inclusive range of the number of foreground objects per scene (default 4 12)",
@@ -56,4 +60,14 @@ def add_scene_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--thin", type=float, default=0.0,
         help="chance that each object brings a thin bar, 1.5 to 8 px wide, like a spoke or a pole (default 0)",
+    )
+    parser.add_argument(
+        "--photos", type=float, default=None,
+        help="chance that a surface is textured with a patch of a natural photo (default: the texture "
+             "mixture's own 30%%)",
+    )
+    parser.add_argument(
+        "--blur", type=float, default=0.0,
+        help="fraction of scenes whose views both pass through one lens blur, a Gaussian of 0.4 to 1.0 px "
+             "(default 0)",
     )

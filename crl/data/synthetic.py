@@ -14,7 +14,7 @@ from torch.utils.data import Dataset
 from crl.data.registry import register_dataset
 from crl.data.sample import build_sample, mask_to_tensor
 from crl.data.scene_options import check_scene_options
-from crl.data.synthetic_render import Rendering, render
+from crl.data.synthetic_render import LENS_SIGMA, Rendering, blur_views, render
 from crl.data.synthetic_scene import random_scene
 
 _SPLIT_CODES = {"train": 0, "val": 1, "test": 2}
@@ -34,6 +34,10 @@ class SyntheticStereo(Dataset):
         ground: fraction of scenes with a ground plane (a floor or road) from a horizon row down.
         tilt: fraction of objects tilted steeply in y (0.1 to 0.6 px a row).
         thin: chance that each object brings a thin bar, 1.5 to 8 px wide (a spoke, a pole).
+        photos: chance that a surface is textured with a photo patch (None: the texture
+            mixture's own 30%).
+        blur: fraction of scenes whose views both pass through the same lens blur (a
+            Gaussian of 0.4 to 1.0 px), drawn after the scene: the same scenes as blur=0.
 
     Items: the contract dict plus `noc_mask` (visible in the right view) and `occ_mask`.
     """
@@ -52,13 +56,15 @@ class SyntheticStereo(Dataset):
         ground=0.0,
         tilt=0.0,
         thin=0.0,
+        photos=None,
+        blur=0.0,
     ):
         if split not in _SPLIT_CODES:
             raise ValueError(f"SyntheticStereo: split must be one of {sorted(_SPLIT_CODES)}, got {split!r}")
         try:
             check_scene_options(
                 num_objects=num_objects, far_background=far_background, grain=grain, ground=ground, tilt=tilt,
-                thin=thin,
+                thin=thin, photos=photos, blur=blur,
             )
         except ValueError as error:
             raise ValueError(f"SyntheticStereo: {error}") from None
@@ -75,6 +81,8 @@ class SyntheticStereo(Dataset):
         self.ground = float(ground)
         self.tilt = float(tilt)
         self.thin = float(thin)
+        self.photos = None if photos is None else float(photos)
+        self.blur = float(blur)
 
     def __len__(self) -> int:
         return self.length
@@ -89,9 +97,11 @@ class SyntheticStereo(Dataset):
         rng = np.random.default_rng([self.seed, _SPLIT_CODES[self.split], index])
         layers = random_scene(
             rng, self.height, self.width, self.max_disparity, self.num_objects, self.far_background, self.grain,
-            self.ground, self.tilt, self.thin,
+            self.ground, self.tilt, self.thin, self.photos,
         )
         result = render(layers, self.height, self.width)
+        if self.blur > 0 and rng.random() < self.blur:  # no draw at 0: the scenes of earlier releases
+            result = blur_views(result, float(rng.uniform(*LENS_SIGMA)))
         result.left = quantise(result.left)
         result.right = quantise(result.right)
         return result

@@ -110,3 +110,17 @@ def render(layers: list[Layer], height: int, width: int) -> Rendering:
         raise ValueError("render: layers[0] must be a background covering the whole view")
     right, right_disparity, _ = _render_view(layers, height, width, "right")
     return Rendering(left, right, disparity, right_disparity, _occlusion(layers, disparity, owner))
+
+
+# A lens's blur, px (Gaussian sigma): a real camera's optics and sensor spread every edge
+# over a pixel or two, where the renderer's point samples give staircase edges that
+# are crisp in the left view and interpolated (softer) in the right one.
+LENS_SIGMA = (0.4, 1.0)
+
+
+def blur_views(rendering: Rendering, sigma: float) -> Rendering:
+    """Both views seen through the same Gaussian lens blur of `sigma` px; the disparities and
+    the occlusion mask are the scene's, unchanged."""
+    left = cv2.GaussianBlur(rendering.left, (0, 0), sigmaX=sigma, borderType=cv2.BORDER_REFLECT)
+    right = cv2.GaussianBlur(rendering.right, (0, 0), sigmaX=sigma, borderType=cv2.BORDER_REFLECT)
+    return dataclasses.replace(rendering, left=left, right=right)

@@ -11,6 +11,7 @@ synthetic_render.py), not from warping the left image.
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import numpy as np
 
@@ -129,7 +130,7 @@ def _right_margin(max_disparity: float) -> int:
     return int(np.ceil(max_disparity)) + 2
 
 
-def _background(rng, height, width, max_disparity, far: bool, grain: float) -> Layer:
+def _background(rng, height, width, max_disparity, far: bool, texture_of) -> Layer:
     margin = _right_margin(max_disparity)
     box = (0, 0, width + margin, height)
     if far:
@@ -140,11 +141,11 @@ def _background(rng, height, width, max_disparity, far: bool, grain: float) -> L
     else:
         d0 = rng.uniform(1.0, 0.35 * max_disparity)
         gx, gy = _plane_gradients(rng, box, d0, width / 2, height / 2, 0.5, 0.5 * max_disparity)
-    texture = random_texture(rng, height, width + margin, grain)
+    texture = texture_of(rng, height, width + margin)
     return Layer("plane", d0, gx, gy, *box, texture=texture, cx=width / 2, cy=height / 2)
 
 
-def _ground(rng, height, width, max_disparity, background: Layer, grain: float) -> Layer:
+def _ground(rng, height, width, max_disparity, background: Layer, texture_of) -> Layer:
     """A floor or road: a plane from a horizon row to the bottom edge, nearer row by row.
 
     Real scenes stand on one (Middlebury's floors, KITTI's road): a surface whose disparity
@@ -162,11 +163,11 @@ def _ground(rng, height, width, max_disparity, background: Layer, grain: float) 
     corners = d0 + gx * (np.array([0.0, width + margin]) - cx)
     if corners.min() < 0.0 or corners.max() + bottom - d0 > max_disparity:
         gx = 0.0
-    texture = random_texture(rng, height - horizon, width + margin, grain)
+    texture = texture_of(rng, height - horizon, width + margin)
     return Layer("plane", d0, gx, gy, 0, horizon, width + margin, height, texture=texture, cx=cx, cy=horizon)
 
 
-def _object(rng, height, width, max_disparity, floor, grain: float, tilt: float, bar: bool = False) -> Layer | None:
+def _object(rng, height, width, max_disparity, floor, texture_of, tilt: float, bar: bool = False) -> Layer | None:
     """A random object; with `bar`, a thin bar (a rectangle `_THIN_HALF_WIDTH` px wide)."""
     shape = "rectangle" if bar else SHAPES[int(rng.integers(len(SHAPES)))]
     radius = float(np.exp(rng.uniform(np.log(0.03), np.log(0.3))) * width)
@@ -191,7 +192,7 @@ def _object(rng, height, width, max_disparity, floor, grain: float, tilt: float,
     if x1 - x0 < 2 or y1 - y0 < 2:
         return None
     gx, gy = _plane_gradients(rng, (x0, y0, x1, y1), d0, cx, cy, 0.5, max_disparity, tilt)
-    texture = random_texture(rng, y1 - y0, x1 - x0, grain)
+    texture = texture_of(rng, y1 - y0, x1 - x0)
     return Layer(
         shape,
         d0,
@@ -223,6 +224,7 @@ def random_scene(
     ground: float = 0.0,
     tilt: float = 0.0,
     thin: float = 0.0,
+    photos: float | None = None,
 ) -> list[Layer]:
     """A background plane and a random number (within `num_objects`, inclusive) of objects.
 
@@ -231,17 +233,19 @@ def random_scene(
     `ground` a ground plane covers the view from a horizon row down. Each object is tilted
     (steeply slanted in y, 0.1 to 0.6 px a row) with probability `tilt`, and brings a thin bar
     (1.5 to 8 px wide, drawn after all the objects, so the objects stay those of `thin=0`)
-    with probability `thin`.
+    with probability `thin`. Each surface is textured with a photo patch with probability
+    `photos` (None: the texture mixture's own share, 30%).
     """
     # No draw at all for a knob at 0: those scenes stay the ones of earlier releases.
     far = far_background > 0 and rng.random() < far_background
-    background = _background(rng, height, width, max_disparity, far, grain)
+    texture_of = functools.partial(random_texture, grain=grain, photos=photos)
+    background = _background(rng, height, width, max_disparity, far, texture_of)
     floor = float(background.disparity(np.array([0.0, width]), np.array([0.0, height])).min())
     surfaces = [background]
     if ground > 0 and rng.random() < ground:
-        surfaces.append(_ground(rng, height, width, max_disparity, background, grain))
+        surfaces.append(_ground(rng, height, width, max_disparity, background, texture_of))
     count = int(rng.integers(num_objects[0], num_objects[1] + 1))
-    objects = [_object(rng, height, width, max_disparity, floor, grain, tilt) for _ in range(count)]
+    objects = [_object(rng, height, width, max_disparity, floor, texture_of, tilt) for _ in range(count)]
     bars = int(rng.binomial(count, thin)) if thin > 0 else 0  # no draw at 0: the scenes of earlier releases
-    objects += [_object(rng, height, width, max_disparity, floor, grain, tilt, bar=True) for _ in range(bars)]
+    objects += [_object(rng, height, width, max_disparity, floor, texture_of, tilt, bar=True) for _ in range(bars)]
     return surfaces + [layer for layer in objects if layer is not None]

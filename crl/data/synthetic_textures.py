@@ -154,10 +154,28 @@ def surface_grain(rng: np.random.Generator, height: int, width: int) -> np.ndarr
     return (strength / max(float(noise.std()), 1e-6)) * noise[:, :, None]
 
 
-def random_texture(rng: np.random.Generator, height: int, width: int, grain: float = 0.0) -> np.ndarray:
+_NOT_PHOTOS = tuple(kind for kind in _KINDS if kind is not photo_patch)
+_NOT_PHOTO_WEIGHTS = np.array([w for kind, w in zip(_KINDS, _WEIGHTS) if kind is not photo_patch])
+
+
+def _texture_kind(rng: np.random.Generator, photos: float | None):
+    if photos is None:
+        return _KINDS[int(rng.choice(len(_KINDS), p=_WEIGHTS / _WEIGHTS.sum()))]
+    if rng.random() < photos:
+        return photo_patch
+    return _NOT_PHOTOS[int(rng.choice(len(_NOT_PHOTOS), p=_NOT_PHOTO_WEIGHTS / _NOT_PHOTO_WEIGHTS.sum()))]
+
+
+def random_texture(
+    rng: np.random.Generator, height: int, width: int, grain: float = 0.0, photos: float | None = None
+) -> np.ndarray:
     """One texture of a randomly chosen kind, float32 H x W x 3 in [0, 1]; with probability
-    `grain`, with surface grain on top."""
-    kind = _KINDS[int(rng.choice(len(_KINDS), p=_WEIGHTS / _WEIGHTS.sum()))]
+    `grain`, with surface grain on top.
+
+    `photos`: the chance that the texture is a photo patch, the other kinds keeping their
+    relative weights; None draws from the mixture's own weights (30% photos).
+    """
+    kind = _texture_kind(rng, photos)
     texture = kind(rng, height, width)
     # No draw at all without grain: those textures stay the ones of earlier releases.
     if grain > 0 and rng.random() < grain:
