@@ -98,6 +98,11 @@ def build_parser():
                         "crop only")
     p.add_argument("--augment-ramp", type=int, default=0, metavar="N",
                    help="DispNet augmentation grows from none to full strength over N iterations")
+    p.add_argument("--augment-noise", type=float, default=0.04, metavar="SIGMA",
+                   help="DispNet augmentation: each view's Gaussian noise has a sigma drawn from "
+                        "[0, SIGMA] (default 0.04, of the [0, 1] range)")
+    p.add_argument("--augment-zoom", type=float, nargs=2, default=(0.82, 1.8), metavar=("LOW", "HIGH"),
+                   help="DispNet augmentation: the zoom's range, log-uniform (default 0.82 1.8)")
     start = p.add_mutually_exclusive_group()
     start.add_argument("--weights", action="append", default=[], metavar="FILE",
                        help="initialise from this checkpoint's weights only (repeatable: each "
@@ -143,6 +148,7 @@ def options_from_args(args):
         solver=args.solver, out=args.out or args.resume, data_root=args.data_root,
         dataset_options=parse_key_values(args.data_option), iters=args.iters, batch=args.batch,
         crop=args.crop, augment=args.augment, augment_ramp=args.augment_ramp,
+        augment_noise=args.augment_noise, augment_zoom=tuple(args.augment_zoom),
         weights=tuple(args.weights), resume=args.resume, seed=args.seed,
         workers=args.workers, val_every=args.val_every, val_samples=args.val_samples,
         val_split=args.val_split, val_real=tuple(args.val_real), no_validation=args.no_validation,

@@ -48,6 +48,8 @@ class SegmentOptions:
     crop: tuple = (320, 768)           # training crop H, W (multiples of 64)
     augment: str = "dispnet"           # "dispnet": DispNet augmentation; "crop": random crop only
     augment_ramp: int = 0              # DispNet augmentation reaches full strength after N its
+    augment_noise: float = 0.04        # DispNet augmentation: the per-view noise sigma's upper bound
+    augment_zoom: tuple = (0.82, 1.8)  # DispNet augmentation: the zoom's range (log-uniform)
     weights: tuple = ()                # initialise from these checkpoints (no resume)
     resume: str = ""                   # continue the run in this folder exactly
     seed: int = 1
@@ -132,7 +134,13 @@ def make_transform(options):
     if options.augment == "crop":
         return RandomCrop(options.crop)
     if options.augment == "dispnet":
-        return DispNetAugment(crop_size=options.crop, ramp_iterations=options.augment_ramp)
+        if options.augment_noise < 0:
+            raise ValueError(f"--augment-noise must be >= 0, got {options.augment_noise:g}")
+        low, high = options.augment_zoom
+        if not 0 < low <= high:
+            raise ValueError(f"--augment-zoom needs 0 < LOW <= HIGH, got {low:g} {high:g}")
+        return DispNetAugment(crop_size=options.crop, ramp_iterations=options.augment_ramp,
+                              noise_std=options.augment_noise, zoom=(low, high))
     raise ValueError(f"--augment must be 'crop' or 'dispnet', got {options.augment!r}")
 
 
