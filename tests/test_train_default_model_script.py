@@ -82,6 +82,25 @@ def test_the_half_width_modes_train_the_shipped_file_on_their_scenes(
     assert (result == "crl/models/default.pt") == any("crl/models/default.pt --half" in line for line in lines)
 
 
+@pytest.mark.parametrize(
+    "mode, scene_change, augment",
+    [("--lens", "--blur 0.75", ""), ("--photos", "--photos 0.7", ""), ("--zoom", "--blur 0.75", " --augment-zoom 0.82 1.25")],
+)
+def test_the_camera_modes_change_the_thin_scenes_or_the_zoom_and_keep_the_thin_recipe(
+    tmp_path, mode, scene_change, augment
+):
+    lines = dry_run(tmp_path, mode)
+    thin = "--far-background 0.25 --ground 0.5 --objects 8 20 --grain 0.3 --thin 0.75"
+    renders = [line for line in lines if "write_synthetic" in line]
+    assert len(renders) == 2 and all(line.endswith(f"{thin} {scene_change}") for line in renders)
+    stage1, stage2 = (line for line in lines if line.startswith("train.sh"))
+    assert "solver_default_model_thin.prototxt --weights crl/models/default.pt" in stage1
+    assert "--iters 400 --weights out/1_1F/model_averaged.pt --weights crl/models/default.pt" in stage2
+    for line in (stage1, stage2):
+        assert ("--augment-zoom 0.82 1.25" in line) == bool(augment)
+    assert lines[-1].startswith("python -m crl.cli slim out/1_2F/model_final.pt out/model.pt --half")
+
+
 def test_wide_stage2_widens_the_shipped_stage_two_and_trains_only_it(tmp_path):
     lines = dry_run(tmp_path, "--wide-stage2")
     renders = [line for line in lines if "write_synthetic" in line]

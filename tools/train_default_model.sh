@@ -9,10 +9,10 @@
 # on 2 AVX2 cores), then --refine (about 135 on 2 AVX2 cores, partly beside other jobs). Run
 # them in that order: each of --continue, --widen and --refine reads crl/models/default.pt as
 # the mode before left it. --detail (about 105 minutes on 2 AVX2 cores), --ground (about
-# 90), --mixed, --tilted, --thin and --wide-stage2 (about 50 each) are experiments: each trains the
-# shipped file on further and writes its result to OUT/model.pt, leaving the shipped file as
-# it is (docs/model.md says what each measured; --mixed's result was copied over the shipped
-# file).
+# 90), --mixed, --tilted, --thin, --wide-stage2 (about 50 each), --wider, --lens, --photos and
+# --zoom are experiments: each trains the shipped file on further and writes its result to
+# OUT/model.pt, leaving the shipped file as it is (docs/model.md says what each measured;
+# --mixed's result was copied over the shipped file, then --zoom's).
 # Rerunning the same command continues where a killed run stopped; finished segments are
 # skipped.
 #
@@ -29,6 +29,7 @@
 #   tools/train_default_model.sh --wider [OUT]     (default OUT: runs/default_model_wider)
 #   tools/train_default_model.sh --lens [OUT]      (default OUT: runs/default_model_lens)
 #   tools/train_default_model.sh --photos [OUT]    (default OUT: runs/default_model_photos)
+#   tools/train_default_model.sh --zoom [OUT]      (default OUT: runs/default_model_zoom)
 #
 # --continue trains the shipped file further instead of from scratch: stage 1 for 9000 more
 # iterations (solver_default_model_continue.prototxt), then stage 2 for 2000 from the new
@@ -72,11 +73,15 @@
 # 3000 iterations (solver_default_model_wider.prototxt), its snapshots at 2600, 2800 and 3000
 # averaged, then the shipped stage 2 for 300 against the average. About 38 MB in float16;
 # 72 + 8 minutes of training in bfloat16 on 2 Zen 4 cores, after the scenes.
-# --lens and --photos train the shipped file as --thin does (the same solver, average and
-# stage 2), on the --thin scenes changed in one way each toward a real camera's pictures:
+# --lens, --photos and --zoom train the shipped file (the --mixed result; --zoom's result was
+# copied over it) as --thin does (the same solver, average and stage 2), on the --thin scenes
+# changed in one way each toward a real camera's pictures:
 # --lens sees three scenes in four through a lens blur (both views alike, 0.4 to 1.0 px:
 # soft edges, not the renderer's staircase ones; the scenes otherwise the --thin ones),
 # --photos textures 70% of the surfaces with patches of natural photos (the mixture: 30%).
+# --zoom is --lens with DispNet augmentation's zoom at most 1.25 instead of 1.8 (--augment-zoom
+# 0.82 1.25): crops enlarged less are sharper and keep disparities nearer the scenes' own.
+# About 20 minutes each in bfloat16 on 2 Zen 4 cores, after the scenes.
 #
 # The synthetic scenes (5000 train, 16 validation, 320 x 640, disparities up to 96 px) are
 # rendered once into OUT/synthetic in the FlyingThings3D layout (about 5 minutes) and read
@@ -98,6 +103,7 @@ case "${1:-}" in
   --detail) MODE=detail; shift ;; --ground) MODE=ground; shift ;; --mixed) MODE=mixed; shift ;;
   --tilted) MODE=tilted; shift ;; --thin) MODE=thin; shift ;; --wide-stage2) MODE=wide_stage2; shift ;;
   --wider) MODE=wider; shift ;; --lens) MODE=lens; shift ;; --photos) MODE=photos; shift ;;
+  --zoom) MODE=zoom; shift ;;
 esac
 case "$MODE" in
   continue) OUT="${1:-runs/default_model_continued}" ;;
@@ -112,6 +118,7 @@ case "$MODE" in
   wider) OUT="${1:-runs/default_model_wider}" ;;
   lens) OUT="${1:-runs/default_model_lens}" ;;
   photos) OUT="${1:-runs/default_model_photos}" ;;
+  zoom) OUT="${1:-runs/default_model_zoom}" ;;
   *) OUT="${1:-runs/default_model}" ;;
 esac
 SHIPPED="$ROOT/crl/models/default.pt"
@@ -128,7 +135,7 @@ case "$MODE" in
   mixed) SCENES=(--far-background 0.25 --ground 0.5 --objects 8 20 --grain 0.3) ;;
   tilted) SCENES=(--far-background 0.25 --ground 0.5 --objects 8 20 --grain 0.3 --tilt 0.75) ;;
   thin|wider) SCENES=(--far-background 0.25 --ground 0.5 --objects 8 20 --grain 0.3 --thin 0.75) ;;
-  lens) SCENES=(--far-background 0.25 --ground 0.5 --objects 8 20 --grain 0.3 --thin 0.75 --blur 0.75) ;;
+  lens|zoom) SCENES=(--far-background 0.25 --ground 0.5 --objects 8 20 --grain 0.3 --thin 0.75 --blur 0.75) ;;
   photos) SCENES=(--far-background 0.25 --ground 0.5 --objects 8 20 --grain 0.3 --thin 0.75 --photos 0.7) ;;
 esac
 write_scenes() {  # split count
@@ -143,7 +150,7 @@ write_scenes test 16
 
 NARROW="$ROOT/prototxt/narrow"
 NET1="$NARROW/dispfulnet_w4.prototxt"
-case "$MODE" in widen|refine|detail|ground|mixed|tilted|thin|wide_stage2|lens|photos) NET1="$NARROW/dispfulnet_w2.prototxt" ;; esac
+case "$MODE" in widen|refine|detail|ground|mixed|tilted|thin|wide_stage2|lens|photos|zoom) NET1="$NARROW/dispfulnet_w2.prototxt" ;; esac
 NET2="$NARROW/dispresnet_w4.prototxt"
 if [ "$MODE" = wide_stage2 ]; then NET2="$NARROW/dispresnet_w2.prototxt"; fi
 if [ "$MODE" = wider ]; then NET1="$NARROW/dispfulnet_w5_8.prototxt"; fi
@@ -152,6 +159,7 @@ COMMON=(--net1 "$NET1" --net2 "$NET2"
 TRAIN_PY=(--augment dispnet --workers 0 --val-every 1000
           --val-samples 16 --val-real motorcycle --no-progress)
 if grep -q -w -E "avx512_bf16|amx_bf16" /proc/cpuinfo 2>/dev/null; then TRAIN_PY+=(--bf16); fi
+if [ "$MODE" = zoom ]; then TRAIN_PY+=(--augment-zoom 0.82 1.25); fi
 # 1F of the wide stage 1 (NET1) from START with SOLVER, then 2F of the shipped 1/4-width
 # stage 2 against it (for STAGE2_ITERS iterations if given, else the solver's 800), then the
 # result slimmed to RESULT. With AVERAGE ("1600 1800"), stage 2 trains against the average of
@@ -201,9 +209,11 @@ if [ "$MODE" = thin ]; then
       "$OUT/model.pt" 400 "800 1000"
   exit 0
 fi
-if [ "$MODE" = lens ] || [ "$MODE" = photos ]; then
+if [ "$MODE" = lens ] || [ "$MODE" = photos ] || [ "$MODE" = zoom ]; then
+  ZOOM=""
+  if [ "$MODE" = zoom ]; then ZOOM=", zoom at most 1.25"; fi
   train_stage1_then_stage2 "$SHIPPED" "$ROOT/prototxt/solver_default_model_thin.prototxt" \
-      "tools/train_default_model.sh, --continue, --widen, --refine, --ground, --mixed, then --$MODE: 1F 1200 (its snapshots at 800, 1000 and 1200 averaged) + 2F 400 more iterations, the --thin scenes with ${SCENES[*]: -2}" \
+      "tools/train_default_model.sh, --continue, --widen, --refine, --ground, --mixed, then --$MODE: 1F 1200 (its snapshots at 800, 1000 and 1200 averaged) + 2F 400 more iterations, the --thin scenes with ${SCENES[*]: -2}$ZOOM" \
       "$OUT/model.pt" 400 "800 1000"
   exit 0
 fi
