@@ -115,6 +115,10 @@ def main(argv=None) -> int:
         scenes += f", tilt {args.tilt:g}"
     if args.thin:
         scenes += f", thin {args.thin:g}"
+    if args.photos is not None:
+        scenes += f", photos {args.photos:g}"
+    if args.blur:
+        scenes += f", blur {args.blur:g}"
     for fraction in args.far_background:
         row = synthetic_row(args.count, fraction, **scene_knobs(args))
         print(format_row(f"synthetic, {args.count} scenes, {scenes}, far background {fraction:g}", row))
