@@ -81,7 +81,8 @@
 # --photos textures 70% of the surfaces with patches of natural photos (the mixture: 30%).
 # --zoom is --lens with DispNet augmentation's zoom at most 1.25 instead of 1.8 (--augment-zoom
 # 0.82 1.25): crops enlarged less are sharper and keep disparities nearer the scenes' own.
-# About 20 minutes each in bfloat16 on 2 Zen 4 cores, after the scenes.
+# In bfloat16 on 2 Zen 4 cores, after the scenes: about 21 minutes alone, 35 with two of them
+# side by side at one thread each.
 #
 # The synthetic scenes (5000 train, 16 validation, 320 x 640, disparities up to 96 px) are
 # rendered once into OUT/synthetic in the FlyingThings3D layout (about 5 minutes) and read
