@@ -335,6 +335,7 @@ def test_check_scene_options_names_the_keyword_or_the_flag():
         (["--thin", "-1"], "--thin must be in [0, 1]"),
         (["--photos", "2"], "--photos must be in [0, 1]"),
         (["--blur", "-0.5"], "--blur must be in [0, 1]"),
+        (["--curved", "1.5"], "--curved must be in [0, 1]"),
     ],
 )
 def test_write_synthetic_cli_refuses_bad_grain_and_objects(tmp_path, capsys, arguments, message):

@@ -71,9 +71,9 @@ def test_thin_bars_raise_the_share_of_depth_edges(capsys):
 def test_a_lens_blur_keeps_the_geometry_and_adds_weak_texture(capsys):
     assert tool.main(["--count", "6", "--far-background", "0"]) == 0
     assert tool.main(["--count", "6", "--far-background", "0", "--blur", "1"]) == 0
-    assert tool.main(["--count", "2", "--far-background", "0", "--photos", "0.5"]) == 0
+    assert tool.main(["--count", "2", "--far-background", "0", "--photos", "0.5", "--curved", "0.5"]) == 0
     lines = [line for line in capsys.readouterr().out.splitlines() if line.startswith("| synthetic")]
-    assert "blur 1" in lines[1] and "photos 0.5" in lines[2]
+    assert "blur 1" in lines[1] and "photos 0.5, curved 0.5" in lines[2] and "curved" not in lines[1]
     plain, blurred = ([cell.strip() for cell in line.split("|")] for line in lines[:2])
     assert plain[2:7] == blurred[2:7] and plain[8:] == blurred[8:]  # the same scenes' disparities
     assert float(blurred[7].rstrip("%")) > float(plain[7].rstrip("%"))  # weaker texture
@@ -84,6 +84,7 @@ def test_a_lens_blur_keeps_the_geometry_and_adds_weak_texture(capsys):
     [
         ["--count", "0"], ["--far-background", "2"], ["--grain", "-1"], ["--objects", "3", "1"], ["--ground", "7"],
         ["--tilt", "-1"], ["--thin", "2"], ["--photos", "1.5"], ["--blur", "-1"],
+        ["--curved", "1.1"],
     ],
 )
 def test_bad_arguments_are_refused(arguments, capsys):

@@ -109,16 +109,10 @@ def main(argv=None) -> int:
     print("|---" + "|---:" * len(COLUMNS) + "|")
     print(format_row("Motorcycle (quarter scale)", motorcycle_row()))
     scenes = f"{args.objects[0]}-{args.objects[1]} objects, grain {args.grain:g}"
-    if args.ground:
-        scenes += f", ground {args.ground:g}"
-    if args.tilt:
-        scenes += f", tilt {args.tilt:g}"
-    if args.thin:
-        scenes += f", thin {args.thin:g}"
-    if args.photos is not None:
-        scenes += f", photos {args.photos:g}"
-    if args.blur:
-        scenes += f", blur {args.blur:g}"
+    for knob in ("ground", "tilt", "thin", "photos", "blur", "curved"):  # the ones set, by name
+        value = getattr(args, knob)
+        if value is not None and (value or knob == "photos"):
+            scenes += f", {knob} {value:g}"
     for fraction in args.far_background:
         row = synthetic_row(args.count, fraction, **scene_knobs(args))
         print(format_row(f"synthetic, {args.count} scenes, {scenes}, far background {fraction:g}", row))

@@ -8,13 +8,13 @@ from __future__ import annotations
 
 import argparse
 
-_FRACTIONS = ("far_background", "grain", "ground", "tilt", "thin", "photos", "blur")
+_FRACTIONS = ("far_background", "grain", "ground", "tilt", "thin", "photos", "blur", "curved")
 
 
 def check_scene_options(*, num_objects=(4, 12), flags: bool = False, **fractions: float) -> None:
     """Raises ValueError for a fraction outside [0, 1] or a bad objects range.
 
-    `fractions` are any of far_background, grain, ground, tilt, thin, photos and blur (photos
+    `fractions` are any of far_background, grain, ground, tilt, thin, photos, blur and curved (photos
     may be None: the texture mixture's own share). With `flags`, the message names the
     command-line flag (--far-background) instead of the keyword (far_background).
     """
@@ -35,12 +35,12 @@ def check_scene_options(*, num_objects=(4, 12), flags: bool = False, **fractions
 def scene_knobs(args: argparse.Namespace) -> dict:
     """The knobs that `add_scene_arguments` parsed, as keywords of SyntheticStereo and random_scene."""
     return {"num_objects": tuple(args.objects), "grain": args.grain, "ground": args.ground, "tilt": args.tilt,
-            "thin": args.thin, "photos": args.photos, "blur": args.blur}
+            "thin": args.thin, "photos": args.photos, "blur": args.blur, "curved": args.curved}
 
 
 def add_scene_arguments(parser: argparse.ArgumentParser) -> None:
-    """--objects, --grain, --ground, --tilt, --thin, --photos and --blur (each CLI adds its own
-    --far-background)."""
+    """--objects, --grain, --ground, --tilt, --thin, --photos, --blur and --curved (each CLI adds
+    its own --far-background)."""
     parser.add_argument(
         "--objects", type=int, nargs=2, default=(4, 12), metavar=("LOW", "HIGH"),
         help="inclusive range of the number of foreground objects per scene (default 4 12)",
@@ -70,4 +70,9 @@ def add_scene_arguments(parser: argparse.ArgumentParser) -> None:
         "--blur", type=float, default=0.0,
         help="fraction of scenes whose views both pass through one lens blur, a Gaussian of 0.4 to 1.0 px "
              "(default 0)",
+    )
+    parser.add_argument(
+        "--curved", type=float, default=0.0,
+        help="fraction of objects that bulge toward the camera, a dome or a tube, shaded by the scene's "
+             "light (default 0)",
     )

@@ -38,6 +38,8 @@ class SyntheticStereo(Dataset):
             mixture's own 30%).
         blur: fraction of scenes whose views both pass through the same lens blur (a
             Gaussian of 0.4 to 1.0 px), drawn after the scene: the same scenes as blur=0.
+        curved: fraction of objects that bulge toward the camera (domes; rectangles and bars,
+            tubes), shaded by one light per scene.
 
     Items: the contract dict plus `noc_mask` (visible in the right view) and `occ_mask`.
     """
@@ -58,13 +60,14 @@ class SyntheticStereo(Dataset):
         thin=0.0,
         photos=None,
         blur=0.0,
+        curved=0.0,
     ):
         if split not in _SPLIT_CODES:
             raise ValueError(f"SyntheticStereo: split must be one of {sorted(_SPLIT_CODES)}, got {split!r}")
         try:
             check_scene_options(
                 num_objects=num_objects, far_background=far_background, grain=grain, ground=ground, tilt=tilt,
-                thin=thin, photos=photos, blur=blur,
+                thin=thin, photos=photos, blur=blur, curved=curved,
             )
         except ValueError as error:
             raise ValueError(f"SyntheticStereo: {error}") from None
@@ -83,6 +86,7 @@ class SyntheticStereo(Dataset):
         self.thin = float(thin)
         self.photos = None if photos is None else float(photos)
         self.blur = float(blur)
+        self.curved = float(curved)
 
     def __len__(self) -> int:
         return self.length
@@ -97,7 +101,7 @@ class SyntheticStereo(Dataset):
         rng = np.random.default_rng([self.seed, _SPLIT_CODES[self.split], index])
         layers = random_scene(
             rng, self.height, self.width, self.max_disparity, self.num_objects, self.far_background, self.grain,
-            self.ground, self.tilt, self.thin, self.photos,
+            self.ground, self.tilt, self.thin, self.photos, self.curved,
         )
         result = render(layers, self.height, self.width)
         if self.blur > 0 and rng.random() < self.blur:  # no draw at 0: the scenes of earlier releases

@@ -1,8 +1,9 @@
-"""Z-buffered rendering of a layered planar scene into both views, with exact GT.
+"""Z-buffered rendering of a layered scene into both views, with exact GT.
 
 Each layer is rendered into each view from its own geometry (a per-layer forward
 warp): a left pixel x shows the surface point at x; a right pixel x_r shows the point
-whose left-view position x solves x - d(x) = x_r, which is closed-form for a plane.
+whose left-view position x solves x - d(x) = x_r, which is closed-form for a plane and a
+converging fixed-point iteration for a curved layer.
 The nearest surface (largest disparity) wins per pixel. The left view's disparity is
 the winning plane's exact value; a left pixel is occluded when its match x - d falls
 outside the right image or onto a nearer surface there.
@@ -38,11 +39,12 @@ def _left_window(layer: Layer, width: int):
 def _right_window(layer: Layer, width: int):
     xs = np.array([layer.x0, layer.x1, layer.x0, layer.x1], dtype=np.float64)
     ys = np.array([layer.y0, layer.y0, layer.y1, layer.y1], dtype=np.float64)
-    seen_at = xs - layer.disparity(xs, ys)  # x - d is affine, so its extremes are at the corners
+    # x - plane is affine, so its extremes are at the corners; a bulge takes up to `bulge` off.
+    seen_at = xs - layer.plane(xs, ys)
     return (
         layer.y0,
         layer.y1,
-        max(int(np.floor(seen_at.min())), 0),
+        max(int(np.floor(seen_at.min() - layer.bulge)), 0),
         min(int(np.ceil(seen_at.max())) + 1, width),
     )
 

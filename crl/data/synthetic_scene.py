@@ -1,9 +1,10 @@
-"""Random scene descriptions for the synthetic generator: planar textured layers.
+"""Random scene descriptions for the synthetic generator: textured layers.
 
 A scene is a background plane, optionally a ground plane, plus objects. Each layer is a
-planar surface seen in the left view: a shape (analytic, so membership can be evaluated at any real
+surface seen in the left view: a shape (analytic, so membership can be evaluated at any real
 coordinate), a disparity plane d(x, y) = d0 + gx (x - cx) + gy (y - cy) in left-view
-pixels, and a texture attached to the surface. Because everything is analytic, the
+pixels, optionally bulging toward the camera (a dome, or a tube along a rectangle's long
+axis), and a texture attached to the surface. Because everything is analytic, the
 right view and the exact ground truth follow from geometry alone (see
 synthetic_render.py), not from warping the left image.
 """
@@ -15,6 +16,7 @@ import functools
 
 import numpy as np
 
+from crl.data.synthetic_shading import shade
 from crl.data.synthetic_textures import random_texture
 
 SHAPES = ("ellipse", "rectangle", "blob", "ring")
@@ -27,6 +29,18 @@ _TILT_DOWNWARDS = 0.75
 # A thin object's half width, px: a spoke, a pole, a frame tube, a shelf's edge. Real scenes
 # are full of them and of the depth edges on both their sides; the net blurs them away.
 _THIN_HALF_WIDTH = (0.75, 4.0)
+# A curved object's focal length in view widths (a 53 degree field of view): a dome of
+# radius r px at disparity d rises by up to d r / focal, as a sphere of that size would.
+_FOCAL_WIDTHS = 1.0
+# The largest |d disparity / dx| of a curved surface, slant and bulge together: below 1,
+# x -> x - d(x) stays invertible (no surface hides part of itself), and at 0.5 the
+# fixed-point solve of `Layer.source_x` halves its error every step.
+_MAX_CURVED_SLOPE = 0.5
+_SOURCE_STEPS = 40
+# A ring's band, in units of its outer radius: from sqrt(0.3) (the hole) to 1. A curved
+# ring is a torus (a tyre), highest along the band's middle.
+_RING_INNER = float(np.sqrt(0.3))
+_RING_MIDDLE, _RING_HALF_BAND = (1.0 + _RING_INNER) / 2, (1.0 - _RING_INNER) / 2
 
 
 @dataclasses.dataclass
@@ -54,22 +68,70 @@ class Layer:
         default_factory=lambda: np.zeros(0)
     )  # blob: a_k of cos(k theta + p_k)
     phases: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
+    # Extra disparity toward the camera at the shape's centre (a rectangle: along its long
+    # axis; a ring: along its band's middle), falling as 1 - t^2 to 0 at the outline, t the
+    # distance from there in units of the half extent; 0 keeps the layer planar.
+    bulge: float = 0.0
+
+    def plane(self, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
+        """The layer's plane d0 + gx (x - cx) + gy (y - cy) at left-view coordinates."""
+        return self.d0 + self.gx * (xs - self.cx) + self.gy * (ys - self.cy)
 
     def disparity(self, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
-        """The plane's disparity at left-view coordinates."""
-        return self.d0 + self.gx * (xs - self.cx) + self.gy * (ys - self.cy)
+        """The surface's disparity at left-view coordinates: the plane, plus the bulge."""
+        if self.bulge == 0.0:
+            return self.plane(xs, ys)
+        return self.plane(xs, ys) + self.bulge * self._bulge_profile(xs, ys)
 
     def source_x(self, right_xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
         """Left-view x of the surface point seen at right-view x: solves x - d(x, y) = x_r."""
-        return (right_xs + self.d0 - self.gx * self.cx + self.gy * (ys - self.cy)) / (1.0 - self.gx)
+        planar = (right_xs + self.d0 - self.gx * self.cx + self.gy * (ys - self.cy)) / (1.0 - self.gx)
+        if self.bulge == 0.0:
+            return planar
+        if self.bulge_slope() + abs(self.gx) > _MAX_CURVED_SLOPE + 1e-9:
+            raise ValueError(
+                f"Layer.source_x: slant {self.gx:g} and bulge slope {self.bulge_slope():g} exceed "
+                f"{_MAX_CURVED_SLOPE:g} px a px, where the right view's solve is not held to converge"
+            )
+        # x = x_r + d(x) is a contraction (|dd/dx| <= _MAX_CURVED_SLOPE), so iterating it from
+        # the plane's solution converges to the one solution.
+        xs = planar
+        for _ in range(_SOURCE_STEPS):
+            xs = right_xs + self.disparity(xs, ys)
+        return xs
+
+    def _shape_coordinates(self, xs: np.ndarray, ys: np.ndarray):
+        """(u, v): left-view points in the shape's own axes, its half extents 1 along each."""
+        cos, sin = np.cos(self.angle), np.sin(self.angle)
+        u = ((xs - self.cx) * cos + (ys - self.cy) * sin) / self.radius
+        v = (-(xs - self.cx) * sin + (ys - self.cy) * cos) / (self.radius * self.aspect)
+        return u, v
+
+    def _bulge_profile(self, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
+        """1 - t^2 inside, 0 from the outline out (see `bulge`)."""
+        u, v = self._shape_coordinates(xs, ys)
+        if self.shape == "rectangle":
+            t2 = v * v
+        elif self.shape == "ring":
+            t2 = ((np.sqrt(u * u + v * v) - _RING_MIDDLE) / _RING_HALF_BAND) ** 2
+        else:
+            t2 = u * u + v * v
+        return np.maximum(1.0 - t2, 0.0)
+
+    def bulge_extent(self) -> float:
+        """The half extent, px, over which the bulge falls to 0: a sphere or a tube that size."""
+        smaller = self.radius * min(1.0, self.aspect)
+        return smaller * _RING_HALF_BAND if self.shape == "ring" else smaller
+
+    def bulge_slope(self) -> float:
+        """The bulge's largest |d disparity / dx| (or dy), px a px: 2 bulge / `bulge_extent`."""
+        return 2.0 * self.bulge / self.bulge_extent()
 
     def contains(self, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
         """Membership of left-view points in the shape (background: everything)."""
         if self.shape == "plane":
             return np.ones(np.broadcast(xs, ys).shape, dtype=bool)
-        cos, sin = np.cos(self.angle), np.sin(self.angle)
-        u = ((xs - self.cx) * cos + (ys - self.cy) * sin) / self.radius
-        v = (-(xs - self.cx) * sin + (ys - self.cy) * cos) / (self.radius * self.aspect)
+        u, v = self._shape_coordinates(xs, ys)
         if self.shape == "rectangle":
             return (np.abs(u) <= 1.0) & (np.abs(v) <= 1.0)
         rho2 = u * u + v * v
@@ -167,8 +229,12 @@ def _ground(rng, height, width, max_disparity, background: Layer, texture_of) ->
     return Layer("plane", d0, gx, gy, 0, horizon, width + margin, height, texture=texture, cx=cx, cy=horizon)
 
 
-def _object(rng, height, width, max_disparity, floor, texture_of, tilt: float, bar: bool = False) -> Layer | None:
-    """A random object; with `bar`, a thin bar (a rectangle `_THIN_HALF_WIDTH` px wide)."""
+def _object(
+    rng, height, width, max_disparity, floor, texture_of, tilt: float, bar: bool = False, curved: float = 0.0,
+    light=None,
+) -> Layer | None:
+    """A random object; with `bar`, a thin bar (a rectangle `_THIN_HALF_WIDTH` px wide). With
+    probability `curved` it bulges toward the camera and its texture is shaded by `light`."""
     shape = "rectangle" if bar else SHAPES[int(rng.integers(len(SHAPES)))]
     radius = float(np.exp(rng.uniform(np.log(0.03), np.log(0.3))) * width)
     if bar:
@@ -193,7 +259,7 @@ def _object(rng, height, width, max_disparity, floor, texture_of, tilt: float, b
         return None
     gx, gy = _plane_gradients(rng, (x0, y0, x1, y1), d0, cx, cy, 0.5, max_disparity, tilt)
     texture = texture_of(rng, y1 - y0, x1 - x0)
-    return Layer(
+    layer = Layer(
         shape,
         d0,
         gx,
@@ -211,6 +277,29 @@ def _object(rng, height, width, max_disparity, floor, texture_of, tilt: float, b
         wobble=wobble,
         phases=phases,
     )
+    if curved > 0 and rng.random() < curved:  # no draw at 0: the scenes of earlier releases
+        _bulge(rng, layer, width, max_disparity)
+        layer.texture = shade(layer, light, _FOCAL_WIDTHS * width)
+    return layer
+
+
+def _bulge(rng, layer: Layer, width: int, max_disparity: float) -> None:
+    """Gives `layer` a random bulge: up to what a sphere of its size would show, held to
+    `_MAX_CURVED_SLOPE` with the slant and to `max_disparity` at the peak."""
+    extent = layer.bulge_extent()
+    sphere = layer.d0 * extent / (_FOCAL_WIDTHS * width)
+    invertible = (_MAX_CURVED_SLOPE - abs(layer.gx)) * extent / 2.0
+    xs = np.array([layer.x0, layer.x1, layer.x0, layer.x1], dtype=np.float64)
+    ys = np.array([layer.y0, layer.y0, layer.y1, layer.y1], dtype=np.float64)
+    in_range = max_disparity - float(layer.plane(xs, ys).max())
+    layer.bulge = float(max(min(rng.uniform(0.3, 1.0) * sphere, invertible, in_range), 0.0))
+
+
+def random_light(rng: np.random.Generator) -> np.ndarray:
+    """A light on the camera's side, up to 55 degrees off its axis, and an ambient share:
+    (lx, ly, lz, ambient) with (lx, ly, lz) a unit vector toward the light."""
+    direction = np.array([*rng.uniform(-1.0, 1.0, size=2), -1.0])
+    return np.array([*(direction / np.linalg.norm(direction)), rng.uniform(0.3, 0.7)])
 
 
 def random_scene(
@@ -225,6 +314,7 @@ def random_scene(
     tilt: float = 0.0,
     thin: float = 0.0,
     photos: float | None = None,
+    curved: float = 0.0,
 ) -> list[Layer]:
     """A background plane and a random number (within `num_objects`, inclusive) of objects.
 
@@ -234,7 +324,9 @@ def random_scene(
     (steeply slanted in y, 0.1 to 0.6 px a row) with probability `tilt`, and brings a thin bar
     (1.5 to 8 px wide, drawn after all the objects, so the objects stay those of `thin=0`)
     with probability `thin`. Each surface is textured with a photo patch with probability
-    `photos` (None: the texture mixture's own share, 30%).
+    `photos` (None: the texture mixture's own share, 30%). Each object (bars too) bulges toward
+    the camera with probability `curved` (a dome; a rectangle, a tube), its texture shaded by
+    one light for the whole scene.
     """
     # No draw at all for a knob at 0: those scenes stay the ones of earlier releases.
     far = far_background > 0 and rng.random() < far_background
@@ -245,7 +337,10 @@ def random_scene(
     if ground > 0 and rng.random() < ground:
         surfaces.append(_ground(rng, height, width, max_disparity, background, texture_of))
     count = int(rng.integers(num_objects[0], num_objects[1] + 1))
-    objects = [_object(rng, height, width, max_disparity, floor, texture_of, tilt) for _ in range(count)]
+    light = random_light(rng) if curved > 0 else None
+    shape_of = functools.partial(_object, rng, height, width, max_disparity, floor, texture_of, tilt,
+                                 curved=curved, light=light)
+    objects = [shape_of() for _ in range(count)]
     bars = int(rng.binomial(count, thin)) if thin > 0 else 0  # no draw at 0: the scenes of earlier releases
-    objects += [_object(rng, height, width, max_disparity, floor, texture_of, tilt, bar=True) for _ in range(bars)]
+    objects += [shape_of(bar=True) for _ in range(bars)]
     return surfaces + [layer for layer in objects if layer is not None]

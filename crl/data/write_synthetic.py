@@ -2,7 +2,7 @@
 
     python -m crl.data.write_synthetic --root DIR --count 200 [--split train] [--seed 0]
         [--far-background F] [--objects LOW HIGH] [--grain G] [--ground G] [--tilt T] [--thin T]
-        [--photos P] [--blur B]
+        [--photos P] [--blur B] [--curved C]
 
 Files (10 frames, 0006..0015, per sequence, like FlyingThings3D; letter A):
     frames_cleanpass/TRAIN/A/0000/{left,right}/0006.png
