@@ -84,7 +84,8 @@ def test_the_half_width_modes_train_the_shipped_file_on_their_scenes(
 
 @pytest.mark.parametrize(
     "mode, scene_change, augment",
-    [("--lens", "--blur 0.75", ""), ("--photos", "--photos 0.7", ""), ("--zoom", "--blur 0.75", " --augment-zoom 0.82 1.25")],
+    [("--lens", "--blur 0.75", ""), ("--photos", "--photos 0.7", ""), ("--zoom", "--blur 0.75", " --augment-zoom 0.82 1.25"),
+     ("--curved", "--blur 0.75 --curved 0.5", " --augment-zoom 0.82 1.25")],
 )
 def test_the_camera_modes_change_the_thin_scenes_or_the_zoom_and_keep_the_thin_recipe(
     tmp_path, mode, scene_change, augment
@@ -99,6 +100,7 @@ def test_the_camera_modes_change_the_thin_scenes_or_the_zoom_and_keep_the_thin_r
     for line in (stage1, stage2):
         assert ("--augment-zoom 0.82 1.25" in line) == bool(augment)
     assert lines[-1].startswith("python -m crl.cli slim out/1_2F/model_final.pt out/model.pt --half")
+    assert f"then {mode}:" in lines[-1] and scene_change.split(" --")[-1] in lines[-1]  # its provenance note
 
 
 def test_wide_stage2_widens_the_shipped_stage_two_and_trains_only_it(tmp_path):

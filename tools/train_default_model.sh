@@ -9,8 +9,8 @@
 # on 2 AVX2 cores), then --refine (about 135 on 2 AVX2 cores, partly beside other jobs). Run
 # them in that order: each of --continue, --widen and --refine reads crl/models/default.pt as
 # the mode before left it. --detail (about 105 minutes on 2 AVX2 cores), --ground (about
-# 90), --mixed, --tilted, --thin, --wide-stage2 (about 50 each), --wider, --lens, --photos and
-# --zoom are experiments: each trains the shipped file on further and writes its result to
+# 90), --mixed, --tilted, --thin, --wide-stage2 (about 50 each), --wider, --lens, --photos,
+# --zoom and --curved are experiments: each trains the shipped file on further and writes its result to
 # OUT/model.pt, leaving the shipped file as it is (docs/model.md says what each measured;
 # --mixed's result was copied over the shipped file, then --zoom's).
 # Rerunning the same command continues where a killed run stopped; finished segments are
@@ -30,6 +30,7 @@
 #   tools/train_default_model.sh --lens [OUT]      (default OUT: runs/default_model_lens)
 #   tools/train_default_model.sh --photos [OUT]    (default OUT: runs/default_model_photos)
 #   tools/train_default_model.sh --zoom [OUT]      (default OUT: runs/default_model_zoom)
+#   tools/train_default_model.sh --curved [OUT]    (default OUT: runs/default_model_curved)
 #
 # --continue trains the shipped file further instead of from scratch: stage 1 for 9000 more
 # iterations (solver_default_model_continue.prototxt), then stage 2 for 2000 from the new
@@ -83,6 +84,10 @@
 # 0.82 1.25): crops enlarged less are sharper and keep disparities nearer the scenes' own.
 # In bfloat16 on 2 Zen 4 cores, after the scenes: about 21 minutes alone, 35 with two of them
 # side by side at one thread each.
+# --curved trains the shipped file (the --zoom result) as --zoom does, on the --lens scenes
+# with half the objects curved toward the camera (domes, tubes, tori) and shaded by the
+# scene's light (--curved 0.5): real objects are rarely flat, and their shading changes
+# across them.
 #
 # The synthetic scenes (5000 train, 16 validation, 320 x 640, disparities up to 96 px) are
 # rendered once into OUT/synthetic in the FlyingThings3D layout (about 5 minutes) and read
@@ -104,7 +109,7 @@ case "${1:-}" in
   --detail) MODE=detail; shift ;; --ground) MODE=ground; shift ;; --mixed) MODE=mixed; shift ;;
   --tilted) MODE=tilted; shift ;; --thin) MODE=thin; shift ;; --wide-stage2) MODE=wide_stage2; shift ;;
   --wider) MODE=wider; shift ;; --lens) MODE=lens; shift ;; --photos) MODE=photos; shift ;;
-  --zoom) MODE=zoom; shift ;;
+  --zoom) MODE=zoom; shift ;; --curved) MODE=curved; shift ;;
 esac
 case "$MODE" in
   continue) OUT="${1:-runs/default_model_continued}" ;;
@@ -120,6 +125,7 @@ case "$MODE" in
   lens) OUT="${1:-runs/default_model_lens}" ;;
   photos) OUT="${1:-runs/default_model_photos}" ;;
   zoom) OUT="${1:-runs/default_model_zoom}" ;;
+  curved) OUT="${1:-runs/default_model_curved}" ;;
   *) OUT="${1:-runs/default_model}" ;;
 esac
 SHIPPED="$ROOT/crl/models/default.pt"
@@ -138,6 +144,7 @@ case "$MODE" in
   thin|wider) SCENES=(--far-background 0.25 --ground 0.5 --objects 8 20 --grain 0.3 --thin 0.75) ;;
   lens|zoom) SCENES=(--far-background 0.25 --ground 0.5 --objects 8 20 --grain 0.3 --thin 0.75 --blur 0.75) ;;
   photos) SCENES=(--far-background 0.25 --ground 0.5 --objects 8 20 --grain 0.3 --thin 0.75 --photos 0.7) ;;
+  curved) SCENES=(--far-background 0.25 --ground 0.5 --objects 8 20 --grain 0.3 --thin 0.75 --blur 0.75 --curved 0.5) ;;
 esac
 write_scenes() {  # split count
   local marker="$DATA/.complete_$1"
@@ -151,7 +158,7 @@ write_scenes test 16
 
 NARROW="$ROOT/prototxt/narrow"
 NET1="$NARROW/dispfulnet_w4.prototxt"
-case "$MODE" in widen|refine|detail|ground|mixed|tilted|thin|wide_stage2|lens|photos|zoom) NET1="$NARROW/dispfulnet_w2.prototxt" ;; esac
+case "$MODE" in widen|refine|detail|ground|mixed|tilted|thin|wide_stage2|lens|photos|zoom|curved) NET1="$NARROW/dispfulnet_w2.prototxt" ;; esac
 NET2="$NARROW/dispresnet_w4.prototxt"
 if [ "$MODE" = wide_stage2 ]; then NET2="$NARROW/dispresnet_w2.prototxt"; fi
 if [ "$MODE" = wider ]; then NET1="$NARROW/dispfulnet_w5_8.prototxt"; fi
@@ -160,7 +167,7 @@ COMMON=(--net1 "$NET1" --net2 "$NET2"
 TRAIN_PY=(--augment dispnet --workers 0 --val-every 1000
           --val-samples 16 --val-real motorcycle --no-progress)
 if grep -q -w -E "avx512_bf16|amx_bf16" /proc/cpuinfo 2>/dev/null; then TRAIN_PY+=(--bf16); fi
-if [ "$MODE" = zoom ]; then TRAIN_PY+=(--augment-zoom 0.82 1.25); fi
+if [ "$MODE" = zoom ] || [ "$MODE" = curved ]; then TRAIN_PY+=(--augment-zoom 0.82 1.25); fi
 # 1F of the wide stage 1 (NET1) from START with SOLVER, then 2F of the shipped 1/4-width
 # stage 2 against it (for STAGE2_ITERS iterations if given, else the solver's 800), then the
 # result slimmed to RESULT. With AVERAGE ("1600 1800"), stage 2 trains against the average of
@@ -210,11 +217,12 @@ if [ "$MODE" = thin ]; then
       "$OUT/model.pt" 400 "800 1000"
   exit 0
 fi
-if [ "$MODE" = lens ] || [ "$MODE" = photos ] || [ "$MODE" = zoom ]; then
-  ZOOM=""
-  if [ "$MODE" = zoom ]; then ZOOM=", zoom at most 1.25"; fi
+if [ "$MODE" = lens ] || [ "$MODE" = photos ] || [ "$MODE" = zoom ] || [ "$MODE" = curved ]; then
+  ZOOM="" BEFORE="--mixed" BASE="--thin"
+  if [ "$MODE" = zoom ] || [ "$MODE" = curved ]; then ZOOM=", zoom at most 1.25"; fi
+  if [ "$MODE" = curved ]; then BEFORE="--mixed, --zoom" BASE="--lens"; fi
   train_stage1_then_stage2 "$SHIPPED" "$ROOT/prototxt/solver_default_model_thin.prototxt" \
-      "tools/train_default_model.sh, --continue, --widen, --refine, --ground, --mixed, then --$MODE: 1F 1200 (its snapshots at 800, 1000 and 1200 averaged) + 2F 400 more iterations, the --thin scenes with ${SCENES[*]: -2}$ZOOM" \
+      "tools/train_default_model.sh, --continue, --widen, --refine, --ground, $BEFORE, then --$MODE: 1F 1200 (its snapshots at 800, 1000 and 1200 averaged) + 2F 400 more iterations, the $BASE scenes with ${SCENES[*]: -2}$ZOOM" \
       "$OUT/model.pt" 400 "800 1000"
   exit 0
 fi
