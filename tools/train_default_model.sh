@@ -12,7 +12,9 @@
 # 90), --mixed, --tilted, --thin, --wide-stage2 (about 50 each), --wider, --lens, --photos,
 # --zoom and --curved are experiments: each trains the shipped file on further and writes its result to
 # OUT/model.pt, leaving the shipped file as it is (docs/model.md says what each measured;
-# --mixed's result was copied over the shipped file, then --zoom's).
+# --mixed's result was copied over the shipped file, then --zoom's, then --curved's twice: its
+# first result copied over the shipped file, --curved run again into a new OUT, and that
+# result copied over it).
 # Rerunning the same command continues where a killed run stopped; finished segments are
 # skipped.
 #
@@ -84,10 +86,11 @@
 # 0.82 1.25): crops enlarged less are sharper and keep disparities nearer the scenes' own.
 # In bfloat16 on 2 Zen 4 cores, after the scenes: about 21 minutes alone, 35 with two of them
 # side by side at one thread each.
-# --curved trains the shipped file (the --zoom result) as --zoom does, on the --lens scenes
-# with half the objects curved toward the camera (domes, tubes, tori) and shaded by the
-# scene's light (--curved 0.5): real objects are rarely flat, and their shading changes
-# across them.
+# --curved trains the shipped file (first the --zoom result, then its own) as --zoom does, on
+# the --lens scenes with half the objects curved toward the camera (domes, tubes, tori) and
+# shaded by the scene's light (--curved 0.5): real objects are rarely flat, and their shading
+# changes across them. About 40 minutes with other jobs beside it, 25 alone, after the
+# scenes (28 minutes to render beside training).
 #
 # The synthetic scenes (5000 train, 16 validation, 320 x 640, disparities up to 96 px) are
 # rendered once into OUT/synthetic in the FlyingThings3D layout (about 5 minutes) and read
