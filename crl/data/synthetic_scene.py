@@ -3,8 +3,8 @@
 A scene is a background plane, optionally a ground plane, plus objects. Each layer is a
 surface seen in the left view: a shape (analytic, so membership can be evaluated at any real
 coordinate), a disparity plane d(x, y) = d0 + gx (x - cx) + gy (y - cy) in left-view
-pixels, optionally bulging toward the camera (a dome, or a tube along a rectangle's long
-axis), and a texture attached to the surface. Because everything is analytic, the
+pixels, optionally bulging toward the camera (a dome; a ring, a torus; a rectangle, a tube
+along its long axis), and a texture attached to the surface. Because everything is analytic, the
 right view and the exact ground truth follow from geometry alone (see
 synthetic_render.py), not from warping the left image.
 """
