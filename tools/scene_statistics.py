@@ -109,7 +109,9 @@ def main(argv=None) -> int:
     print("|---" + "|---:" * len(COLUMNS) + "|")
     print(format_row("Motorcycle (quarter scale)", motorcycle_row()))
     scenes = f"{args.objects[0]}-{args.objects[1]} objects, grain {args.grain:g}"
-    for knob in ("ground", "tilt", "thin", "photos", "blur", "curved"):  # the ones set, by name
+    # The knobs that change the scenes, by name: any but 0, and photos whenever given (its
+    # unset None keeps the texture mixture's own share; 0 is a change).
+    for knob in ("ground", "tilt", "thin", "photos", "blur", "curved"):
         value = getattr(args, knob)
         if value is not None and (value or knob == "photos"):
             scenes += f", {knob} {value:g}"

@@ -98,11 +98,12 @@ def build_parser():
                         "crop only")
     p.add_argument("--augment-ramp", type=int, default=0, metavar="N",
                    help="DispNet augmentation grows from none to full strength over N iterations")
-    p.add_argument("--augment-noise", type=float, default=0.04, metavar="SIGMA",
+    noise, (zoom_low, zoom_high) = SegmentOptions.augment_noise, SegmentOptions.augment_zoom
+    p.add_argument("--augment-noise", type=float, default=noise, metavar="SIGMA",
                    help="DispNet augmentation: each view's Gaussian noise has a sigma drawn from "
-                        "[0, SIGMA] (default 0.04, of the [0, 1] range)")
-    p.add_argument("--augment-zoom", type=float, nargs=2, default=(0.82, 1.8), metavar=("LOW", "HIGH"),
-                   help="DispNet augmentation: the zoom's range, log-uniform (default 0.82 1.8)")
+                        f"[0, SIGMA] (default {noise:g}, of the [0, 1] range)")
+    p.add_argument("--augment-zoom", type=float, nargs=2, default=(zoom_low, zoom_high), metavar=("LOW", "HIGH"),
+                   help=f"DispNet augmentation: the zoom's range, log-uniform (default {zoom_low:g} {zoom_high:g})")
     start = p.add_mutually_exclusive_group()
     start.add_argument("--weights", action="append", default=[], metavar="FILE",
                        help="initialise from this checkpoint's weights only (repeatable: each "

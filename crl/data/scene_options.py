@@ -73,6 +73,6 @@ def add_scene_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--curved", type=float, default=0.0,
-        help="fraction of objects that bulge toward the camera, a dome or a tube, shaded by the scene's "
-             "light (default 0)",
+        help="fraction of objects that bulge toward the camera, a dome, a tube or a torus, shaded by the "
+             "scene's light (default 0)",
     )

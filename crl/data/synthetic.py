@@ -39,7 +39,7 @@ class SyntheticStereo(Dataset):
         blur: fraction of scenes whose views both pass through the same lens blur (a
             Gaussian of 0.4 to 1.0 px), drawn after the scene: the same scenes as blur=0.
         curved: fraction of objects that bulge toward the camera (domes; rectangles and bars,
-            tubes), shaded by one light per scene.
+            tubes; rings, tori), shaded by one light per scene.
 
     Items: the contract dict plus `noc_mask` (visible in the right view) and `occ_mask`.
     """
