@@ -1,0 +1,107 @@
+#!/usr/bin/env python
+"""How much each refinement level of a model adds: EPE and 3PE of every prediction it makes
+(stage 1's pr_s1_64 ... pr_s1, then stage 2's), each upsampled bilinearly to the images'
+size, beside the ground truth itself averaged to that level's size and upsampled the same
+way (about the best a map of that size can score). Pooled over every pixel with ground
+truth. A level that scores far above its own truth row has not matched; a finer level that
+scores no better than a coarser one adds nothing the coarser did not have.
+
+    python tools/level_errors.py                         # the shipped model on Motorcycle
+    python tools/level_errors.py --checkpoint runs/crl/2_2F/model_final.pt
+    python tools/level_errors.py --root SCENES --limit 16    # a FlyingThings3D-layout test split
+"""
+
+import argparse
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+
+class PooledErrors:
+    """Sums of |error| and of errors over 3 px, over every scored pixel seen."""
+
+    def __init__(self):
+        self.total, self.outliers, self.pixels = 0.0, 0, 0
+
+    def add(self, disparity, truth) -> None:
+        from crl.metrics.errors import scored_errors
+
+        error, _ = scored_errors(disparity, truth)
+        self.total += float(error.sum())
+        self.outliers += int((error > 3.0).sum())
+        self.pixels += error.numel()
+
+    def cell(self) -> str:
+        if not self.pixels:
+            return "no ground truth"
+        return f"{self.total / self.pixels:.3f} / {100.0 * self.outliers / self.pixels:.2f}%"
+
+
+def samples(args):
+    """(left, right, 1 x H x W truth) of Motorcycle, or of the first --limit test pairs under
+    --root. The folder is read here, so that a bad one fails before any pass runs."""
+    if args.root is None:
+        from crl.data.motorcycle import load_motorcycle
+
+        return [load_motorcycle()]
+    from crl.data import make_dataset
+
+    dataset = make_dataset("flyingthings3d", args.root, args.split, progress=False)
+    return (dataset[index] for index in range(min(len(dataset), args.limit or len(dataset))))
+
+
+def level_table(predictor, pairs) -> list:
+    """[(level, its size in the net, its PooledErrors, the truth at that size's PooledErrors)]."""
+    from crl.inference.levels import predict_levels
+    from crl.metrics.resolution import truth_at_resolution
+
+    rows = {}
+    for sample in pairs:
+        truth = sample["disparity"][0]
+        image_height, image_width = truth.shape
+        levels = predict_levels(predictor, sample["left"], sample["right"])
+        full_size = levels[next(reversed(levels))][1]
+        for name, (disparity, size) in levels.items():
+            model, floor = rows.setdefault(name, (size, PooledErrors(), PooledErrors()))[1:]
+            model.add(disparity[0], truth)
+            # The level's share of the net's grid, on the images' own grid.
+            height = max(1, round(image_height * size[0] / full_size[0]))
+            width = max(1, round(image_width * size[1] / full_size[1]))
+            floor.add(truth_at_resolution(truth, height, width), truth)
+    return [(name, size, model, floor) for name, (size, model, floor) in rows.items()]
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--checkpoint", metavar="MODEL", help="model file (default: the shipped model)")
+    parser.add_argument("--root", help="a FlyingThings3D-layout folder (default: the bundled Motorcycle pair)")
+    parser.add_argument("--split", default="test", help="with --root: the split (default test)")
+    parser.add_argument("--limit", type=int, help="with --root: only the first N pairs")
+    args = parser.parse_args(argv)
+    if args.limit is not None and args.limit < 1:
+        parser.error(f"--limit {args.limit}: expected a positive number of pairs")
+    if args.root is not None and not Path(args.root).is_dir():
+        parser.error(f"--root {args.root}: no such folder")
+    from crl.inference import load_predictor
+    from crl.models import default_model_path
+
+    checkpoint = args.checkpoint or str(default_model_path())
+    if not Path(checkpoint).is_file():
+        parser.error(f"--checkpoint {checkpoint}: no such file")
+    from crl.data.errors import StereoDataError
+
+    try:
+        pairs = samples(args)
+    except StereoDataError as error:
+        parser.error(f"--root: {error}")
+    rows = level_table(load_predictor(checkpoint), pairs)
+    print(f"| {Path(checkpoint).name} | size in the net | EPE / 3PE | the truth at that size |")
+    print("|---|---|---:|---:|")
+    for name, size, model, floor in rows:
+        print(f"| {name} | {size[0]} x {size[1]} | {model.cell()} | {floor.cell()} |")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
