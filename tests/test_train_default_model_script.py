@@ -103,6 +103,23 @@ def test_the_camera_modes_change_the_thin_scenes_or_the_zoom_and_keep_the_thin_r
     assert f"then {mode}:" in lines[-1] and scene_change.split(" --")[-1] in lines[-1]  # its provenance note
 
 
+def test_long_trains_the_shipped_file_on_the_curved_scenes_longer_at_a_higher_rate(tmp_path):
+    lines = dry_run(tmp_path, "--long")
+    curved = dry_run(tmp_path / "curved", "--curved")
+    renders = [line for line in lines if "write_synthetic" in line]
+    assert renders == [line for line in curved if "write_synthetic" in line]
+    stage1, stage2 = (line for line in lines if line.startswith("train.sh"))
+    assert "solver_default_model_long.prototxt --weights crl/models/default.pt" in stage1
+    assert "--augment-zoom 0.82 1.25" in stage1 and stage1.endswith("--val-every 600")
+    assert "--iters 400 --weights out/1_1F/model_averaged.pt --weights crl/models/default.pt" in stage2
+    assert "python -m crl.cli slim out/1_1F/checkpoint_iter_00003200.pt out/1_1F/checkpoint_iter_00003400.pt " \
+           "out/1_1F/model_final.pt out/1_1F/model_averaged.pt" in lines
+    assert lines[-1].startswith("python -m crl.cli slim out/1_2F/model_final.pt out/model.pt --half")
+    assert "then --long: 1F 3600 at Adam 6e-5" in lines[-1]
+    # The other modes still validate stage 1 every 400 iterations.
+    assert next(line for line in curved if line.startswith("train.sh 1F")).endswith("--val-every 400")
+
+
 def test_wide_stage2_widens_the_shipped_stage_two_and_trains_only_it(tmp_path):
     lines = dry_run(tmp_path, "--wide-stage2")
     renders = [line for line in lines if "write_synthetic" in line]

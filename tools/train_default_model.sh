@@ -10,7 +10,7 @@
 # them in that order: each of --continue, --widen and --refine reads crl/models/default.pt as
 # the mode before left it. --detail (about 105 minutes on 2 AVX2 cores), --ground (about
 # 90), --mixed, --tilted, --thin, --wide-stage2 (about 50 each), --wider, --lens, --photos,
-# --zoom and --curved are experiments: each trains the shipped file on further and writes its result to
+# --zoom, --curved and --long are experiments: each trains the shipped file on further and writes its result to
 # OUT/model.pt, leaving the shipped file as it is (docs/model.md says what each measured;
 # --mixed's result was copied over the shipped file, then --zoom's, then --curved's twice: its
 # first result copied over the shipped file, --curved run again into a new OUT, and that
@@ -33,6 +33,7 @@
 #   tools/train_default_model.sh --photos [OUT]    (default OUT: runs/default_model_photos)
 #   tools/train_default_model.sh --zoom [OUT]      (default OUT: runs/default_model_zoom)
 #   tools/train_default_model.sh --curved [OUT]    (default OUT: runs/default_model_curved)
+#   tools/train_default_model.sh --long [OUT]      (default OUT: runs/default_model_long)
 #
 # --continue trains the shipped file further instead of from scratch: stage 1 for 9000 more
 # iterations (solver_default_model_continue.prototxt), then stage 2 for 2000 from the new
@@ -91,6 +92,10 @@
 # shaded by the scene's light (--curved 0.5): real objects are rarely flat, and their shading
 # changes across them. About 40 minutes with other jobs beside it, 25 alone, after the
 # scenes (28 minutes to render beside training).
+# --long trains the shipped file on the --curved scenes with the --curved augmentation, but
+# stage 1 for 3600 iterations at Adam 6e-5 (solver_default_model_long.prototxt) instead of
+# 1200 at 1.5e-5, its snapshots at 3200 and 3400 averaged with its final weights, then stage
+# 2 for 400 as --curved does; stage 1 validated every 600 iterations. About 60 minutes alone.
 #
 # The synthetic scenes (5000 train, 16 validation, 320 x 640, disparities up to 96 px) are
 # rendered once into OUT/synthetic in the FlyingThings3D layout (about 5 minutes) and read
@@ -112,7 +117,7 @@ case "${1:-}" in
   --detail) MODE=detail; shift ;; --ground) MODE=ground; shift ;; --mixed) MODE=mixed; shift ;;
   --tilted) MODE=tilted; shift ;; --thin) MODE=thin; shift ;; --wide-stage2) MODE=wide_stage2; shift ;;
   --wider) MODE=wider; shift ;; --lens) MODE=lens; shift ;; --photos) MODE=photos; shift ;;
-  --zoom) MODE=zoom; shift ;; --curved) MODE=curved; shift ;;
+  --zoom) MODE=zoom; shift ;; --curved) MODE=curved; shift ;; --long) MODE=long; shift ;;
 esac
 case "$MODE" in
   continue) OUT="${1:-runs/default_model_continued}" ;;
@@ -129,6 +134,7 @@ case "$MODE" in
   photos) OUT="${1:-runs/default_model_photos}" ;;
   zoom) OUT="${1:-runs/default_model_zoom}" ;;
   curved) OUT="${1:-runs/default_model_curved}" ;;
+  long) OUT="${1:-runs/default_model_long}" ;;
   *) OUT="${1:-runs/default_model}" ;;
 esac
 SHIPPED="$ROOT/crl/models/default.pt"
@@ -147,7 +153,7 @@ case "$MODE" in
   thin|wider) SCENES=(--far-background 0.25 --ground 0.5 --objects 8 20 --grain 0.3 --thin 0.75) ;;
   lens|zoom) SCENES=(--far-background 0.25 --ground 0.5 --objects 8 20 --grain 0.3 --thin 0.75 --blur 0.75) ;;
   photos) SCENES=(--far-background 0.25 --ground 0.5 --objects 8 20 --grain 0.3 --thin 0.75 --photos 0.7) ;;
-  curved) SCENES=(--far-background 0.25 --ground 0.5 --objects 8 20 --grain 0.3 --thin 0.75 --blur 0.75 --curved 0.5) ;;
+  curved|long) SCENES=(--far-background 0.25 --ground 0.5 --objects 8 20 --grain 0.3 --thin 0.75 --blur 0.75 --curved 0.5) ;;
 esac
 write_scenes() {  # split count
   local marker="$DATA/.complete_$1"
@@ -161,7 +167,7 @@ write_scenes test 16
 
 NARROW="$ROOT/prototxt/narrow"
 NET1="$NARROW/dispfulnet_w4.prototxt"
-case "$MODE" in widen|refine|detail|ground|mixed|tilted|thin|wide_stage2|lens|photos|zoom|curved) NET1="$NARROW/dispfulnet_w2.prototxt" ;; esac
+case "$MODE" in widen|refine|detail|ground|mixed|tilted|thin|wide_stage2|lens|photos|zoom|curved|long) NET1="$NARROW/dispfulnet_w2.prototxt" ;; esac
 NET2="$NARROW/dispresnet_w4.prototxt"
 if [ "$MODE" = wide_stage2 ]; then NET2="$NARROW/dispresnet_w2.prototxt"; fi
 if [ "$MODE" = wider ]; then NET1="$NARROW/dispfulnet_w5_8.prototxt"; fi
@@ -170,7 +176,9 @@ COMMON=(--net1 "$NET1" --net2 "$NET2"
 TRAIN_PY=(--augment dispnet --workers 0 --val-every 1000
           --val-samples 16 --val-real motorcycle --no-progress)
 if grep -q -w -E "avx512_bf16|amx_bf16" /proc/cpuinfo 2>/dev/null; then TRAIN_PY+=(--bf16); fi
-if [ "$MODE" = zoom ] || [ "$MODE" = curved ]; then TRAIN_PY+=(--augment-zoom 0.82 1.25); fi
+case "$MODE" in zoom|curved|long) TRAIN_PY+=(--augment-zoom 0.82 1.25) ;; esac
+STAGE1_VAL_EVERY=400
+if [ "$MODE" = long ]; then STAGE1_VAL_EVERY=600; fi
 # 1F of the wide stage 1 (NET1) from START with SOLVER, then 2F of the shipped 1/4-width
 # stage 2 against it (for STAGE2_ITERS iterations if given, else the solver's 800), then the
 # result slimmed to RESULT. With AVERAGE ("1600 1800"), stage 2 trains against the average of
@@ -178,7 +186,7 @@ if [ "$MODE" = zoom ] || [ "$MODE" = curved ]; then TRAIN_PY+=(--augment-zoom 0.
 # checkpoints): at the low rates of the run's end, one snapshot's Motorcycle and synthetic
 # errors move by 0.1-0.4 px from the next one's, and the average smooths that out.
 train_stage1_then_stage2() {  # START SOLVER NOTE RESULT [STAGE2_ITERS] [AVERAGE]
-  "$ROOT/tools/train.sh" 1F "${COMMON[@]}" --solver "$2" --weights "$1" -- "${TRAIN_PY[@]}" --val-every 400
+  "$ROOT/tools/train.sh" 1F "${COMMON[@]}" --solver "$2" --weights "$1" -- "${TRAIN_PY[@]}" --val-every "$STAGE1_VAL_EVERY"
   local stage1="$OUT/1_1F/model_final.pt"
   if [ -n "${6:-}" ]; then
     local snapshots=() iteration
@@ -227,6 +235,12 @@ if [ "$MODE" = lens ] || [ "$MODE" = photos ] || [ "$MODE" = zoom ] || [ "$MODE"
   train_stage1_then_stage2 "$SHIPPED" "$ROOT/prototxt/solver_default_model_thin.prototxt" \
       "tools/train_default_model.sh, --continue, --widen, --refine, --ground, $BEFORE, then --$MODE: 1F 1200 (its snapshots at 800, 1000 and 1200 averaged) + 2F 400 more iterations, the $BASE scenes with ${SCENES[*]: -2}$ZOOM" \
       "$OUT/model.pt" 400 "800 1000"
+  exit 0
+fi
+if [ "$MODE" = long ]; then
+  train_stage1_then_stage2 "$SHIPPED" "$ROOT/prototxt/solver_default_model_long.prototxt" \
+      "tools/train_default_model.sh, --continue, --widen, --refine, --ground, --mixed, --zoom, --curved twice, then --long: 1F 3600 at Adam 6e-5 (its snapshots at 3200, 3400 and 3600 averaged) + 2F 400 more iterations on the --curved scenes, zoom at most 1.25" \
+      "$OUT/model.pt" 400 "3200 3400"
   exit 0
 fi
 if [ "$MODE" = wider ]; then
