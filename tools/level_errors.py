@@ -18,24 +18,12 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 
-class PooledErrors:
-    """Sums of |error| and of errors over 3 px, over every scored pixel seen."""
-
-    def __init__(self):
-        self.total, self.outliers, self.pixels = 0.0, 0, 0
-
-    def add(self, disparity, truth) -> None:
-        from crl.metrics.errors import scored_errors
-
-        error, _ = scored_errors(disparity, truth)
-        self.total += float(error.sum())
-        self.outliers += int((error > 3.0).sum())
-        self.pixels += error.numel()
-
-    def cell(self) -> str:
-        if not self.pixels:
-            return "no ground truth"
-        return f"{self.total / self.pixels:.3f} / {100.0 * self.outliers / self.pixels:.2f}%"
+def pooled_cell(accumulator) -> str:
+    """EPE / 3PE pooled over every pixel a crl.metrics.MetricAccumulator has scored."""
+    figures = accumulator.summary()["all"]
+    if not figures["pixels"]:
+        return "no ground truth"
+    return f"{figures['epe']:.3f} / {figures['bad3']:.2f}%"
 
 
 def samples(args):
@@ -52,8 +40,9 @@ def samples(args):
 
 
 def level_table(predictor, pairs) -> list:
-    """[(level, its size in the net, its PooledErrors, the truth at that size's PooledErrors)]."""
+    """[(level, its size in the net, its MetricAccumulator, the truth at that size's)]."""
     from crl.inference.levels import predict_levels
+    from crl.metrics import MetricAccumulator
     from crl.metrics.resolution import truth_at_resolution
 
     rows = {}
@@ -63,12 +52,13 @@ def level_table(predictor, pairs) -> list:
         levels = predict_levels(predictor, sample["left"], sample["right"])
         full_size = levels[next(reversed(levels))][1]
         for name, (disparity, size) in levels.items():
-            model, floor = rows.setdefault(name, (size, PooledErrors(), PooledErrors()))[1:]
-            model.add(disparity[0], truth)
+            model, floor = rows.setdefault(
+                name, (size, MetricAccumulator(thresholds=(3.0,)), MetricAccumulator(thresholds=(3.0,))))[1:]
+            model.update(disparity[0], truth)
             # The level's share of the net's grid, on the images' own grid.
             height = max(1, round(image_height * size[0] / full_size[0]))
             width = max(1, round(image_width * size[1] / full_size[1]))
-            floor.add(truth_at_resolution(truth, height, width), truth)
+            floor.update(truth_at_resolution(truth, height, width), truth)
     return [(name, size, model, floor) for name, (size, model, floor) in rows.items()]
 
 
@@ -99,7 +89,7 @@ def main(argv=None) -> int:
     print(f"| {Path(checkpoint).name} | size in the net | EPE / 3PE | the truth at that size |")
     print("|---|---|---:|---:|")
     for name, size, model, floor in rows:
-        print(f"| {name} | {size[0]} x {size[1]} | {model.cell()} | {floor.cell()} |")
+        print(f"| {name} | {size[0]} x {size[1]} | {pooled_cell(model)} | {pooled_cell(floor)} |")
     return 0
 
 
