@@ -119,6 +119,27 @@ def test_written_sceneflow_layout_reads_back_identically(tmp_path, dataset):
             assert torch.equal(generated[key], read_back[key]), key
 
 
+def test_rendering_in_several_processes_writes_the_same_files(tmp_path, dataset):
+    one, two = tmp_path / "one", tmp_path / "two"
+    names = write_sceneflow(dataset, one)
+    assert write_sceneflow(dataset, two, workers=2) == names
+    written = sorted(path.relative_to(one) for path in one.rglob("*") if path.is_file())
+    assert len(written) == 5 * len(dataset)
+    for relative in written:
+        assert (one / relative).read_bytes() == (two / relative).read_bytes(), relative
+
+
+def test_writing_refuses_fewer_than_one_worker(tmp_path, dataset, capsys):
+    from crl.data.write_synthetic import main
+
+    with pytest.raises(ValueError, match="workers must be >= 1, got 0"):
+        write_sceneflow(dataset, tmp_path, workers=0)
+    with pytest.raises(SystemExit):
+        main(["--root", str(tmp_path), "--count", "1", "--workers", "0"])
+    assert "--workers must be >= 1, got 0" in capsys.readouterr().err
+    assert not any(tmp_path.iterdir())
+
+
 def test_registry_builds_a_synthetic_dataset():
     built = make_dataset("synthetic", None, "test", length=2, seed=3, height=64, width=128, max_disparity=20)
     assert len(built) == 2 and built[0]["left"].shape == (3, 64, 128)

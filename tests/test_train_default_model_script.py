@@ -11,7 +11,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def dry_run(tmp_path, *arguments):
+def dry_run(tmp_path, *arguments, seed=None):
     shutil.copytree(ROOT / "tools", tmp_path / "tools", ignore=shutil.ignore_patterns("*.py", "__pycache__"))
     stub = "#!/bin/sh\necho {} \"$@\"\n"
     (tmp_path / "tools" / "train.sh").write_text(stub.format("train.sh"))
@@ -21,6 +21,9 @@ def dry_run(tmp_path, *arguments):
     out = tmp_path / "out"
     (out / "synthetic").mkdir(parents=True)
     env = dict(os.environ, PYTHON=str(tmp_path / "python"))
+    env.pop("SEED", None)
+    if seed is not None:
+        env["SEED"] = seed
     result = subprocess.run(
         ["bash", str(tmp_path / "tools" / "train_default_model.sh"), *arguments, str(out)],
         capture_output=True, text=True, env=env, check=True,
@@ -133,3 +136,15 @@ def test_wide_stage2_widens_the_shipped_stage_two_and_trains_only_it(tmp_path):
     assert "--net1 prototxt/narrow/dispfulnet_w2.prototxt --net2 prototxt/narrow/dispresnet_w2.prototxt" in stage2
     assert "solver_default_model_wide2_stage2.prototxt --weights out/widened.pt" in stage2
     assert lines[-1].startswith("python -m crl.cli slim out/1_2F/model_final.pt out/model.pt --half")
+
+
+def test_seed_sets_the_training_seed_of_both_stages_and_leaves_the_scenes(tmp_path):
+    default = dry_run(tmp_path / "default", "--long")
+    seeded = dry_run(tmp_path / "seeded", "--long", seed="2")
+    training = lambda lines: [line for line in lines if line.startswith("train.sh")]  # noqa: E731
+    assert len(training(default)) == 2
+    assert all(" -- --seed 1 " in line for line in training(default))
+    assert [line.replace(" -- --seed 2 ", " -- --seed 1 ") for line in training(seeded)] == training(default)
+    renders = lambda lines: [line for line in lines if "write_synthetic" in line]  # noqa: E731
+    assert renders(seeded) == renders(default)
+    assert all("--seed 0 --workers " in line for line in renders(default))

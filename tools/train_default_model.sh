@@ -16,7 +16,8 @@
 # first result copied over the shipped file, --curved run again into a new OUT, and that
 # result copied over it).
 # Rerunning the same command continues where a killed run stopped; finished segments are
-# skipped.
+# skipped. SEED=N (default 1) sets the training seed (which crops, in which order, with which
+# augmentation); the scenes are the same for every seed.
 #
 #   tools/train_default_model.sh [OUT]             (default OUT: runs/default_model)
 #   tools/train_default_model.sh --continue [OUT]  (default OUT: runs/default_model_continued)
@@ -98,7 +99,8 @@
 # 2 for 400 as --curved does; stage 1 validated every 600 iterations. About 60 minutes alone.
 #
 # The synthetic scenes (5000 train, 16 validation, 320 x 640, disparities up to 96 px) are
-# rendered once into OUT/synthetic in the FlyingThings3D layout (about 5 minutes) and read
+# rendered once into OUT/synthetic in the FlyingThings3D layout (one process a core; about 5
+# minutes for the plain scenes, 15 for the --curved ones on 2 cores) and read
 # back by the FlyingThings3D loader: rendering on the fly would cost more than the training
 # step itself on 2 cores.
 # --workers 0: a loader process beside the two OpenMP threads oversubscribes 2 cores.
@@ -159,7 +161,7 @@ write_scenes() {  # split count
   local marker="$DATA/.complete_$1"
   [ -f "$marker" ] && return
   "$PYTHON" -m crl.data.write_synthetic --root "$DATA" --split "$1" --count "$2" --seed 0 \
-      --height 320 --width 640 --max-disparity 96 "${SCENES[@]}"
+      --workers "$(nproc 2>/dev/null || echo 1)" --height 320 --width 640 --max-disparity 96 "${SCENES[@]}"
   touch "$marker"
 }
 write_scenes train 5000
@@ -173,7 +175,7 @@ if [ "$MODE" = wide_stage2 ]; then NET2="$NARROW/dispresnet_w2.prototxt"; fi
 if [ "$MODE" = wider ]; then NET1="$NARROW/dispfulnet_w5_8.prototxt"; fi
 COMMON=(--net1 "$NET1" --net2 "$NET2"
         --data "F=$DATA" --crop 256x512 --out "$OUT")
-TRAIN_PY=(--augment dispnet --workers 0 --val-every 1000
+TRAIN_PY=(--seed "${SEED:-1}" --augment dispnet --workers 0 --val-every 1000
           --val-samples 16 --val-real motorcycle --no-progress)
 if grep -q -w -E "avx512_bf16|amx_bf16" /proc/cpuinfo 2>/dev/null; then TRAIN_PY+=(--bf16); fi
 case "$MODE" in zoom|curved|long) TRAIN_PY+=(--augment-zoom 0.82 1.25) ;; esac

@@ -1,7 +1,7 @@
 """Writes synthetic scenes to disk in the SceneFlow FlyingThings3D layout.
 
     python -m crl.data.write_synthetic --root DIR --count 200 [--split train] [--seed 0]
-        [--far-background F] [--objects LOW HIGH] [--grain G] [--ground G] [--tilt T] [--thin T]
+        [--workers N] [--far-background F] [--objects LOW HIGH] [--grain G] [--ground G] [--tilt T] [--thin T]
         [--photos P] [--blur B] [--curved C]
 
 Files (10 frames, 0006..0015, per sequence, like FlyingThings3D; letter A):
@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import os
+from concurrent.futures import ProcessPoolExecutor
 
 import cv2
 import numpy as np
@@ -45,30 +46,53 @@ def sample_paths(root: str, split_dir: str, index: int, render_pass: str = "clea
     }
 
 
-def write_sceneflow(dataset: SyntheticStereo, root, progress: bool = False) -> list[str]:
+def write_sceneflow(dataset: SyntheticStereo, root, progress: bool = False, workers: int = 1) -> list[str]:
     """Writes every sample of `dataset` (split "train" -> TRAIN, "test" -> TEST) under `root`.
 
-    Returns the sample names the FlyingThings3D loader will report.
+    With `workers` > 1 the samples are rendered in that many processes; each sample depends
+    only on its index, so the files are the same as with one. Returns the sample names the
+    FlyingThings3D loader will report.
     """
     if dataset.split not in _SPLIT_DIRS:
         raise ValueError(f"write_sceneflow: dataset split must be 'train' or 'test', got {dataset.split!r}")
-    split_dir = _SPLIT_DIRS[dataset.split]
-    names = []
-    for index in tqdm(range(len(dataset)), desc="writing synthetic SceneFlow", disable=not progress):
-        scene = dataset.rendering(index)
-        paths = sample_paths(os.fspath(root), split_dir, index)
-        for path in paths.values():
-            os.makedirs(os.path.dirname(path), exist_ok=True)
-        write_rgb(paths["left"], to_uint8(scene.left))
-        write_rgb(paths["right"], to_uint8(scene.right))
-        write_pfm(paths["disparity"], scene.disparity)
-        write_pfm(paths["right_disparity"], scene.right_disparity)
-        if not cv2.imwrite(paths["occlusion"], scene.occluded.astype(np.uint8) * 255):
-            raise OSError(f"{paths['occlusion']}: could not write occlusion mask")
-        names.append(
-            os.path.relpath(os.path.splitext(paths["disparity"])[0], os.path.join(root, "disparity"))
-        )
+    if workers < 1:
+        raise ValueError(f"write_sceneflow: workers must be >= 1, got {workers}")
+    indices = range(len(dataset))
+    bar = dict(desc="writing synthetic SceneFlow", total=len(dataset), disable=not progress)
+    if workers == 1:
+        names = [_write_sample(dataset, root, index) for index in tqdm(indices, **bar)]
+    else:
+        with ProcessPoolExecutor(workers, initializer=_hold_dataset, initargs=(dataset, root)) as pool:
+            # Chunks of a few samples keep the pickling overhead small beside a 50 ms render.
+            names = list(tqdm(pool.map(_write_held_sample, indices, chunksize=8), **bar))
     return [name.replace(os.sep, "/") for name in names]
+
+
+def _write_sample(dataset: SyntheticStereo, root, index: int) -> str:
+    scene = dataset.rendering(index)
+    paths = sample_paths(os.fspath(root), _SPLIT_DIRS[dataset.split], index)
+    for path in paths.values():
+        os.makedirs(os.path.dirname(path), exist_ok=True)
+    write_rgb(paths["left"], to_uint8(scene.left))
+    write_rgb(paths["right"], to_uint8(scene.right))
+    write_pfm(paths["disparity"], scene.disparity)
+    write_pfm(paths["right_disparity"], scene.right_disparity)
+    if not cv2.imwrite(paths["occlusion"], scene.occluded.astype(np.uint8) * 255):
+        raise OSError(f"{paths['occlusion']}: could not write occlusion mask")
+    return os.path.relpath(os.path.splitext(paths["disparity"])[0], os.path.join(root, "disparity"))
+
+
+_held: tuple = ()  # (dataset, root) in a worker process: sent once, not with every index
+
+
+def _hold_dataset(dataset: SyntheticStereo, root) -> None:
+    global _held
+    cv2.setNumThreads(1)  # one process a core: OpenCV's own threads would oversubscribe it
+    _held = (dataset, root)
+
+
+def _write_held_sample(index: int) -> str:
+    return _write_sample(*_held, index)
 
 
 def main(argv=None) -> None:
@@ -77,6 +101,8 @@ def main(argv=None) -> None:
     parser.add_argument("--count", type=int, required=True, help="number of samples")
     parser.add_argument("--split", choices=sorted(_SPLIT_DIRS), default="train")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--workers", type=int, default=1,
+                        help="processes rendering the scenes (default 1; the files do not depend on it)")
     parser.add_argument("--height", type=int, default=384)
     parser.add_argument("--width", type=int, default=768)
     parser.add_argument("--max-disparity", type=float, default=128.0)
@@ -86,6 +112,8 @@ def main(argv=None) -> None:
     )
     add_scene_arguments(parser)
     args = parser.parse_args(argv)
+    if args.workers < 1:
+        parser.error(f"--workers must be >= 1, got {args.workers}")
     try:
         check_scene_options(flags=True, far_background=args.far_background, **scene_knobs(args))
     except ValueError as error:
@@ -94,7 +122,7 @@ def main(argv=None) -> None:
         args.count, args.seed, args.split, args.height, args.width, args.max_disparity,
         far_background=args.far_background, **scene_knobs(args),
     )
-    write_sceneflow(dataset, args.root, progress=True)
+    write_sceneflow(dataset, args.root, progress=True, workers=args.workers)
 
 
 if __name__ == "__main__":
