@@ -100,7 +100,7 @@
 #
 # The synthetic scenes (5000 train, 16 validation, 320 x 640, disparities up to 96 px) are
 # rendered once into OUT/synthetic in the FlyingThings3D layout (one process a core; about 5
-# minutes for the plain scenes, 15 for the --curved ones on 2 cores) and read
+# minutes for the plain scenes, 10 for the --curved ones on 2 cores) and read
 # back by the FlyingThings3D loader: rendering on the fly would cost more than the training
 # step itself on 2 cores.
 # --workers 0: a loader process beside the two OpenMP threads oversubscribes 2 cores.
