@@ -11,7 +11,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def dry_run(tmp_path, *arguments, seed=None):
+def dry_run(tmp_path, *arguments, seed=None, start=None, check=True):
     shutil.copytree(ROOT / "tools", tmp_path / "tools", ignore=shutil.ignore_patterns("*.py", "__pycache__"))
     stub = "#!/bin/sh\necho {} \"$@\"\n"
     (tmp_path / "tools" / "train.sh").write_text(stub.format("train.sh"))
@@ -21,13 +21,16 @@ def dry_run(tmp_path, *arguments, seed=None):
     out = tmp_path / "out"
     (out / "synthetic").mkdir(parents=True)
     env = dict(os.environ, PYTHON=str(tmp_path / "python"))
-    env.pop("SEED", None)
-    if seed is not None:
-        env["SEED"] = seed
+    for name, value in (("SEED", seed), ("START", start)):
+        env.pop(name, None)
+        if value is not None:
+            env[name] = value
     result = subprocess.run(
         ["bash", str(tmp_path / "tools" / "train_default_model.sh"), *arguments, str(out)],
-        capture_output=True, text=True, env=env, check=True,
+        capture_output=True, text=True, env=env, check=check,
     )
+    if not check:
+        return result
     return [line.replace(str(tmp_path) + "/", "") for line in result.stdout.splitlines()]
 
 
@@ -148,3 +151,22 @@ def test_seed_sets_the_training_seed_of_both_stages_and_leaves_the_scenes(tmp_pa
     renders = lambda lines: [line for line in lines if "write_synthetic" in line]  # noqa: E731
     assert renders(seeded) == renders(default)
     assert all("--seed 0 --workers " in line for line in renders(default))
+
+
+def test_start_trains_another_file_in_both_stages_and_names_it_in_the_note(tmp_path):
+    start = tmp_path / "earlier" / "model.pt"
+    start.parent.mkdir()
+    start.write_bytes(b"weights")
+    lines = dry_run(tmp_path, "--long", start=str(start))
+    stage1, stage2 = (line for line in lines if line.startswith("train.sh"))
+    assert "solver_default_model_long.prototxt --weights earlier/model.pt " in stage1
+    assert "--weights out/1_1F/model_averaged.pt --weights earlier/model.pt " in stage2
+    assert "crl/models/default.pt" not in stage1 + stage2
+    assert lines[-1].endswith(", started from earlier/model.pt")
+    assert not dry_run(tmp_path / "plain", "--long")[-1].endswith("model.pt")
+
+
+def test_start_refuses_a_missing_file_before_anything_runs(tmp_path):
+    result = dry_run(tmp_path, "--long", start=str(tmp_path / "missing.pt"), check=False)
+    assert result.returncode == 2 and result.stdout == ""
+    assert "START=" in result.stderr and "missing.pt: no such file" in result.stderr

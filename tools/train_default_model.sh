@@ -17,7 +17,9 @@
 # result copied over it).
 # Rerunning the same command continues where a killed run stopped; finished segments are
 # skipped. SEED=N (default 1) sets the training seed (which crops, in which order, with which
-# augmentation); the scenes are the same for every seed.
+# augmentation); the scenes are the same for every seed. START=FILE trains FILE (a model.pt
+# of an earlier run) instead of crl/models/default.pt in every mode but the first (which
+# starts from scratch); the result's note names it.
 #
 #   tools/train_default_model.sh [OUT]             (default OUT: runs/default_model)
 #   tools/train_default_model.sh --continue [OUT]  (default OUT: runs/default_model_continued)
@@ -140,6 +142,10 @@ case "$MODE" in
   *) OUT="${1:-runs/default_model}" ;;
 esac
 SHIPPED="$ROOT/crl/models/default.pt"
+START_GIVEN="${START:-}"
+FROM_NOTE="${START_GIVEN:+, started from $START_GIVEN}"
+START="${START:-$SHIPPED}"  # the file each mode trains on (START=FILE: another one)
+[ -z "$START_GIVEN" ] || [ -f "$START" ] || { echo "tools/train_default_model.sh: START=$START: no such file" >&2; exit 2; }
 DATA="$OUT/synthetic"
 STAGE1_SOLVER="$ROOT/prototxt/solver_default_model.prototxt"
 STAGE2_SOLVER="$ROOT/prototxt/solver_default_model_stage2.prototxt"
@@ -181,7 +187,7 @@ if grep -q -w -E "avx512_bf16|amx_bf16" /proc/cpuinfo 2>/dev/null; then TRAIN_PY
 case "$MODE" in zoom|curved|long) TRAIN_PY+=(--augment-zoom 0.82 1.25) ;; esac
 STAGE1_VAL_EVERY=400
 if [ "$MODE" = long ]; then STAGE1_VAL_EVERY=600; fi
-# 1F of the wide stage 1 (NET1) from START with SOLVER, then 2F of the shipped 1/4-width
+# 1F of the wide stage 1 (NET1) from START with SOLVER, then 2F of START's 1/4-width
 # stage 2 against it (for STAGE2_ITERS iterations if given, else the solver's 800), then the
 # result slimmed to RESULT. With AVERAGE ("1600 1800"), stage 2 trains against the average of
 # stage 1's snapshots at those iterations and its final weights (crl slim with several
@@ -197,35 +203,35 @@ train_stage1_then_stage2() {  # START SOLVER NOTE RESULT [STAGE2_ITERS] [AVERAGE
     [ -f "$stage1" ] || "$PYTHON" -m crl.cli slim "${snapshots[@]}" "$OUT/1_1F/model_final.pt" "$stage1"
   fi
   "$ROOT/tools/train.sh" 2F "${COMMON[@]}" --solver "$ROOT/prototxt/solver_default_model_wide_stage2.prototxt" \
-      ${5:+--iters "$5"} --weights "$stage1" --weights "$SHIPPED" -- "${TRAIN_PY[@]}" --val-every 200
-  "$PYTHON" -m crl.cli slim "$OUT/1_2F/model_final.pt" "$4" --half --note "$3"
+      ${5:+--iters "$5"} --weights "$stage1" --weights "$START" -- "${TRAIN_PY[@]}" --val-every 200
+  "$PYTHON" -m crl.cli slim "$OUT/1_2F/model_final.pt" "$4" --half --note "$3$FROM_NOTE"
 }
 if [ "$MODE" = detail ]; then
-  train_stage1_then_stage2 "$SHIPPED" "$ROOT/prototxt/solver_default_model_detail.prototxt" \
+  train_stage1_then_stage2 "$START" "$ROOT/prototxt/solver_default_model_detail.prototxt" \
       "tools/train_default_model.sh, --continue, --widen, --refine, then --detail: 1F 2400 + 2F 800 more iterations on scenes with more objects and surface grain" \
       "$OUT/model.pt"
   exit 0
 fi
 if [ "$MODE" = ground ]; then
-  train_stage1_then_stage2 "$SHIPPED" "$ROOT/prototxt/solver_default_model_ground.prototxt" \
+  train_stage1_then_stage2 "$START" "$ROOT/prototxt/solver_default_model_ground.prototxt" \
       "tools/train_default_model.sh, --continue, --widen, --refine, then --ground: 1F 2000 (its snapshots at 1600, 1800 and 2000 averaged) + 2F 400 more iterations, half the scenes on a ground plane" \
       "$OUT/model.pt" 400 "1600 1800"
   exit 0
 fi
 if [ "$MODE" = mixed ]; then
-  train_stage1_then_stage2 "$SHIPPED" "$ROOT/prototxt/solver_default_model_mixed.prototxt" \
+  train_stage1_then_stage2 "$START" "$ROOT/prototxt/solver_default_model_mixed.prototxt" \
       "tools/train_default_model.sh, --continue, --widen, --refine, --ground, then --mixed: 1F 1200 (its snapshots at 800, 1000 and 1200 averaged) + 2F 400 more iterations, ground planes, more objects and grain" \
       "$OUT/model.pt" 400 "800 1000"
   exit 0
 fi
 if [ "$MODE" = tilted ]; then
-  train_stage1_then_stage2 "$SHIPPED" "$ROOT/prototxt/solver_default_model_tilted.prototxt" \
+  train_stage1_then_stage2 "$START" "$ROOT/prototxt/solver_default_model_tilted.prototxt" \
       "tools/train_default_model.sh, --continue, --widen, --refine, --ground, --mixed, then --tilted: 1F 1200 (its snapshots at 800, 1000 and 1200 averaged) + 2F 400 more iterations, the mixed scenes with tilted objects" \
       "$OUT/model.pt" 400 "800 1000"
   exit 0
 fi
 if [ "$MODE" = thin ]; then
-  train_stage1_then_stage2 "$SHIPPED" "$ROOT/prototxt/solver_default_model_thin.prototxt" \
+  train_stage1_then_stage2 "$START" "$ROOT/prototxt/solver_default_model_thin.prototxt" \
       "tools/train_default_model.sh, --continue, --widen, --refine, --ground, --mixed, then --thin: 1F 1200 (its snapshots at 800, 1000 and 1200 averaged) + 2F 400 more iterations, the mixed scenes with thin bars" \
       "$OUT/model.pt" 400 "800 1000"
   exit 0
@@ -234,20 +240,20 @@ if [ "$MODE" = lens ] || [ "$MODE" = photos ] || [ "$MODE" = zoom ] || [ "$MODE"
   ZOOM="" BEFORE="--mixed" BASE="--thin"
   if [ "$MODE" = zoom ] || [ "$MODE" = curved ]; then ZOOM=", zoom at most 1.25"; fi
   if [ "$MODE" = curved ]; then BEFORE="--mixed, --zoom" BASE="--lens"; fi
-  train_stage1_then_stage2 "$SHIPPED" "$ROOT/prototxt/solver_default_model_thin.prototxt" \
+  train_stage1_then_stage2 "$START" "$ROOT/prototxt/solver_default_model_thin.prototxt" \
       "tools/train_default_model.sh, --continue, --widen, --refine, --ground, $BEFORE, then --$MODE: 1F 1200 (its snapshots at 800, 1000 and 1200 averaged) + 2F 400 more iterations, the $BASE scenes with ${SCENES[*]: -2}$ZOOM" \
       "$OUT/model.pt" 400 "800 1000"
   exit 0
 fi
 if [ "$MODE" = long ]; then
-  train_stage1_then_stage2 "$SHIPPED" "$ROOT/prototxt/solver_default_model_long.prototxt" \
+  train_stage1_then_stage2 "$START" "$ROOT/prototxt/solver_default_model_long.prototxt" \
       "tools/train_default_model.sh, --continue, --widen, --refine, --ground, --mixed, --zoom, --curved twice, then --long: 1F 3600 at Adam 6e-5 (its snapshots at 3200, 3400 and 3600 averaged) + 2F 400 more iterations on the --curved scenes, zoom at most 1.25" \
       "$OUT/model.pt" 400 "3200 3400"
   exit 0
 fi
 if [ "$MODE" = wider ]; then
   WIDENED="$OUT/widened.pt"
-  [ -f "$WIDENED" ] || "$PYTHON" -m crl.cli convert --widen "$SHIPPED" "$WIDENED" --net1 "$NET1"
+  [ -f "$WIDENED" ] || "$PYTHON" -m crl.cli convert --widen "$START" "$WIDENED" --net1 "$NET1"
   train_stage1_then_stage2 "$WIDENED" "$ROOT/prototxt/solver_default_model_wider.prototxt" \
       "tools/train_default_model.sh, --continue, --widen, --refine, --ground, --mixed, then --wider: stage 1 widened to 5/8 width, 1F 3000 (its snapshots at 2600, 2800 and 3000 averaged) + 2F 300 more iterations on the --thin scenes" \
       "$OUT/model.pt" 300 "2600 2800"
@@ -255,22 +261,22 @@ if [ "$MODE" = wider ]; then
 fi
 if [ "$MODE" = wide_stage2 ]; then
   WIDENED="$OUT/widened.pt"
-  [ -f "$WIDENED" ] || "$PYTHON" -m crl.cli convert --widen "$SHIPPED" "$WIDENED" --net2 "$NET2"
+  [ -f "$WIDENED" ] || "$PYTHON" -m crl.cli convert --widen "$START" "$WIDENED" --net2 "$NET2"
   "$ROOT/tools/train.sh" 2F "${COMMON[@]}" --solver "$ROOT/prototxt/solver_default_model_wide2_stage2.prototxt" \
       --weights "$WIDENED" -- "${TRAIN_PY[@]}" --val-every 100
   "$PYTHON" -m crl.cli slim "$OUT/1_2F/model_final.pt" "$OUT/model.pt" --half \
-      --note "tools/train_default_model.sh, --continue, --widen, --refine, --ground, --mixed, then --wide-stage2: stage 2 widened to 1/2 width, 2F 300 more iterations on the ground-plane scenes"
+      --note "tools/train_default_model.sh, --continue, --widen, --refine, --ground, --mixed, then --wide-stage2: stage 2 widened to 1/2 width, 2F 300 more iterations on the ground-plane scenes$FROM_NOTE"
   exit 0
 fi
 if [ "$MODE" = refine ]; then
-  train_stage1_then_stage2 "$SHIPPED" "$ROOT/prototxt/solver_default_model_refine.prototxt" \
+  train_stage1_then_stage2 "$START" "$ROOT/prototxt/solver_default_model_refine.prototxt" \
       "tools/train_default_model.sh, --continue, --widen, then --refine: 1F 3600 + 2F 400 more iterations, a quarter of the scenes with far backgrounds" \
       "$SHIPPED" 400
   exit 0
 fi
 if [ "$MODE" = widen ]; then
   WIDENED="$OUT/widened.pt"
-  [ -f "$WIDENED" ] || "$PYTHON" -m crl.cli convert --widen "$SHIPPED" "$WIDENED" --net1 "$NET1"
+  [ -f "$WIDENED" ] || "$PYTHON" -m crl.cli convert --widen "$START" "$WIDENED" --net1 "$NET1"
   train_stage1_then_stage2 "$WIDENED" "$ROOT/prototxt/solver_default_model_wide.prototxt" \
       "tools/train_default_model.sh, --continue, then --widen: stage 1 at 1/2 width 1F 3200 + 2F 800 more iterations" \
       "$SHIPPED"
@@ -280,11 +286,11 @@ if [ "$MODE" = continue ]; then
   # Full-strength augmentation from the start (the shipped net has seen the ramp). Stage 2
   # gets two files: each stage comes from the first that holds it.
   "$ROOT/tools/train.sh" 1F "${COMMON[@]}" --solver "$ROOT/prototxt/solver_default_model_continue.prototxt" \
-      --weights "$SHIPPED" -- "${TRAIN_PY[@]}"
+      --weights "$START" -- "${TRAIN_PY[@]}"
   "$ROOT/tools/train.sh" 2F "${COMMON[@]}" --solver "$STAGE2_SOLVER" --iters 2000 \
-      --weights "$OUT/1_1F/model_final.pt" --weights "$SHIPPED" -- "${TRAIN_PY[@]}"
+      --weights "$OUT/1_1F/model_final.pt" --weights "$START" -- "${TRAIN_PY[@]}"
   "$PYTHON" -m crl.cli slim "$OUT/1_2F/model_final.pt" "$SHIPPED" --half \
-      --note "tools/train_default_model.sh, then --continue: 1F 9000 + 2F 2000 more iterations"
+      --note "tools/train_default_model.sh, then --continue: 1F 9000 + 2F 2000 more iterations$FROM_NOTE"
   exit 0
 fi
 # One call per segment, each with its solver and length; train.sh skips finished segments.
