@@ -14,6 +14,7 @@ The FlyingThings3D loader reads the result unchanged.
 from __future__ import annotations
 
 import argparse
+import multiprocessing
 import os
 from concurrent.futures import ProcessPoolExecutor
 
@@ -62,7 +63,10 @@ def write_sceneflow(dataset: SyntheticStereo, root, progress: bool = False, work
     if workers == 1:
         names = [_write_sample(dataset, root, index) for index in tqdm(indices, **bar)]
     else:
-        with ProcessPoolExecutor(workers, initializer=_hold_dataset, initargs=(dataset, root)) as pool:
+        # Spawned, not forked: a fork of a process whose OpenMP threads have run (torch) can hang.
+        context = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(workers, mp_context=context, initializer=_hold_dataset,
+                                 initargs=(dataset, root)) as pool:
             # Chunks of a few samples keep the pickling overhead small beside a 50 ms render.
             names = list(tqdm(pool.map(_write_held_sample, indices, chunksize=8), **bar))
     return [name.replace(os.sep, "/") for name in names]
