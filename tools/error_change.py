@@ -29,7 +29,7 @@ def main(argv=None) -> int:
     from crl.data.images import write_rgb
     from crl.data.motorcycle import load_motorcycle
     from crl.inference import load_predictor
-    from crl.metrics import colourise_error_change
+    from crl.metrics import colourise_error_change, valid_mask
     from crl.models import default_model_path
 
     before = args.before or str(default_model_path())
@@ -43,7 +43,7 @@ def main(argv=None) -> int:
     sample = load_motorcycle()
     left, right = sample["left"], sample["right"]
     truth = sample["disparity"][0].numpy()
-    valid = np.isfinite(truth) & (truth > 0)
+    valid = valid_mask(sample["disparity"][0]).numpy()  # the pixels every crl metric scores
     errors = []
     for path in (before, args.after):
         disparity = load_predictor(path).predict(left, right).disparity[0].numpy()
