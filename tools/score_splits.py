@@ -20,7 +20,8 @@ import json
 import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
 
 from crl.baselines import resolve_method  # noqa: E402
 from crl.data import make_dataset  # noqa: E402
@@ -50,8 +51,9 @@ MARKER = ".complete_test"  # holds the write_synthetic arguments the split was w
 def parse_args(argv=None):
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("models", nargs="+", metavar="MODEL", help="checkpoint file or 'sgbm'")
-    parser.add_argument("--splits-dir", default="runs/test_splits",
-                        help="where the splits are rendered and read back (default: runs/test_splits)")
+    parser.add_argument("--splits-dir", default=str(ROOT / "runs" / "test_splits"),
+                        help="where the splits are rendered and read back (default: the repository's "
+                        "runs/test_splits, wherever the command runs from)")
     parser.add_argument("--only", nargs="+", choices=list(SPLITS), metavar="SPLIT",
                         help="score these splits only (default: all nine: " + ", ".join(SPLITS) + ")")
     parser.add_argument("--no-motorcycle", action="store_true", help="leave out Middlebury 2014 Motorcycle")
