@@ -202,7 +202,7 @@ def test_crl_export_command(checkpoint, tmp_path, capsys):
     assert output.is_file() and "wrote" in capsys.readouterr().out
     assert crl_main(["export", str(tmp_path / "x.pt"), "--checkpoint", str(checkpoint),
                      "--size", "60x128"]) == 2
-    assert "--size: expected H x W with positive multiples of 64" in capsys.readouterr().err
+    assert "--size: sides must be multiples of 64" in capsys.readouterr().err
     assert crl_main(["export", str(tmp_path / "x.pt"), "--checkpoint", str(checkpoint),
                      "--size", "tall"]) == 2
     assert "--size: expected HxW" in capsys.readouterr().err

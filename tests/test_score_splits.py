@@ -72,8 +72,9 @@ def test_the_motorcycle_columns(tmp_path, capsys):
 
 @pytest.mark.parametrize("argv, message", [
     (["missing.pt"], "no such checkpoint file"),
-    (["sgbm", "--size", "320by640"], "expected HEIGHTxWIDTH"),
-    (["sgbm", "--count", "0"], "must be positive"),
+    (["sgbm", "--size", "320by640"], "argument --size: expected HxW"),
+    (["sgbm", "--size", "0x640"], "positive sides"),
+    (["sgbm", "--count", "0"], "--count: expected at least 1"),
     (["sgbm", "--only", "sky"], "invalid choice"),
 ])
 def test_bad_arguments_are_refused_with_the_reason(argv, message, capsys):

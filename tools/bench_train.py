@@ -19,7 +19,9 @@ from pathlib import Path
 
 import torch
 
+from crl.cli.size_text import size_type
 from crl.data import RandomCrop, make_dataset
+from crl.inference.fit import NET_MULTIPLE
 from crl.ops.winograd import use_winograd
 from crl.train.batches import training_batches
 from crl.train.run_log import NullRunLog
@@ -29,11 +31,6 @@ from crl.train.solver_config import load_solver
 from crl.train.trainer import PHASES, LoopSettings, Trainer
 
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def parse_crop(text):
-    height, width = (int(v) for v in text.lower().split("x"))
-    return height, width
 
 
 def bench_stage(stage, args, out_dir):
@@ -73,7 +70,8 @@ def main(argv=None):
     p.add_argument("--net2", default=str(ROOT / "prototxt/dispresnet.prototxt"))
     p.add_argument("--solver", default=str(ROOT / "prototxt/solver_dispnet.prototxt"))
     p.add_argument("--stages", default="1,2,0", help="segment kinds to time: 1, 2 and/or 0")
-    p.add_argument("--crop", type=parse_crop, default=(128, 256), help="HxW")
+    p.add_argument("--crop", type=size_type(NET_MULTIPLE, example="128x256"), default=(128, 256),
+                   help="HxW")
     p.add_argument("--batch", type=int, default=0, help="default 4 (stage 1, 2) / 2 (cascade)")
     p.add_argument("--iters", type=int, default=5)
     p.add_argument("--warmup", type=int, default=1)

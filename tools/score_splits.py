@@ -24,6 +24,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from crl.baselines import resolve_method  # noqa: E402
+from crl.cli.size_text import size_type  # noqa: E402
 from crl.data import make_dataset  # noqa: E402
 from crl.data import write_synthetic  # noqa: E402
 from crl.metrics import evaluate  # noqa: E402
@@ -59,16 +60,13 @@ def parse_args(argv=None):
     parser.add_argument("--no-motorcycle", action="store_true", help="leave out Middlebury 2014 Motorcycle")
     parser.add_argument("--json-dir", help="write each model's figures to DIR/LABEL.json")
     parser.add_argument("--count", type=int, default=16, help="scenes a split (default 16)")
-    parser.add_argument("--size", default="320x640", help="HEIGHTxWIDTH of the scenes (default 320x640)")
+    parser.add_argument("--size", type=size_type(example="320x640"), default=(320, 640),
+                        help="HEIGHTxWIDTH of the scenes (default 320x640)")
     parser.add_argument("--device", default="cpu", help="device for checkpoint models")
     args = parser.parse_args(argv)
-    try:
-        height, width = (int(side) for side in args.size.lower().split("x"))
-    except ValueError:
-        parser.error(f"--size {args.size!r}: expected HEIGHTxWIDTH, e.g. 320x640")
-    if min(height, width, args.count) < 1:
-        parser.error("--size and --count must be positive")
-    args.height, args.width = height, width
+    if args.count < 1:
+        parser.error(f"--count: expected at least 1, found {args.count}")
+    args.height, args.width = args.size
     for model in args.models:
         if model != "sgbm" and not Path(model).is_file():
             parser.error(f"{model}: no such checkpoint file")

@@ -17,6 +17,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from crl.cli.size_text import size_type  # noqa: E402
+from crl.inference.fit import NET_MULTIPLE  # noqa: E402
 from crl.train.checkpoint import LayoutError  # noqa: E402
 from crl.train.segment import SegmentOptions, train_segment  # noqa: E402
 from crl.train.run_lock import RunLockedError  # noqa: E402
@@ -39,17 +41,6 @@ def die_with_parent():
     ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
     if os.getppid() == 1:  # the parent died before the call
         raise SystemExit("tools/train.py: the launching script is gone; not starting")
-
-
-def parse_crop(text):
-    try:
-        height, width = (int(v) for v in text.lower().split("x"))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--crop expects HxW such as 320x768, got {text!r}") from None
-    if height % 64 or width % 64 or height <= 0 or width <= 0:
-        raise argparse.ArgumentTypeError(f"--crop sides must be positive multiples of 64 (six "
-                                         f"stride-2 levels), got {height}x{width}")
-    return (height, width)
 
 
 def parse_edge_weight(text):
@@ -92,7 +83,8 @@ def build_parser():
                    help="extra make_dataset option, repeatable (e.g. length=64 for synthetic)")
     p.add_argument("--iters", type=int, default=0, help="override the solver's max_iter")
     p.add_argument("--batch", type=int, default=0, help="batch per process (default 4, cascade 2)")
-    p.add_argument("--crop", type=parse_crop, default=(320, 768), help="training crop HxW")
+    p.add_argument("--crop", type=size_type(NET_MULTIPLE, example="320x768"), default=(320, 768),
+                   help="training crop HxW")
     p.add_argument("--augment", choices=("crop", "dispnet"), default="dispnet",
                    help="dispnet (default): DispNet's spatial + chromatic augmentation; crop: random "
                         "crop only")

@@ -18,6 +18,8 @@ from crl.ablation.recipe import (DEFAULT_SOLVER1, DEFAULT_SOLVER2, AblationError
                                  check_recipe, prepare, recipe_record, spec_texts)
 from crl.ablation.table import csv_rows, markdown, set_heading, summarise, write_csv
 from crl.ablation.training import Terminated, stop_on_sigterm, train_model
+from crl.cli.size_text import parse_size_text
+from crl.inference.fit import NET_MULTIPLE
 
 PROG = "tools/ablation.py"
 EPILOG = """examples:
@@ -30,12 +32,8 @@ docs/ablation.md has the CPU-scale and the paper's (GPU) commands.
 
 
 def parse_crop(text):
-    try:
-        height, width = (int(v) for v in text.lower().split("x"))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected HxW such as 256x512, got {text!r}") from None
-    if height <= 0 or width <= 0 or height % 64 or width % 64:
-        raise argparse.ArgumentTypeError(f"sides must be positive multiples of 64, got {text}")
+    """`HxW` -> the same text, once checked: it is passed on to tools/train.py as it stands."""
+    height, width = parse_size_text(text, "--crop", NET_MULTIPLE, example="256x512")
     return f"{height}x{width}"
 
 

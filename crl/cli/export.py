@@ -33,14 +33,11 @@ def add_arguments(parser):
 
 
 def parse_size(text):
-    """`HxW` -> (H, W), checked by crl.export.check_size (positive multiples of 64)."""
-    from crl.export import check_size
+    """`HxW` -> (H, W), positive multiples of 64."""
+    from crl.cli.size_text import parse_size_text
+    from crl.inference.fit import NET_MULTIPLE
 
-    try:
-        height, width = (int(side) for side in text.lower().split("x"))
-    except ValueError:
-        raise ValueError(f"--size: expected HxW, e.g. 384x1280, found {text!r}") from None
-    return check_size((height, width), argument="--size")
+    return parse_size_text(text, "--size", NET_MULTIPLE)
 
 
 def run(args):

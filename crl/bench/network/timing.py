@@ -28,6 +28,7 @@ from crl.bench.common import measure_roofline
 from crl.bench.network.breakdown import (format_shares, macs_by_category, profile_pass,
                                          shares_to_json)
 from crl.bench.network.handcoded_crl import HandCRL, load_caffenet_weights
+from crl.cli.size_text import size_type
 from crl.inference import compiled
 from crl.inference.fit import InputFit
 from crl.net import build_cascade, build_net
@@ -44,16 +45,7 @@ EPILOG = """examples:
 """
 
 
-def parse_size(text: str) -> tuple:
-    """`HxW` -> (H, W), both positive."""
-    try:
-        height, width = (int(side) for side in text.lower().split("x"))
-    except ValueError:
-        height = width = 0
-    if height <= 0 or width <= 0:
-        raise argparse.ArgumentTypeError(f"--size: expected HxW with positive sides, "
-                                         f"found {text!r}")
-    return height, width
+parse_size = size_type(example="375x1242")
 
 
 def build_graph(stage1: bool, divide: int, shape: tuple):
