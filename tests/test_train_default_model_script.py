@@ -38,7 +38,7 @@ def dry_run(tmp_path, *arguments, seed=None, start=None, check=True):
 def test_the_earlier_modes_keep_the_scenes_without_far_backgrounds(tmp_path, arguments):
     lines = dry_run(tmp_path, *arguments)
     renders = [line for line in lines if "write_synthetic" in line]
-    assert len(renders) == 2 and all(line.endswith("--far-background 0") for line in renders)
+    assert len(renders) == 2 and all(line.endswith("--scenes first") for line in renders)
 
 
 def test_widen_copies_the_shipped_stage_one_before_training_it(tmp_path):
@@ -53,15 +53,12 @@ def test_widen_copies_the_shipped_stage_one_before_training_it(tmp_path):
 @pytest.mark.parametrize(
     "mode, scenes, stage2_iters, averaged, result",
     [
-        ("--refine", "--far-background 0.25", "--iters 400 ", (), "crl/models/default.pt"),
-        ("--detail", "--far-background 0.25 --objects 12 30 --grain 0.6", "", (), "out/model.pt"),
-        ("--ground", "--far-background 0.25 --ground 0.5", "--iters 400 ", (1600, 1800), "out/model.pt"),
-        ("--mixed", "--far-background 0.25 --ground 0.5 --objects 8 20 --grain 0.3", "--iters 400 ", (800, 1000),
-         "out/model.pt"),
-        ("--tilted", "--far-background 0.25 --ground 0.5 --objects 8 20 --grain 0.3 --tilt 0.75", "--iters 400 ",
-         (800, 1000), "out/model.pt"),
-        ("--thin", "--far-background 0.25 --ground 0.5 --objects 8 20 --grain 0.3 --thin 0.75", "--iters 400 ",
-         (800, 1000), "out/model.pt"),
+        ("--refine", "refined", "--iters 400 ", (), "crl/models/default.pt"),
+        ("--detail", "detail", "", (), "out/model.pt"),
+        ("--ground", "ground", "--iters 400 ", (1600, 1800), "out/model.pt"),
+        ("--mixed", "mixed", "--iters 400 ", (800, 1000), "out/model.pt"),
+        ("--tilted", "tilted", "--iters 400 ", (800, 1000), "out/model.pt"),
+        ("--thin", "thin", "--iters 400 ", (800, 1000), "out/model.pt"),
     ],
 )
 def test_the_half_width_modes_train_the_shipped_file_on_their_scenes(
@@ -69,7 +66,7 @@ def test_the_half_width_modes_train_the_shipped_file_on_their_scenes(
 ):
     lines = dry_run(tmp_path, mode)
     renders = [line for line in lines if "write_synthetic" in line]
-    assert len(renders) == 2 and all(line.endswith(scenes) for line in renders)
+    assert len(renders) == 2 and all(line.endswith(f"--scenes {scenes}") for line in renders)
     stage1, stage2 = (line for line in lines if line.startswith("train.sh"))
     assert stage1.startswith("train.sh 1F") and "dispfulnet_w2.prototxt" in stage1
     solver = f"solver_default_model_{mode[2:]}.prototxt --weights crl/models/default.pt"
@@ -89,24 +86,23 @@ def test_the_half_width_modes_train_the_shipped_file_on_their_scenes(
 
 
 @pytest.mark.parametrize(
-    "mode, scene_change, augment",
-    [("--lens", "--blur 0.75", ""), ("--photos", "--photos 0.7", ""), ("--zoom", "--blur 0.75", " --augment-zoom 0.82 1.25"),
-     ("--curved", "--blur 0.75 --curved 0.5", " --augment-zoom 0.82 1.25")],
+    "mode, scenes, augment",
+    [("--lens", "lens", ""), ("--photos", "photos", ""), ("--zoom", "lens", " --augment-zoom 0.82 1.25"),
+     ("--curved", "curved", " --augment-zoom 0.82 1.25")],
 )
 def test_the_camera_modes_change_the_thin_scenes_or_the_zoom_and_keep_the_thin_recipe(
-    tmp_path, mode, scene_change, augment
+    tmp_path, mode, scenes, augment
 ):
     lines = dry_run(tmp_path, mode)
-    thin = "--far-background 0.25 --ground 0.5 --objects 8 20 --grain 0.3 --thin 0.75"
     renders = [line for line in lines if "write_synthetic" in line]
-    assert len(renders) == 2 and all(line.endswith(f"{thin} {scene_change}") for line in renders)
+    assert len(renders) == 2 and all(line.endswith(f"--scenes {scenes}") for line in renders)
     stage1, stage2 = (line for line in lines if line.startswith("train.sh"))
     assert "solver_default_model_thin.prototxt --weights crl/models/default.pt" in stage1
     assert "--iters 400 --weights out/1_1F/model_averaged.pt --weights crl/models/default.pt" in stage2
     for line in (stage1, stage2):
         assert ("--augment-zoom 0.82 1.25" in line) == bool(augment)
     assert lines[-1].startswith("python -m crl.cli slim out/1_2F/model_final.pt out/model.pt --half")
-    assert f"then {mode}:" in lines[-1] and scene_change.split(" --")[-1] in lines[-1]  # its provenance note
+    assert f"then {mode}:" in lines[-1] and f"the {scenes} scene set" in lines[-1]  # its provenance note
 
 
 def test_long_trains_the_shipped_file_on_the_curved_scenes_longer_at_a_higher_rate(tmp_path):
@@ -129,7 +125,7 @@ def test_long_trains_the_shipped_file_on_the_curved_scenes_longer_at_a_higher_ra
 def test_wide_stage2_widens_the_shipped_stage_two_and_trains_only_it(tmp_path):
     lines = dry_run(tmp_path, "--wide-stage2")
     renders = [line for line in lines if "write_synthetic" in line]
-    assert len(renders) == 2 and all(line.endswith("--far-background 0.25 --ground 0.5") for line in renders)
+    assert len(renders) == 2 and all(line.endswith("--scenes ground") for line in renders)
     widen = next(i for i, line in enumerate(lines) if "convert --widen" in line)
     assert lines[widen].endswith("crl/models/default.pt out/widened.pt --net2 prototxt/narrow/dispresnet_w2.prototxt")
     training = [(i, line) for i, line in enumerate(lines) if line.startswith("train.sh")]

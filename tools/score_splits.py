@@ -27,25 +27,12 @@ from crl.baselines import resolve_method  # noqa: E402
 from crl.cli.size_text import size_type  # noqa: E402
 from crl.data import make_dataset  # noqa: E402
 from crl.data import write_synthetic  # noqa: E402
+from crl.data.scene_sets import SCENE_SETS, scene_flags  # noqa: E402
 from crl.metrics import evaluate  # noqa: E402
 
-# Each split's scene flags for crl.data.write_synthetic, named by the training mode that
-# renders such scenes; each later split adds to one before it.
-_GROUND = ["--far-background", "0.25", "--ground", "0.5"]
-_MIXED = _GROUND + ["--objects", "8", "20", "--grain", "0.3"]
-_THIN = _MIXED + ["--thin", "0.75"]
-_LENS = _THIN + ["--blur", "0.75"]
-SPLITS = {
-    "first": ["--far-background", "0"],
-    "refined": ["--far-background", "0.25"],
-    "detail": ["--far-background", "0.25", "--objects", "12", "30", "--grain", "0.6"],
-    "ground": _GROUND,
-    "mixed": _MIXED,
-    "thin": _THIN,
-    "lens": _LENS,
-    "photos": _THIN + ["--photos", "0.7"],
-    "curved": _LENS + ["--curved", "0.5"],
-}
+# The held-out splits: each training mode's scene set (crl.data.scene_sets) but the tilted
+# one, which no shipped pass trained on. The flags are passed in full, and recorded so.
+SPLITS = {name: scene_flags(name) for name in SCENE_SETS if name != "tilted"}
 MARKER = ".complete_test"  # holds the write_synthetic arguments the split was written with
 
 

@@ -155,23 +155,21 @@ STAGE1_SOLVER="$ROOT/prototxt/solver_default_model.prototxt"
 STAGE2_SOLVER="$ROOT/prototxt/solver_default_model_stage2.prototxt"
 
 export PYTHONPATH="$ROOT${PYTHONPATH:+:$PYTHONPATH}"
-SCENES=(--far-background 0)  # the scenes the first three modes were trained on
+# Each mode's scenes: a named set of write_synthetic flags, listed in crl/data/scene_sets.py
+SCENES=first  # the scenes the first three modes were trained on
 case "$MODE" in
-  refine) SCENES=(--far-background 0.25) ;;
-  detail) SCENES=(--far-background 0.25 --objects 12 30 --grain 0.6) ;;
-  ground|wide_stage2) SCENES=(--far-background 0.25 --ground 0.5) ;;
-  mixed) SCENES=(--far-background 0.25 --ground 0.5 --objects 8 20 --grain 0.3) ;;
-  tilted) SCENES=(--far-background 0.25 --ground 0.5 --objects 8 20 --grain 0.3 --tilt 0.75) ;;
-  thin|wider) SCENES=(--far-background 0.25 --ground 0.5 --objects 8 20 --grain 0.3 --thin 0.75) ;;
-  lens|zoom) SCENES=(--far-background 0.25 --ground 0.5 --objects 8 20 --grain 0.3 --thin 0.75 --blur 0.75) ;;
-  photos) SCENES=(--far-background 0.25 --ground 0.5 --objects 8 20 --grain 0.3 --thin 0.75 --photos 0.7) ;;
-  curved|long) SCENES=(--far-background 0.25 --ground 0.5 --objects 8 20 --grain 0.3 --thin 0.75 --blur 0.75 --curved 0.5) ;;
+  refine) SCENES=refined ;;
+  detail|mixed|tilted|thin|lens|photos|curved) SCENES=$MODE ;;
+  ground|wide_stage2) SCENES=ground ;;
+  wider) SCENES=thin ;;
+  zoom) SCENES=lens ;;
+  long) SCENES=curved ;;
 esac
 write_scenes() {  # split count
   local marker="$DATA/.complete_$1"
   [ -f "$marker" ] && return
   "$PYTHON" -m crl.data.write_synthetic --root "$DATA" --split "$1" --count "$2" --seed 0 \
-      --workers "$(nproc 2>/dev/null || echo 1)" --height 320 --width 640 --max-disparity 96 "${SCENES[@]}"
+      --workers "$(nproc 2>/dev/null || echo 1)" --height 320 --width 640 --max-disparity 96 --scenes "$SCENES"
   touch "$marker"
 }
 write_scenes train 5000
@@ -241,11 +239,11 @@ if [ "$MODE" = thin ]; then
   exit 0
 fi
 if [ "$MODE" = lens ] || [ "$MODE" = photos ] || [ "$MODE" = zoom ] || [ "$MODE" = curved ]; then
-  ZOOM="" BEFORE="--mixed" BASE="--thin"
+  ZOOM="" BEFORE="--mixed"
   if [ "$MODE" = zoom ] || [ "$MODE" = curved ]; then ZOOM=", zoom at most 1.25"; fi
-  if [ "$MODE" = curved ]; then BEFORE="--mixed, --zoom" BASE="--lens"; fi
+  if [ "$MODE" = curved ]; then BEFORE="--mixed, --zoom"; fi
   train_stage1_then_stage2 "$START" "$ROOT/prototxt/solver_default_model_thin.prototxt" \
-      "tools/train_default_model.sh, --continue, --widen, --refine, --ground, $BEFORE, then --$MODE: 1F 1200 (its snapshots at 800, 1000 and 1200 averaged) + 2F 400 more iterations, the $BASE scenes with ${SCENES[*]: -2}$ZOOM" \
+      "tools/train_default_model.sh, --continue, --widen, --refine, --ground, $BEFORE, then --$MODE: 1F 1200 (its snapshots at 800, 1000 and 1200 averaged) + 2F 400 more iterations, the $SCENES scene set of crl/data/scene_sets.py$ZOOM" \
       "$OUT/model.pt" 400 "800 1000"
   exit 0
 fi

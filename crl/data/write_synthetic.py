@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import multiprocessing
 import os
+import sys
 from concurrent.futures import ProcessPoolExecutor
 
 import cv2
@@ -25,6 +26,7 @@ from tqdm import tqdm
 from crl.data.images import write_rgb
 from crl.data.pfm import write_pfm
 from crl.data.scene_options import add_scene_arguments, check_scene_options, scene_knobs
+from crl.data.scene_sets import SCENE_SETS, scene_flags
 from crl.data.synthetic import SyntheticStereo, to_uint8
 
 FRAMES_PER_SEQUENCE = 10
@@ -115,7 +117,12 @@ def main(argv=None) -> None:
         help="fraction of scenes whose background is far, at 0 to 2 px disparity (default 0.25)",
     )
     add_scene_arguments(parser)
+    parser.add_argument("--scenes", choices=list(SCENE_SETS), metavar="SET",
+                        help="a named set of the flags above, as crl.data.scene_sets lists them "
+                        f"({', '.join(SCENE_SETS)}); flags given beside it override its own")
     args = parser.parse_args(argv)
+    if args.scenes:  # the set's flags first, so that any given on the command line win
+        args = parser.parse_args(scene_flags(args.scenes) + list(sys.argv[1:] if argv is None else argv))
     if args.workers < 1:
         parser.error(f"--workers must be >= 1, got {args.workers}")
     try:
