@@ -53,7 +53,6 @@ def parse_args(argv=None):
     args = parser.parse_args(argv)
     if args.count < 1:
         parser.error(f"--count: expected at least 1, found {args.count}")
-    args.height, args.width = args.size
     for model in args.models:
         if model != "sgbm" and not Path(model).is_file():
             parser.error(f"{model}: no such checkpoint file")
@@ -108,7 +107,7 @@ def table(rows: dict, columns: list[str], motorcycle: bool) -> str:
 def main(argv=None) -> dict:
     args = parse_args(argv)
     names = args.only or list(SPLITS)
-    folders = {name: render_split(Path(args.splits_dir), name, args.count, args.height, args.width)
+    folders = {name: render_split(Path(args.splits_dir), name, args.count, *args.size)
                for name in names}
     datasets = {name: make_dataset("flyingthings3d", str(folder), "test") for name, folder in folders.items()}
     if not args.no_motorcycle:

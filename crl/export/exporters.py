@@ -19,7 +19,7 @@ from pathlib import Path
 import torch
 import torch.nn as nn
 
-NET_MULTIPLE = 64  # six stride-2 levels (SPEC §1)
+from crl.inference.fit import NET_MULTIPLE
 # The sides a dynamic-shape ExportedProgram accepts, in multiples of 64: 128 to 4096 pixels.
 # (A side of 64 makes the coarsest level 1 pixel, a size torch.export specialises; export
 # with dynamic=False for it.)
