@@ -76,3 +76,29 @@ def test_calibration_scaling_and_validation():
     assert scaled.baseline == 193.0 and scaled.cx is None and scaled.width is None
     with pytest.raises(ValueError, match="positive"):
         StereoCalibration(focal=0.0, baseline=1.0)
+
+
+def test_a_map_with_holes_goes_to_the_net_in_net_pixels_and_marks_what_is_known():
+    fit = InputFit.for_size(100, 150)  # resized to 128 x 192
+    disparity = torch.full((1, 1, 100, 150), 6.0)
+    disparity[..., 40:60, 70:80] = float("nan")
+    disparity[..., 0, 0] = float("inf")
+    net, known = fit.disparity_to_net(disparity)
+    assert net.shape == known.shape == (1, 1, 128, 192) and known.dtype == torch.bool
+    # Known values keep the map's value, scaled to net pixels; holes are not smeared into it.
+    torch.testing.assert_close(net[known], torch.full_like(net[known], 6.0 * 192 / 150))
+    assert not known[..., 64, 96] and known[..., 10, 10] and not known[..., 0, 0]
+    assert 0.9 < known.float().mean() < 0.99
+    # Back through from_net, the known part reads as it was.
+    back = fit.from_net(torch.where(known, net, torch.zeros_like(net)))
+    torch.testing.assert_close(back[..., 5:30, 5:60], disparity[..., 5:30, 5:60])
+
+
+def test_a_padded_map_leaves_the_border_unknown():
+    fit = InputFit.for_size(70, 130, mode="pad")
+    disparity = torch.rand(1, 1, 70, 130) * 20
+    net, known = fit.disparity_to_net(disparity)
+    assert net.shape == (1, 1, 128, 192)
+    torch.testing.assert_close(net[..., :70, :130], disparity)
+    assert bool(known[..., :70, :130].all()) and not bool(known[..., 70:, :].any())
+    assert not bool(known[..., :, 130:].any())

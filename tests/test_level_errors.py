@@ -7,7 +7,7 @@ import math
 import pytest
 import torch
 
-from crl.inference import Predictor, load_predictor
+from crl.inference import Predictor, fit_pair, load_predictor
 from crl.inference.levels import level_blobs, predict_levels
 from crl.metrics.resolution import truth_at_resolution
 from crl.models import default_model_path
@@ -165,3 +165,57 @@ def test_the_tool_refuses_a_folder_without_pairs(tmp_path, capsys):
     with pytest.raises(SystemExit):
         _tool().main(["--root", str(tmp_path)])
     assert "no FlyingThings3D samples found" in capsys.readouterr().err
+
+
+def test_stage2_handed_the_truth_sees_it_where_known_and_stage1s_answer_elsewhere(tmp_path):
+    predictor = Predictor.from_checkpoint(write_checkpoint(tmp_path / "cascade.pt", seed=3))
+    torch.manual_seed(0)
+    left, right = torch.rand(3, 100, 150), torch.rand(3, 100, 150)
+    truth = torch.full((1, 100, 150), 5.0)
+    truth[:, :, :20] = float("nan")  # the left border unknown, as in a real pair
+    plain = predict_levels(predictor, left, right)
+    handed = predict_levels(predictor, left, right, stage1_truth=truth)
+    assert list(handed) == STAGE1 + STAGE2
+    for name in STAGE1:  # stage 1's own levels either way
+        assert torch.equal(handed[name][0], plain[name][0])
+    # What stage 2 saw: the truth in net pixels where known, stage 1's answer elsewhere.
+    network = predictor.network
+    net_left, net_right, fit = fit_pair(left, right)
+    with torch.no_grad():
+        stage1 = network(left=net_left, right=net_right)["pr_s1"]
+        net_truth, known = fit.disparity_to_net(truth[None])
+        given = torch.where(known, net_truth, stage1)
+        expected = network.stages[1](left=net_left, right=net_right, pr_s1=given)["pr_s2"]
+    torch.testing.assert_close(handed["pr_s2"][0], fit.from_net(expected).clamp_min(0)[0])
+    assert not torch.equal(handed["pr_s2"][0], plain["pr_s2"][0])
+
+
+def test_only_a_cascade_can_be_handed_the_truth(tmp_path, capsys):
+    path = write_checkpoint(tmp_path / "stage1.pt", stages=("dispfulnet",))
+    with pytest.raises(ValueError, match="not a cascade"):
+        predict_levels(Predictor.from_checkpoint(path), torch.rand(3, 64, 128), torch.rand(3, 64, 128),
+                       stage1_truth=torch.ones(1, 64, 128))
+    with pytest.raises(SystemExit):
+        _tool().main(["--checkpoint", str(path), "--truth-to-stage2"])
+    assert "holds one net, not a cascade" in capsys.readouterr().err
+
+
+def test_refine_takes_stage2_blobs_only(tmp_path):
+    network = Predictor.from_checkpoint(write_checkpoint(tmp_path / "cascade.pt")).network
+    views = {"left": torch.rand(1, 3, 64, 128), "right": torch.rand(1, 3, 64, 128)}
+    with torch.no_grad():
+        outputs = network.refine(torch.full((1, 1, 64, 128), 3.0), blobs=["1:pr_s2_16"], **views)
+        assert outputs["1:pr_s2_16"].shape == (1, 1, 4, 8) and outputs["pr_s2"].shape == (1, 1, 64, 128)
+        with pytest.raises(KeyError, match="stage 2 only"):
+            network.refine(torch.zeros(1, 1, 64, 128), blobs=["0:pr_s1"], **views)
+
+
+def test_the_tool_hands_the_shipped_stage2_the_truth_on_a_folder(tmp_path, capsys):
+    root = _scenes(tmp_path / "scenes")
+    assert _tool().main(["--root", str(root), "--truth-to-stage2"]) == 0
+    output = capsys.readouterr().out
+    assert "stage 2 handed the truth" in output.splitlines()[0]
+    rows = _rows(output)
+    assert list(rows) == STAGE1 + STAGE2
+    # Handed the exact truth of synthetic scenes, stage 2 ends far nearer it than stage 1 does.
+    assert rows["pr_s2"][0] < rows["pr_s1"][0]

@@ -9,6 +9,12 @@ scores no better than a coarser one adds nothing the coarser did not have.
     python tools/level_errors.py                         # the shipped model on Motorcycle
     python tools/level_errors.py --checkpoint runs/crl/2_2F/model_final.pt
     python tools/level_errors.py --root SCENES --limit 16    # a FlyingThings3D-layout test split
+    python tools/level_errors.py --truth-to-stage2           # stage 2 handed the truth
+
+With --truth-to-stage2 (a cascade only), stage 2 is handed the ground truth as stage 1's
+answer (stage 1's own where the truth is unknown): a stage 2 that has learned to correct
+only what is wrong scores near the truth's own row; what it scores above that is what it
+moves a right answer by.
 """
 
 import argparse
@@ -39,7 +45,7 @@ def samples(args):
     return (dataset[index] for index in range(min(len(dataset), args.limit or len(dataset))))
 
 
-def level_table(predictor, pairs) -> list:
+def level_table(predictor, pairs, truth_to_stage2=False) -> list:
     """[(level, its size in the net, its MetricAccumulator, the truth at that size's)]."""
     from crl.inference.levels import predict_levels
     from crl.metrics import MetricAccumulator
@@ -49,7 +55,8 @@ def level_table(predictor, pairs) -> list:
     for sample in pairs:
         truth = sample["disparity"][0]
         image_height, image_width = truth.shape
-        levels = predict_levels(predictor, sample["left"], sample["right"])
+        levels = predict_levels(predictor, sample["left"], sample["right"],
+                                stage1_truth=sample["disparity"] if truth_to_stage2 else None)
         full_size = levels[next(reversed(levels))][1]
         for name, (disparity, size) in levels.items():
             model, floor = rows.setdefault(
@@ -68,6 +75,8 @@ def main(argv=None) -> int:
     parser.add_argument("--root", help="a FlyingThings3D-layout folder (default: the bundled Motorcycle pair)")
     parser.add_argument("--split", default="test", help="with --root: the split (default test)")
     parser.add_argument("--limit", type=int, help="with --root: only the first N pairs")
+    parser.add_argument("--truth-to-stage2", action="store_true",
+                        help="hand stage 2 the ground truth as stage 1's answer (a cascade only)")
     args = parser.parse_args(argv)
     if args.limit is not None and args.limit < 1:
         parser.error(f"--limit {args.limit}: expected a positive number of pairs")
@@ -85,8 +94,12 @@ def main(argv=None) -> int:
         pairs = samples(args)
     except StereoDataError as error:
         parser.error(f"--root: {error}")
-    rows = level_table(load_predictor(checkpoint), pairs)
-    print(f"| {Path(checkpoint).name} | size in the net | EPE / 3PE | the truth at that size |")
+    predictor = load_predictor(checkpoint)
+    if args.truth_to_stage2 and getattr(predictor.network, "stages", None) is None:
+        parser.error(f"--truth-to-stage2: {checkpoint} holds one net, not a cascade")
+    rows = level_table(predictor, pairs, args.truth_to_stage2)
+    given = ", stage 2 handed the truth" if args.truth_to_stage2 else ""
+    print(f"| {Path(checkpoint).name}{given} | size in the net | EPE / 3PE | the truth at that size |")
     print("|---|---|---:|---:|")
     for name, size, model, floor in rows:
         print(f"| {name} | {size[0]} x {size[1]} | {pooled_cell(model)} | {pooled_cell(floor)} |")

@@ -64,6 +64,24 @@ class InputFit:
         # Net-input pixels -> original pixels: scale by the width ratio (DispNet protocol).
         return out * (self.width / self.net_width)
 
+    def disparity_to_net(self, disparity):
+        """The inverse of `from_net` for a map with holes: disparity N x 1 x H x W in pixels
+        of the original image (NaN or inf = unknown) -> (N x 1 x net_h x net_w in net-input
+        pixels, the same shape of bools: known). Resizing averages only known pixels and
+        calls a net pixel known where at least 99% of its bilinear weight is; padding leaves
+        the added border unknown."""
+        known = torch.isfinite(disparity)
+        values = torch.where(known, disparity, torch.zeros_like(disparity)).float()
+        if self.mode == "pad":
+            pad = (0, self.net_width - self.width, 0, self.net_height - self.height)
+            return F.pad(values, pad), F.pad(known.float(), pad) > 0.5
+        size = (self.net_height, self.net_width)
+        sums = F.interpolate(values, size=size, mode="bilinear", align_corners=False)
+        shares = F.interpolate(known.float(), size=size, mode="bilinear", align_corners=False)
+        net_known = shares > 0.99
+        net_values = torch.where(net_known, sums / shares.clamp_min(1e-6), torch.zeros_like(sums))
+        return net_values * (self.net_width / self.width), net_known
+
 
 def check_min_size(height, width, what="image"):
     """Refuse an image under MIN_SIDE pixels a side; `what` names it in the message."""

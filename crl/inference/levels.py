@@ -13,6 +13,7 @@ import re
 import torch
 
 from crl.inference.fit import fit_pair
+from crl.net.cascade import STAGE1_DISPARITY
 
 PREDICTION_BLOB = re.compile(r"^pr_s(?P<stage>\d+)(?:_(?P<downscale>\d+))?$")
 
@@ -38,17 +39,30 @@ def level_blobs(network) -> list:
 
 
 @torch.no_grad()
-def predict_levels(predictor, left, right) -> dict:
+def predict_levels(predictor, left, right, stage1_truth=None) -> dict:
     """left, right: 3 x H x W in [0, 1] -> {level: (1 x H x W disparity, (h, w) the level's
     size in the net)}, coarse to fine, stage by stage; the keys are the blob names without
-    the stage prefix ("pr_s1_64", ..., "pr_s2"). One pass of the whole pair (no bands)."""
-    requests = level_blobs(predictor.network)
+    the stage prefix ("pr_s1_64", ..., "pr_s2"). One pass of the whole pair (no bands).
+
+    stage1_truth (1 x H x W, NaN or inf = unknown; a cascade only): stage 2 is handed the
+    truth as stage 1's answer, stage 1's own where the truth is unknown, so that its levels
+    show what stage 2 does to a right input. Stage 1's levels are its own either way."""
+    network = predictor.network
+    requests = level_blobs(network)
+    if stage1_truth is not None and getattr(network, "stages", None) is None:
+        raise ValueError("stage1_truth: the model is one net, not a cascade; there is no stage 2 "
+                         "to hand the truth to")
     net_left, net_right, fit = fit_pair(left.float(), right.float(), predictor.fit_mode)
     net_left, net_right = (view.to(predictor.device, memory_format=predictor.memory_format)
                            for view in (net_left, net_right))
     dtype = predictor.autocast_dtype
     with torch.autocast(predictor.device.type, dtype=dtype, enabled=dtype is not None):
-        outputs = predictor.network(left=net_left, right=net_right, blobs=requests)
+        outputs = network(left=net_left, right=net_right, blobs=requests)
+        if stage1_truth is not None:
+            truth, known = fit.disparity_to_net(stage1_truth.float()[None].to(predictor.device))
+            given = torch.where(known, truth, outputs[STAGE1_DISPARITY].float())
+            stage2 = [request for request in requests if request.startswith("1:")]
+            outputs.update(network.refine(given, blobs=stage2, left=net_left, right=net_right))
     levels = {}
     for request in requests:
         level = outputs[request].float()

@@ -102,6 +102,21 @@ class Cascade(nn.Module):
             outputs.update((f"{stage}:{name}", values[name]) for name in names)
         return outputs
 
+    def refine(self, stage1_disparity: torch.Tensor, blobs=None, **inputs) -> dict:
+        """Stage 2 alone, on a stage-1 disparity the caller gives (N x 1 x H x W at the size
+        of `left`, in its pixels): what stage 2 makes of any input, the truth included.
+        Returns stage 2's outputs and any requested `"1:blob"`."""
+        names = []
+        for request in blobs or ():
+            stage, _, name = request.partition(":")
+            if stage != "1" or not name:
+                raise KeyError(f"blobs: refine runs stage 2 only, expected '1:blob', found {request!r}")
+            names.append(name)
+        second = self._run(1, {**inputs, STAGE1_DISPARITY: stage1_disparity}, names)
+        outputs = {name: second[name] for name in self.stages[1].output_names}
+        outputs.update((f"1:{name}", second[name]) for name in names)
+        return outputs
+
     def total_loss(self, outputs: dict, stages=(0, 1)) -> torch.Tensor:
         """sum of loss_weight x loss top over the loss tops of the given stages (both by
         default; `stages=(1,)` when stage 1 is frozen)."""
