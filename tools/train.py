@@ -53,6 +53,16 @@ def parse_edge_weight(text):
     return weight
 
 
+def parse_probability(text):
+    try:
+        probability = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a probability, got {text!r}") from None
+    if not 0 <= probability <= 1:
+        raise argparse.ArgumentTypeError(f"expected a probability in [0, 1], got {text}")
+    return probability
+
+
 def parse_key_values(items):
     """['length=8', 'height=128'] -> {'length': 8, 'height': 128} (ints / floats when they parse)."""
     result = {}
@@ -130,6 +140,10 @@ def build_parser():
     p.add_argument("--edge-weight", type=parse_edge_weight, default=0.0, metavar="W",
                    help="weigh the loss's errors within 2 px of a depth edge of the ground truth "
                         "by 1 + W (default 0: the paper's plain L1; docs/training.md)")
+    p.add_argument("--stage2-truth-mix", type=parse_probability, default=0.0, metavar="P",
+                   help="cascade segments: with probability P a sample's stage-1 map is moved a "
+                        "uniform share of the way to the truth before stage 2 sees it (default 0: "
+                        "stage 1's own, the paper's way; docs/training.md)")
     return p
 
 
@@ -149,7 +163,8 @@ def options_from_args(args):
         image_every=args.image_every, snapshot=args.snapshot,
         keep_checkpoints=args.keep_checkpoints, display=args.display,
         device=args.device, channels_last=not args.no_channels_last, bf16=args.bf16,
-        winograd=args.winograd, edge_weight=args.edge_weight)
+        winograd=args.winograd, edge_weight=args.edge_weight,
+        stage2_truth_mix=args.stage2_truth_mix)
 
 
 def main(argv=None):

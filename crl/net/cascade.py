@@ -36,6 +36,9 @@ class Cascade(nn.Module):
         self.stages = nn.ModuleList([stage1, stage2])
         self.upsample = Resample("LINEAR", antialias=False) if upsample else None
         self.frozen = set()
+        # Training only: (stage-1 disparity, disp_gt) -> the map stage 2 is given
+        # (crl.train.truth_mix); None gives it stage 1's own.
+        self.stage1_transform = None
         self.input_names = list(dict.fromkeys(
             stage1.input_names + [n for n in stage2.input_names if n != STAGE1_DISPARITY]))
         self.loss_weights = {**stage1.loss_weights, **stage2.loss_weights}
@@ -94,7 +97,10 @@ class Cascade(nn.Module):
         disparity = first[stage1.disparity_blob]
         if self.upsample is not None:
             disparity = self.upsample(disparity, inputs["left"])
-        second = self._run(1, {**inputs, STAGE1_DISPARITY: disparity}, requests[1])
+        given = disparity
+        if self.training and self.stage1_transform is not None and "disp_gt" in inputs:
+            given = self.stage1_transform(disparity, inputs["disp_gt"])
+        second = self._run(1, {**inputs, STAGE1_DISPARITY: given}, requests[1])
         outputs = {name: first[name] for name in stage1.output_names}
         outputs[STAGE1_DISPARITY] = disparity
         outputs.update((name, second[name]) for name in self.stages[1].output_names)

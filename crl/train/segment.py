@@ -24,6 +24,7 @@ from crl.train.run_log import NullRunLog, RunLog
 from crl.train.schedule import parse_schedule
 from crl.train.solver_config import load_solver
 from crl.train.trainer import LoopSettings, Trainer
+from crl.train.truth_mix import mix_truth_into_stage2
 from crl.train.validation import Validator, ValidatorSet
 
 # The held-out split each dataset validates on (FlyingThings3D has no val split; the
@@ -71,6 +72,7 @@ class SegmentOptions:
     bf16: bool = False                 # the forward's convolutions in bfloat16 (torch.autocast)
     winograd: bool = False             # the forward's wide 3 x 3 convolutions by Winograd (CPU fp32)
     edge_weight: float = 0.0           # errors near depth edges weigh 1 + this (crl.layers.loss)
+    stage2_truth_mix: float = 0.0      # share of samples whose stage-1 map is mixed toward the truth
 
 
 def set_seeds(seed):
@@ -210,6 +212,8 @@ def _train(options, segment, context):
         use_winograd(model)
     if options.edge_weight:
         weigh_depth_edges(model, options.edge_weight)
+    if options.stage2_truth_mix:
+        mix_truth_into_stage2(model, options.stage2_truth_mix)
     train_data, val_data = make_training_data(options, segment)
     batch_size = options.batch or segment.default_batch_size
     transform = make_transform(options)
