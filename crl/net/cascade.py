@@ -78,6 +78,24 @@ class Cascade(nn.Module):
                 return stage(blobs=blobs, **feed)
         return stage(blobs=blobs, **feed)
 
+    @staticmethod
+    def _split_requests(blobs) -> list:
+        """["0:conv3", "1:res_1"] -> [[stage 1's names], [stage 2's names]]."""
+        requests = [[], []]
+        for request in blobs or ():
+            stage, _, name = request.partition(":")
+            if stage not in ("0", "1") or not name:
+                raise KeyError(f"blobs: expected 'stage:blob' with stage 0 or 1, found {request!r}")
+            requests[int(stage)].append(name)
+        return requests
+
+    def _second_stage(self, stage1_disparity, names, inputs) -> dict:
+        """Stage 2 on the given stage-1 disparity: its outputs and the requested "1:blob"s."""
+        second = self._run(1, {**inputs, STAGE1_DISPARITY: stage1_disparity}, names)
+        outputs = {name: second[name] for name in self.stages[1].output_names}
+        outputs.update((f"1:{name}", second[name]) for name in names)
+        return outputs
+
     def forward(self, blobs=None, **inputs) -> dict:
         """inputs by name (left, right[, disp_gt]) -> outputs of both stages, plus `pr_s1`
         (stage 1's full-resolution disparity) and any requested `"k:blob"`."""
@@ -86,12 +104,7 @@ class Cascade(nn.Module):
         if missing or unknown:
             raise TypeError(f"cascade: expected inputs {self.input_names}, missing {missing}, "
                             f"unexpected {unknown}")
-        requests = [[], []]
-        for request in blobs or ():
-            stage, _, name = request.partition(":")
-            if stage not in ("0", "1") or not name:
-                raise KeyError(f"blobs: expected 'stage:blob' with stage 0 or 1, found {request!r}")
-            requests[int(stage)].append(name)
+        requests = self._split_requests(blobs)
         stage1 = self.stages[0]
         first = self._run(0, inputs, requests[0] + [stage1.disparity_blob])
         disparity = first[stage1.disparity_blob]
@@ -100,28 +113,21 @@ class Cascade(nn.Module):
         given = disparity
         if self.training and self.stage1_transform is not None and "disp_gt" in inputs:
             given = self.stage1_transform(disparity, inputs["disp_gt"])
-        second = self._run(1, {**inputs, STAGE1_DISPARITY: given}, requests[1])
         outputs = {name: first[name] for name in stage1.output_names}
         outputs[STAGE1_DISPARITY] = disparity
-        outputs.update((name, second[name]) for name in self.stages[1].output_names)
-        for stage, names, values in ((0, requests[0], first), (1, requests[1], second)):
-            outputs.update((f"{stage}:{name}", values[name]) for name in names)
+        outputs.update(self._second_stage(given, requests[1], inputs))
+        outputs.update((f"0:{name}", first[name]) for name in requests[0])
         return outputs
 
     def refine(self, stage1_disparity: torch.Tensor, blobs=None, **inputs) -> dict:
         """Stage 2 alone, on a stage-1 disparity the caller gives (N x 1 x H x W at the size
         of `left`, in its pixels): what stage 2 makes of any input, the truth included.
         Returns stage 2's outputs and any requested `"1:blob"`."""
-        names = []
-        for request in blobs or ():
-            stage, _, name = request.partition(":")
-            if stage != "1" or not name:
-                raise KeyError(f"blobs: refine runs stage 2 only, expected '1:blob', found {request!r}")
-            names.append(name)
-        second = self._run(1, {**inputs, STAGE1_DISPARITY: stage1_disparity}, names)
-        outputs = {name: second[name] for name in self.stages[1].output_names}
-        outputs.update((f"1:{name}", second[name]) for name in names)
-        return outputs
+        requests = self._split_requests(blobs)
+        if requests[0]:
+            raise KeyError(f"blobs: refine runs stage 2 only, expected '1:blob', found "
+                           f"{['0:' + name for name in requests[0]]}")
+        return self._second_stage(stage1_disparity, requests[1], inputs)
 
     def total_loss(self, outputs: dict, stages=(0, 1)) -> torch.Tensor:
         """sum of loss_weight x loss top over the loss tops of the given stages (both by

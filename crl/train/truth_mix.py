@@ -45,9 +45,6 @@ class TruthMix:
         toward_truth = disparity + share * (torch.nan_to_num(truth, nan=0.0, posinf=0.0) - disparity)
         return torch.where(known, toward_truth, disparity)
 
-    def __repr__(self) -> str:
-        return f"TruthMix({self.probability:g})"
-
 
 def mix_truth_into_stage2(model, probability: float) -> TruthMix:
     """Give the cascade of a SegmentModel a TruthMix for the stage-1 map stage 2 sees."""
