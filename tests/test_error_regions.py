@@ -6,6 +6,7 @@ import pytest
 
 from crl.metrics.regions import (
     REGIONS,
+    border_bands,
     disparity_bands,
     edge_distance_bands,
     errors_by_region,
@@ -110,6 +111,37 @@ def test_edge_distance_bands_refuse_edges_that_do_not_increase(edges):
         edge_distance_bands(np.ones((4, 4), np.float32), edges)
 
 
+def test_border_bands_split_by_the_nearest_side_and_the_distance_from_it():
+    _, truth = _scene()  # 64 x 96, no ground truth at (0, 0)
+    bands = border_bands(truth, [4, 8])
+    assert list(bands) == [f"{side} {band}" for side in ("top", "bottom", "left", "right")
+                           for band in ("< 4", "4-8")] + ["inner"]
+    stacked = np.stack(list(bands.values())).sum(axis=0)
+    assert np.array_equal(stacked, (truth > 0).astype(stacked.dtype))
+    assert bands["top < 4"][0, 40] and bands["top 4-8"][7, 40] and bands["inner"][8, 40]
+    assert bands["bottom < 4"][63, 40] and bands["bottom 4-8"][56, 40] and bands["inner"][55, 40]
+    assert bands["left < 4"][30, 3] and bands["right 4-8"][30, 88] and bands["inner"][30, 87]
+    assert bands["top < 4"][2, 2]  # a corner's tie goes to the first side
+    assert not any(band[0, 0] for band in bands.values())  # no ground truth there
+
+
+def test_a_bias_at_one_side_shows_in_that_sides_bands_only():
+    truth = np.full((40, 60), 20.0, np.float32)
+    read = truth.copy()
+    read[-5:] += 2.0  # the bottom 5 rows read nearer
+    figures = errors_by_region(read, truth, border_bands(truth, [5, 10]))
+    assert figures["bottom < 5"]["bias"] > 1.5  # its corners' pixels nearer a side go to that side
+    assert 0.0 < figures["left < 5"]["bias"] < 0.5 and 0.0 < figures["right < 5"]["bias"] < 0.5
+    untouched = ["top < 5", "top 5-10", "bottom 5-10", "left 5-10", "right 5-10", "inner"]
+    assert all(figures[name]["bias"] == 0.0 for name in untouched)
+
+
+@pytest.mark.parametrize("edges", [[], [0, 4], [8, 4]])
+def test_border_bands_refuse_edges_that_do_not_increase(edges):
+    with pytest.raises(ValueError, match="border_bands: expected increasing positive edges"):
+        border_bands(np.ones((4, 4), np.float32), edges)
+
+
 def test_region_masks_refuse_views_of_another_size():
     view, truth = _scene()
     with pytest.raises(ValueError, match="differ in size"):
@@ -124,7 +156,7 @@ def test_the_tool_scores_the_shipped_model_on_motorcycle(capsys):
     assert _tool().main(["--no-sgbm"]) == 0
     output = capsys.readouterr().out.splitlines()
     tables = "\n".join(output).split("\n\n")
-    lines, bands, distances, away = (table.splitlines() for table in tables)
+    lines, bands, distances, away, sides = (table.splitlines() for table in tables)
     assert lines[0].startswith("| EPE / 3PE | depth edges (")
     assert [line.split("|")[1].strip() for line in lines[2:]] == ["default.pt pr_s1", "default.pt pr_s2"]
     epes = [float(cell.split("/")[0]) for cell in lines[3].split("|")[2:6]]
@@ -132,12 +164,14 @@ def test_the_tool_scores_the_shipped_model_on_motorcycle(capsys):
     assert bands[0].startswith("| EPE / bias, true disparity (px) | < 20 (")
     assert distances[0].startswith("| EPE / 3PE, px from a depth edge | < 2 (")
     assert away[0].startswith("| EPE / bias, true disparity (px), >= 20 px from edges | < 20 (")
-    for table in (bands, distances, away):
+    assert sides[0].startswith("| EPE / bias, px from the nearest side | top < 16 (")
+    assert "| inner (" in sides[0]
+    for table in (bands, distances, away, sides):
         assert [line.split("|")[1].strip() for line in table[2:]] == ["default.pt pr_s1", "default.pt pr_s2"]
     # The first three tables pool the same pixels: their "all" columns agree.
     def overall(table):
         return table[3].split("|")[-2].split("/")[0]
-    assert overall(lines) == overall(bands) == overall(distances)
+    assert overall(lines) == overall(bands) == overall(distances) == overall(sides)
     # The pixels far from edges are a subset, and the easier part of the pair.
     assert float(overall(away)) < float(overall(lines))
 
@@ -153,6 +187,7 @@ def test_the_tool_refuses_bands_that_do_not_increase(capsys):
     (["--edge-distances", "near"], "comma-separated distances"),
     (["--away", "0"], "a positive distance"),
     (["--away", "far"], "a positive distance"),
+    (["--border-distances", "32,16"], "increasing positive distances"),
 ])
 def test_the_tool_refuses_bad_distances(argv, words, capsys):
     with pytest.raises(SystemExit):

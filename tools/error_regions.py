@@ -5,12 +5,15 @@ texture, the rest; crl.metrics.regions) and over all of them, per stage of each 
 for SGBM; then EPE and the mean signed error (bias: positive reads nearer than the truth)
 in bands of true disparity, far to near; then EPE and 3PE by distance from the nearest
 depth edge; then the disparity bands again over the pixels away from every depth edge
-(a bias that is gone there came from smoothing across the edges).
+(a bias that is gone there came from smoothing across the edges); then EPE and bias by the
+image side a pixel is nearest and its distance from it (a bias at one side is something the
+net learned of scenes' borders, not of this one).
 
     python tools/error_regions.py                        # the shipped model and SGBM
     python tools/error_regions.py --checkpoint A.pt --checkpoint B.pt --no-sgbm
     python tools/error_regions.py --bands 15,30,45       # other disparity bands (px)
     python tools/error_regions.py --edge-distances 3,10 --away 30
+    python tools/error_regions.py --border-distances 8,16,32
 """
 
 import argparse
@@ -91,11 +94,16 @@ def main(argv=None) -> int:
                              "(default 2,5,10,20,40)")
     parser.add_argument("--away", type=positive_distance, default=20.0, metavar="R",
                         help="the last table keeps the pixels at least R px from every depth edge (default 20)")
+    parser.add_argument("--border-distances", type=band_edges("distances"), default=[16.0, 32.0],
+                        metavar="R1,R2,...",
+                        help="distances (px) from the nearest image side that split the fifth table "
+                             "(default 16,32)")
     args = parser.parse_args(argv)
     from crl.baselines import SGBM
     from crl.data.motorcycle import load_motorcycle
     from crl.inference import load_predictor
-    from crl.metrics.regions import disparity_bands, edge_distance, edge_distance_bands, region_masks
+    from crl.metrics.regions import (border_bands, disparity_bands, edge_distance, edge_distance_bands,
+                                      region_masks)
     from crl.models import default_model_path
 
     checkpoints = args.checkpoint or [str(default_model_path())]
@@ -123,6 +131,9 @@ def main(argv=None) -> int:
     away = edge_distance(truth) >= args.away
     print_table(f"EPE / bias, true disparity (px), >= {args.away:g} px from edges", rows, truth,
                 {name: mask & away for name, mask in bands.items()}, band_cell)
+    print()
+    print_table("EPE / bias, px from the nearest side", rows, truth, border_bands(truth, args.border_distances),
+                band_cell)
     return 0
 
 

@@ -12,7 +12,10 @@ statistics of the training scenes speak of the same pixels.
 each region's `bias` (the mean signed error) tells a net that reads far surfaces too near and
 near ones too far (a squeeze toward the middle of the range) from one that is only noisy.
 `edge_distance_bands` splits them by their distance from the nearest depth edge: a map
-smoothed across its edges is off near them and right far from them.
+smoothed across its edges is off near them and right far from them. `border_bands` splits
+them by the image side they are nearest and their distance from it: a net's convolutions see
+their zero padding there, and what it has learned of scenes' borders (the bottom rows are
+mostly floor, the nearest surface) shows as a bias at one side.
 """
 
 from __future__ import annotations
@@ -100,6 +103,34 @@ def edge_distance_bands(truth: np.ndarray, edges) -> dict[str, np.ndarray]:
     `edges` (px) from the nearest depth edge: "< e1", ..., ">= en"; disjoint, covering them all."""
     valid = np.isfinite(truth) & (truth > 0)
     return _bands(edge_distance(truth), valid, edges, "edge_distance_bands")
+
+
+BORDER_SIDES = ("top", "bottom", "left", "right")
+
+
+def border_bands(truth: np.ndarray, edges) -> dict[str, np.ndarray]:
+    """{band: H x W bool} of the pixels with ground truth by the image side they are nearest
+    (ties go to the side first in BORDER_SIDES) and their distance (px, 0 on the outer
+    row or column) from it, split at the increasing `edges`: "top < e1", "top e1-e2", ...,
+    "right ...", then "inner" (at least the last edge from every side); disjoint, covering
+    them all."""
+    edges = [float(edge) for edge in edges]
+    if not valid_band_edges(edges):
+        raise ValueError(f"border_bands: expected increasing positive edges, got {edges}")
+    height, width = truth.shape
+    rows, columns = np.mgrid[:height, :width]
+    distances = np.stack([rows, height - 1 - rows, columns, width - 1 - columns])
+    nearest = distances.argmin(axis=0)
+    distance = distances.min(axis=0)
+    valid = np.isfinite(truth) & (truth > 0)
+    bounds = [0.0, *edges]
+    names = [f"< {edges[0]:g}", *(f"{a:g}-{b:g}" for a, b in zip(edges, edges[1:]))]
+    bands = {}
+    for index, side in enumerate(BORDER_SIDES):
+        for name, low, high in zip(names, bounds, bounds[1:]):
+            bands[f"{side} {name}"] = valid & (nearest == index) & (distance >= low) & (distance < high)
+    bands["inner"] = valid & (distance >= edges[-1])
+    return bands
 
 
 def errors_by_region(disparity: np.ndarray, truth: np.ndarray, masks: dict[str, np.ndarray]) -> dict:
