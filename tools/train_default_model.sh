@@ -20,7 +20,8 @@
 # then START=OUT4/model.pt SEED=2 --long OUT5, the same from OUT5 into OUT6 and from OUT6 into
 # OUT7, and OUT7/model.pt copied over it; then the same from OUT7 into OUT8, OUT8 into OUT9 and
 # OUT9 into OUT10, and OUT10/model.pt copied over it; then OUT10 into OUT11, OUT11 into OUT12
-# and OUT12 into OUT13, and OUT13/model.pt copied over it).
+# and OUT12 into OUT13, and OUT13/model.pt copied over it; then OUT13 into OUT14, and
+# OUT14/model.pt copied over it).
 # Rerunning the same command continues where a killed run stopped; finished segments are
 # skipped. SEED=N (default 1) sets the training seed (which crops, in which order, with which
 # augmentation); the scenes are the same for every seed. START=FILE trains FILE (a model.pt
