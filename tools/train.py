@@ -106,6 +106,9 @@ def build_parser():
                         f"[0, SIGMA] (default {noise:g}, of the [0, 1] range)")
     p.add_argument("--augment-zoom", type=float, nargs=2, default=(zoom_low, zoom_high), metavar=("LOW", "HIGH"),
                    help=f"DispNet augmentation: the zoom's range, log-uniform (default {zoom_low:g} {zoom_high:g})")
+    p.add_argument("--augment-vflip", type=parse_probability, default=0.0, metavar="P",
+                   help="turn a share P of the samples upside down, both views and the truth "
+                        "(default 0; a rectified pair stays rectified; docs/training.md)")
     start = p.add_mutually_exclusive_group()
     start.add_argument("--weights", action="append", default=[], metavar="FILE",
                        help="initialise from this checkpoint's weights only (repeatable: each "
@@ -156,6 +159,7 @@ def options_from_args(args):
         dataset_options=parse_key_values(args.data_option), iters=args.iters, batch=args.batch,
         crop=args.crop, augment=args.augment, augment_ramp=args.augment_ramp,
         augment_noise=args.augment_noise, augment_zoom=tuple(args.augment_zoom),
+        augment_vflip=args.augment_vflip,
         weights=tuple(args.weights), resume=args.resume, seed=args.seed,
         workers=args.workers, val_every=args.val_every, val_samples=args.val_samples,
         val_split=args.val_split, val_real=tuple(args.val_real), no_validation=args.no_validation,

@@ -6,7 +6,7 @@ dicts with `left`, `right` (float32 3 x H x W RGB in [0, 1]), `disparity` (float
 """
 
 from crl.data import flyingthings3d, kitti2015, middlebury2014, motorcycle, synthetic  # noqa: F401 -- register
-from crl.data.augment import Compose, DispNetAugment, RandomCrop
+from crl.data.augment import Compose, DispNetAugment, RandomCrop, VerticalFlip
 from crl.data.calibration import StereoCalibration
 from crl.data.errors import StereoDataError
 from crl.data.flyingthings3d import FlyingThings3D

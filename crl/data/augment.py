@@ -249,6 +249,32 @@ class RandomCrop:
         return result
 
 
+class VerticalFlip:
+    """Callable `flip(sample, generator=None)`: with probability p, every per-pixel field
+    turned upside down. A rectified pair stays rectified when both views are flipped in y,
+    and each pixel keeps its disparity, so this breaks no geometry; it takes away the
+    cue that the picture's bottom is the nearest surface, which synthetic scenes with
+    ground planes teach and real pairs need not follow."""
+
+    def __init__(self, probability: float, seed=0):
+        if not 0.0 <= probability <= 1.0:
+            raise ValueError(f"VerticalFlip: expected a probability in [0, 1], got {probability:g}")
+        self.probability = float(probability)
+        self.generator = torch.Generator().manual_seed(seed)
+
+    def __call__(self, sample: dict, generator: torch.Generator | None = None,
+                 iteration: int | None = None) -> dict:
+        generator = self.generator if generator is None else generator
+        if float(torch.rand((), generator=generator)) >= self.probability:
+            return sample
+        height, width = sample["left"].shape[-2:]
+        result = dict(sample)
+        for key, value in sample.items():
+            if torch.is_tensor(value) and value.dim() == 3 and value.shape[-2:] == (height, width):
+                result[key] = value.flip(-2)
+        return result
+
+
 class Compose:
     """Chains sample transforms that take (sample, generator=None)."""
 

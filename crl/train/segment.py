@@ -51,6 +51,7 @@ class SegmentOptions:
     augment_ramp: int = 0              # DispNet augmentation reaches full strength after N its
     augment_noise: float = 0.04        # DispNet augmentation: the per-view noise sigma's upper bound
     augment_zoom: tuple = (0.82, 1.8)  # DispNet augmentation: the zoom's range (log-uniform)
+    augment_vflip: float = 0.0         # share of samples turned upside down (crl.data.VerticalFlip)
     weights: tuple = ()                # initialise from these checkpoints (no resume)
     resume: str = ""                   # continue the run in this folder exactly
     seed: int = 1
@@ -130,7 +131,17 @@ def make_training_data(options, segment):
 
 
 def make_transform(options):
-    """The per-sample training transform that yields `options.crop`-sized samples."""
+    """The per-sample training transform that yields `options.crop`-sized samples, then
+    turns `options.augment_vflip` of them upside down."""
+    from crl.data import Compose, VerticalFlip
+
+    crop = _make_crop_transform(options)
+    if not options.augment_vflip:
+        return crop
+    return Compose([crop, VerticalFlip(options.augment_vflip)])
+
+
+def _make_crop_transform(options):
     from crl.data import DispNetAugment, RandomCrop
 
     if options.augment == "crop":
