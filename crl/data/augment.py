@@ -28,6 +28,14 @@ import torch.nn.functional as F
 _VIEWS = ("left", "right")
 
 
+def _pixel_fields(sample: dict):
+    """(key, value) of the sample's per-pixel fields: the C x H x W tensors of the views' size."""
+    height, width = sample["left"].shape[-2:]
+    for key, value in sample.items():
+        if torch.is_tensor(value) and value.dim() == 3 and value.shape[-2:] == (height, width):
+            yield key, value
+
+
 def _uniform(generator: torch.Generator, low: float, high: float, size=()) -> torch.Tensor:
     return low + (high - low) * torch.rand(size, generator=generator)
 
@@ -67,9 +75,7 @@ def apply_spatial(sample: dict, params: SpatialParams) -> dict:
     height, width = sample["left"].shape[-2:]
     grid = _sampling_grid(params, height, width)
     result = dict(sample)
-    for key, value in sample.items():
-        if not (torch.is_tensor(value) and value.dim() == 3 and value.shape[-2:] == (height, width)):
-            continue
+    for key, value in _pixel_fields(sample):
         if key in _VIEWS:
             resampled = F.grid_sample(
                 value[None].float(), grid, mode="bilinear", padding_mode="border", align_corners=False
@@ -243,9 +249,8 @@ class RandomCrop:
         top = int(torch.randint(height - crop_height + 1, (), generator=generator))
         left = int(torch.randint(width - crop_width + 1, (), generator=generator))
         result = dict(sample)
-        for key, value in sample.items():
-            if torch.is_tensor(value) and value.dim() == 3 and value.shape[-2:] == (height, width):
-                result[key] = value[:, top : top + crop_height, left : left + crop_width].clone()
+        for key, value in _pixel_fields(sample):
+            result[key] = value[:, top : top + crop_height, left : left + crop_width].clone()
         return result
 
 
@@ -267,11 +272,9 @@ class VerticalFlip:
         generator = self.generator if generator is None else generator
         if float(torch.rand((), generator=generator)) >= self.probability:
             return sample
-        height, width = sample["left"].shape[-2:]
         result = dict(sample)
-        for key, value in sample.items():
-            if torch.is_tensor(value) and value.dim() == 3 and value.shape[-2:] == (height, width):
-                result[key] = value.flip(-2)
+        for key, value in _pixel_fields(sample):
+            result[key] = value.flip(-2)
         return result
 
 
