@@ -22,20 +22,22 @@ from crl.baselines import resolve_method  # noqa: E402
 from crl.data import make_dataset  # noqa: E402
 from crl.metrics import evaluate, format_table  # noqa: E402
 
-DATASETS = ("flyingthings3d", "kitti2015", "middlebury2014", "motorcycle", "synthetic")
+DATASETS = ("flyingthings3d", "kitti2015", "middlebury0506", "middlebury2014", "motorcycle", "synthetic")
 # The split each dataset is evaluated on unless --split says otherwise.
 DEFAULT_SPLITS = {
     "flyingthings3d": "test",
     "kitti2015": "val",
+    "middlebury0506": "val",
     "middlebury2014": "all",
     "motorcycle": "all",
     "synthetic": "test",
 }
-NEEDS_ROOT = ("flyingthings3d", "kitti2015", "middlebury2014")
+NEEDS_ROOT = ("flyingthings3d", "kitti2015", "middlebury0506", "middlebury2014")
 
 
 EPILOG = """examples:
   tools/evaluate.py --dataset motorcycle --method sgbm
+  tools/evaluate.py --dataset middlebury0506 --root ../shared/data/middlebury0506 --method sgbm
   tools/evaluate.py --dataset kitti2015 --root /data/kitti2015 --method runs/crl/5_0K/model_final.pt
   crl infer --left 'MiddEval3/trainingQ/*/im0.png' --right 'MiddEval3/trainingQ/*/im1.png' --output preds/
   tools/evaluate.py --dataset middlebury2014 --root MiddEval3/trainingQ --method preds/

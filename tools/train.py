@@ -63,6 +63,13 @@ def parse_probability(text):
     return probability
 
 
+def parse_share(text):
+    share = parse_probability(text)
+    if not 0 < share < 1:
+        raise argparse.ArgumentTypeError(f"expected a share strictly between 0 and 1, got {text}")
+    return share
+
+
 def parse_key_values(items):
     """['length=8', 'height=128'] -> {'length': 8, 'height': 128} (ints / floats when they parse)."""
     result = {}
@@ -91,6 +98,11 @@ def build_parser():
     p.add_argument("--data-root", default="", help="dataset folder (not needed for synthetic)")
     p.add_argument("--data-option", action="append", default=[], metavar="KEY=VALUE",
                    help="extra make_dataset option, repeatable (e.g. length=64 for synthetic)")
+    p.add_argument("--mix", default="", metavar="L=DIR",
+                   help="mix samples of another dataset into the training batches: a schedule "
+                        "letter (or dataset name) and its folder, e.g. F=runs/synthetic")
+    p.add_argument("--mix-share", type=parse_share, default=0.5, metavar="P",
+                   help="with --mix: the share of training samples drawn from it (default 0.5)")
     p.add_argument("--iters", type=int, default=0, help="override the solver's max_iter")
     p.add_argument("--batch", type=int, default=0, help="batch per process (default 4, cascade 2)")
     p.add_argument("--crop", type=size_type(NET_MULTIPLE, example="320x768"), default=(320, 768),
@@ -119,9 +131,10 @@ def build_parser():
     p.add_argument("--val-every", type=int, default=0, help="validate every N iterations (0: at end)")
     p.add_argument("--val-samples", type=int, default=0, help="cap on validation samples (0: all)")
     p.add_argument("--val-split", default="", help="held-out split (default per dataset)")
-    p.add_argument("--val-real", action="append", default=[], metavar="DATASET",
+    p.add_argument("--val-real", action="append", default=[], metavar="DATASET[=DIR]",
                    help="also validate on this dataset whenever validating (repeatable; e.g. "
-                        "motorcycle, the real pair scikit-image bundles)")
+                        "motorcycle, the real pair scikit-image bundles, or "
+                        "middlebury0506=DIR, its validation families)")
     p.add_argument("--no-validation", action="store_true")
     p.add_argument("--no-tensorboard", action="store_true")
     p.add_argument("--no-progress", action="store_true")
@@ -156,7 +169,8 @@ def options_from_args(args):
     return SegmentOptions(
         segment=args.segment, schedule=args.schedule, net1=args.net1, net2=args.net2,
         solver=args.solver, out=args.out or args.resume, data_root=args.data_root,
-        dataset_options=parse_key_values(args.data_option), iters=args.iters, batch=args.batch,
+        dataset_options=parse_key_values(args.data_option), mix=args.mix, mix_share=args.mix_share,
+        iters=args.iters, batch=args.batch,
         crop=args.crop, augment=args.augment, augment_ramp=args.augment_ramp,
         augment_noise=args.augment_noise, augment_zoom=tuple(args.augment_zoom),
         augment_vflip=args.augment_vflip,

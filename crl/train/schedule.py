@@ -13,11 +13,13 @@ STAGES = {
     "0": "whole cascade",
 }
 
-# Letter -> crl.data dataset name. F and K are the paper's; S is our on-the-fly synthetic
-# generator (so a schedule can run without downloads).
+# Letter -> crl.data dataset name. F and K are the paper's; M is the real Middlebury
+# 2005/2006 scenes, the real data fine-tuned on as the paper's K segments fine-tune on KITTI;
+# S is our on-the-fly synthetic generator (so a schedule can run without downloads).
 DATASETS = {
     "F": "flyingthings3d",
     "K": "kitti2015",
+    "M": "middlebury0506",
     "S": "synthetic",
 }
 

@@ -21,7 +21,7 @@ from crl.train.distributed import init_distributed, shutdown_distributed
 from crl.train.model import SegmentModel, read_spec
 from crl.train.run_lock import RunLock
 from crl.train.run_log import NullRunLog, RunLog
-from crl.train.schedule import parse_schedule
+from crl.train.schedule import DATASETS, parse_schedule
 from crl.train.solver_config import load_solver
 from crl.train.trainer import LoopSettings, Trainer
 from crl.train.truth_mix import mix_truth_into_stage2
@@ -29,7 +29,8 @@ from crl.train.validation import Validator, ValidatorSet
 
 # The held-out split each dataset validates on (FlyingThings3D has no val split; the
 # paper reports on its test split. KITTI 2015: the 15% of SPEC §4).
-VALIDATION_SPLITS = {"flyingthings3d": "test", "kitti2015": "val", "synthetic": "val"}
+VALIDATION_SPLITS = {"flyingthings3d": "test", "kitti2015": "val", "middlebury0506": "val",
+                     "synthetic": "val"}
 
 
 @dataclass
@@ -44,6 +45,8 @@ class SegmentOptions:
     schedule: str = ""                 # the whole schedule, for the record
     data_root: str = ""                # the dataset's folder ("" for synthetic)
     dataset_options: dict = field(default_factory=dict)  # passed to make_dataset
+    mix: str = ""                      # "L=DIR" (or "L"): a dataset mixed into the training samples
+    mix_share: float = 0.5             # the share of training samples drawn from `mix`
     iters: int = 0                     # 0: max_iter of the solver
     batch: int = 0                     # 0: 4 for one stage, 2 for the cascade (SPEC §4)
     crop: tuple = (320, 768)           # training crop H, W (multiples of 64)
@@ -123,11 +126,30 @@ def make_training_data(options, segment):
         dataset_options.setdefault("height", options.crop[0])
         dataset_options.setdefault("width", options.crop[1])
     train = make_dataset(segment.dataset, root, "train", **dataset_options)
+    if options.mix:
+        from crl.data import MixedDataset
+
+        name, mix_root = parse_dataset_root(options.mix, flag="--mix")
+        train = MixedDataset(train, make_dataset(name, mix_root, "train"), options.mix_share)
     validation = None
     if not options.no_validation:
         split = options.val_split or VALIDATION_SPLITS.get(segment.dataset, "val")
         validation = make_dataset(segment.dataset, root, split, **dataset_options)
     return train, validation
+
+
+def parse_dataset_root(text, flag):
+    """'F=DIR' -> ('flyingthings3d', 'DIR'); a dataset name works as well as a schedule letter,
+    and the root may be left out ('S', 'motorcycle') for datasets that need none."""
+    from crl.data import dataset_names
+
+    key, _, root = text.partition("=")
+    name = DATASETS.get(key.upper(), key) if len(key) == 1 else key
+    if name not in dataset_names():
+        letters = ", ".join(f"{k} ({v})" for k, v in DATASETS.items())
+        raise ValueError(f"{flag} {text!r}: {key!r} is neither a schedule letter ({letters}) nor a "
+                         f"dataset ({', '.join(dataset_names())})")
+    return name, root or None
 
 
 def make_transform(options):
@@ -167,8 +189,10 @@ def make_validator(options, val_data, device):
     validators = {}
     if val_data is not None:
         validators[""] = Validator(val_data, options.val_samples, device)
-    for name in options.val_real:
-        validators[f"{name}_"] = Validator(make_dataset(name, None, "test"), 0, device)
+    for text in options.val_real:
+        name, root = parse_dataset_root(text, flag="--val-real")
+        split = VALIDATION_SPLITS.get(name, "test") if root else "test"
+        validators[f"{name}_"] = Validator(make_dataset(name, root, split), 0, device)
     return ValidatorSet(validators) if validators else None
 
 
