@@ -71,6 +71,21 @@ def test_bad_arguments_are_refused(kwargs, words):
         paired_difference(truth, truth, truth, **kwargs)
 
 
+def test_pairs_pool_their_tiles():
+    # Two pairs of other sizes: pooled, the difference is that of all their pixels together.
+    rng = np.random.default_rng(3)
+    truths = [_truth(16, 24), _truth(32, 16)]
+    a = [truth + rng.normal(0, 1, truth.shape) for truth in truths]
+    b = [truth + rng.normal(0, 2, truth.shape) for truth in truths]
+    change = paired_difference(a, b, truths, tile=8, resamples=300)
+    errors = [np.concatenate([np.abs(m - t).ravel() for m, t in zip(maps, truths)]) for maps in (a, b)]
+    assert change.epe == pytest.approx(errors[1].mean() - errors[0].mean())
+    assert change.tiles == 2 * 3 + 4 * 2
+    assert change.epe_interval[0] > 0
+    with pytest.raises(ValueError, match="as many maps"):
+        paired_difference(a[:1], b, truths)
+
+
 def test_maps_of_another_size_or_a_truth_without_disparities_are_refused():
     truth = _truth(16, 16)
     with pytest.raises(ValueError, match="differ in size"):
@@ -86,8 +101,9 @@ def _tool():
 def test_the_tool_compares_the_shipped_cascade_with_its_stage1(capsys):
     assert _tool().main(["--resamples", "200"]) == 0
     lines = capsys.readouterr().out.splitlines()
-    assert lines[0].startswith("| model | stage 1 EPE / 3PE | cascade EPE / 3PE |")
-    cells = [cell.strip() for cell in lines[2].split("|")[1:-1]]
+    assert lines[0] == "motorcycle: Motorcycle"
+    assert lines[1].startswith("| model | stage 1 EPE / 3PE | cascade EPE / 3PE |")
+    cells = [cell.strip() for cell in lines[3].split("|")[1:-1]]
     assert cells[0] == "default.pt"
     stage1, cascade = (float(cell.split("/")[0]) for cell in cells[1:3])
     change = float(cells[3].split()[0])
@@ -108,3 +124,29 @@ def test_the_tool_refuses_a_missing_file_or_a_single_net(tmp_path, capsys):
     with pytest.raises(SystemExit):
         _tool().main(["--tile", "0"])
     assert "positive whole number" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        _tool().main(["--dataset", "middlebury0506", "--root", str(tmp_path / "nowhere")])
+    assert "nowhere: no such folder" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        _tool().main(["--dataset", "middlebury0506"])
+    assert "needs root=" in capsys.readouterr().err
+
+
+def test_the_tool_pools_a_datasets_validation_pairs(tmp_path, capsys):
+    import cv2
+
+    rng = np.random.default_rng(0)
+    for name in ("Bowling2", "Moebius", "Cloth1"):  # two validation families, one training one
+        folder = tmp_path / name
+        folder.mkdir()
+        left = rng.integers(0, 256, (370, 128, 3), dtype=np.uint8)
+        truth = np.full((370, 128), 24, np.uint8)  # 8 px at third size
+        for file, image in (("view1.png", left), ("view5.png", np.roll(left, -8, axis=1)),
+                            ("disp1.png", truth), ("disp5.png", truth)):
+            cv2.imwrite(str(folder / file), image)
+    assert _tool().main(["--dataset", "middlebury0506", "--root", str(tmp_path), "--resamples", "100"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0] == "middlebury0506: Bowling2, Moebius"
+    cells = [cell.strip() for cell in lines[3].split("|")[1:-1]]
+    stage1, cascade = (float(cell.split("/")[0]) for cell in cells[1:3])
+    assert float(cells[3].split()[0]) == pytest.approx(cascade - stage1, abs=2e-3)

@@ -224,3 +224,55 @@ def test_train_py_reports_bad_crop(specs, tmp_path):
                "--crop", "60x128"]
     result = subprocess.run(command, capture_output=True, text=True, timeout=120)
     assert result.returncode == 2 and "multiples of 64" in result.stderr
+
+
+def write_real_scenes(root):
+    """Three third-size Middlebury 2005/2006 scenes (two training families, one validation
+    family) whose views are a textured left view and its copy shifted by 6 px, the truth 6 px
+    (stored as 18: third size) with an unknown band."""
+    import cv2
+    import numpy as np
+
+    rng = np.random.default_rng(0)
+    for name in ("Cloth1", "Wood2", "Moebius"):
+        left = rng.integers(0, 256, (370, 200, 3), dtype=np.uint8)
+        right = np.roll(left, -6, axis=1)
+        truth = np.full((370, 200), 18, np.uint8)
+        truth[:, :20] = 0  # unknown: the loss and the scores must leave it out
+        folder = root / name
+        folder.mkdir(parents=True)
+        for file, image in (("view1.png", left), ("view5.png", right), ("disp1.png", truth),
+                            ("disp5.png", truth)):
+            cv2.imwrite(str(folder / file), image)
+
+
+def test_real_segment_mixes_synthetic_samples_and_validates_on_held_out_families(specs, tmp_path):
+    real = tmp_path / "middlebury0506"
+    write_real_scenes(real)
+    out = tmp_path / "run"
+    command = ["bash", str(ROOT / "tools/train.sh"), "1M", "--net1", specs[0], "--iters", "3",
+               "--crop", "64x128", "--batch", "2", "--data", f"M={real}", "--out", str(out), "--",
+               "--no-progress", "--no-tensorboard", "--mix", "S", "--mix-share", "0.5",
+               "--val-real", f"middlebury0506={real}"]
+    result = subprocess.run(command, capture_output=True, text=True, timeout=300,
+                            env={"PYTHON": sys.executable, "PATH": "/usr/bin:/bin"})
+    assert result.returncode == 0, result.stderr[-3000:]
+    folder = out / "1_1M"
+    assert (folder / ckpt.FINAL_NAME).is_file()
+    assert all(torch.isfinite(torch.tensor(float(r["loss"]))) for r in rows(folder / "train_log.csv"))
+    (val,) = rows(folder / "val_log.csv")
+    # The segment's own validation and --val-real both score the one validation family.
+    assert val["samples"] == "1" and val["middlebury0506_samples"] == "1"
+    assert int(val["pixels"]) == 370 * 180 and val["epe"] == val["middlebury0506_epe"]
+
+
+def test_train_py_refuses_a_bad_mix(specs, tmp_path):
+    base = [sys.executable, str(ROOT / "tools/train.py"), "--segment", "1S", "--net1", specs[0],
+            "--solver", str(ROOT / "prototxt/solver_synthetic.prototxt"), "--out", str(tmp_path),
+            "--crop", "64x128", "--no-progress"]
+    share = subprocess.run(base + ["--mix", "S", "--mix-share", "1"], capture_output=True, text=True,
+                           timeout=120)
+    assert share.returncode == 2 and "strictly between 0 and 1" in share.stderr
+    letter = subprocess.run(base + ["--mix", "Q=/nowhere", "--iters", "1"], capture_output=True,
+                            text=True, timeout=120)
+    assert letter.returncode == 2 and "'Q' is neither a schedule letter" in letter.stderr

@@ -20,7 +20,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from crl.cli.size_text import size_type  # noqa: E402
 from crl.inference.fit import NET_MULTIPLE  # noqa: E402
 from crl.train.checkpoint import LayoutError  # noqa: E402
-from crl.train.segment import SegmentOptions, train_segment  # noqa: E402
+from crl.train.segment import SegmentOptions, parse_dataset_root, train_segment  # noqa: E402
 from crl.train.run_lock import RunLockedError  # noqa: E402
 from crl.train.trainer import NonFiniteLossError, TrainingInterrupted  # noqa: E402
 
@@ -70,6 +70,14 @@ def parse_share(text):
     return share
 
 
+def parse_mix(text):
+    try:
+        parse_dataset_root(text, flag="--mix")
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(str(error).removeprefix(f"--mix {text!r}: ")) from None
+    return text
+
+
 def parse_key_values(items):
     """['length=8', 'height=128'] -> {'length': 8, 'height': 128} (ints / floats when they parse)."""
     result = {}
@@ -98,7 +106,7 @@ def build_parser():
     p.add_argument("--data-root", default="", help="dataset folder (not needed for synthetic)")
     p.add_argument("--data-option", action="append", default=[], metavar="KEY=VALUE",
                    help="extra make_dataset option, repeatable (e.g. length=64 for synthetic)")
-    p.add_argument("--mix", default="", metavar="L=DIR",
+    p.add_argument("--mix", type=parse_mix, default="", metavar="L=DIR",
                    help="mix samples of another dataset into the training batches: a schedule "
                         "letter (or dataset name) and its folder, e.g. F=runs/synthetic")
     p.add_argument("--mix-share", type=parse_share, default=0.5, metavar="P",

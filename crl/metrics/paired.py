@@ -53,17 +53,27 @@ def _differences(rows: np.ndarray) -> np.ndarray:
                      100.0 * (rows[..., 4].sum(-1) - rows[..., 3].sum(-1)) / pixels], -1)
 
 
-def paired_difference(a: np.ndarray, b: np.ndarray, truth: np.ndarray, tile: int = 32,
-                      resamples: int = 2000, confidence: float = 0.95, seed: int = 0) -> PairedDifference:
+def paired_difference(a, b, truth, tile: int = 32, resamples: int = 2000, confidence: float = 0.95,
+                      seed: int = 0) -> PairedDifference:
     """b's error minus a's on the pixels with ground truth (H x W each), with a percentile
-    interval from `resamples` draws of the tiles (tile x tile px) with replacement."""
-    if a.shape != truth.shape or b.shape != truth.shape:
-        raise ValueError(f"paired_difference: the maps {a.shape} and {b.shape} and the truth "
-                         f"{truth.shape} differ in size")
+    interval from `resamples` draws of the tiles (tile x tile px) with replacement.
+
+    a, b and truth may also be sequences of maps, one per pair (each pair its own size): the
+    tiles of all pairs are pooled, and so are the figures."""
+    if isinstance(truth, np.ndarray):
+        a, b, truth = [a], [b], [truth]
+    if not len(a) == len(b) == len(truth) or not len(truth):
+        raise ValueError(f"paired_difference: expected as many maps of a and b as truths, got "
+                         f"{len(a)}, {len(b)} and {len(truth)}")
     if tile < 1 or resamples < 1 or not 0.0 < confidence < 1.0:
         raise ValueError(f"paired_difference: expected tile >= 1, resamples >= 1 and a confidence "
                          f"in (0, 1), got {tile}, {resamples}, {confidence}")
-    rows = _tile_sums(a, b, truth, tile)
+    for one, two, gt in zip(a, b, truth):
+        if one.shape != gt.shape or two.shape != gt.shape:
+            raise ValueError(f"paired_difference: the maps {one.shape} and {two.shape} and the truth "
+                             f"{gt.shape} differ in size")
+    rows = np.concatenate([_tile_sums(one, two, gt, tile).reshape(-1, 5)
+                           for one, two, gt in zip(a, b, truth)])
     if len(rows) == 0:
         raise ValueError("paired_difference: the truth has no pixel with a disparity")
     observed = _differences(rows)
