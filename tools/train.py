@@ -19,6 +19,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from crl.cli.size_text import size_type  # noqa: E402
 from crl.inference.fit import NET_MULTIPLE  # noqa: E402
+from crl.io.safe_load import ModelFileError  # noqa: E402
 from crl.train.checkpoint import LayoutError  # noqa: E402
 from crl.train.segment import SegmentOptions, parse_dataset_root, train_segment  # noqa: E402
 from crl.train.run_lock import RunLockedError  # noqa: E402
@@ -71,6 +72,8 @@ def parse_share(text):
 
 
 def parse_mix(text):
+    if not text:  # argparse passes the default through the type too
+        return text
     try:
         parse_dataset_root(text, flag="--mix")
     except ValueError as error:
@@ -200,7 +203,7 @@ def main(argv=None):
     die_with_parent()
     try:
         final = train_segment(options)
-    except (NonFiniteLossError, RunLockedError, LayoutError) as error:
+    except (NonFiniteLossError, RunLockedError, LayoutError, ModelFileError) as error:
         print(f"tools/train.py: {error}", file=sys.stderr)
         return 2
     except TrainingInterrupted as error:

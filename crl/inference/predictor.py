@@ -13,15 +13,12 @@ import torch
 from crl.inference.bands import run_in_bands, window_rows
 from crl.inference.compiled import compile_forward, forward_blobs
 from crl.inference.device import resolve_device
+from crl.io.safe_load import ModelFileError, safe_load
 from crl.inference.fit import check_min_size, fit_pair
 from crl.net.cascade import STAGE1_DISPARITY  # the blob that joins the stages
 from crl.net.fuse import fuse_activations
 from crl.ops.winograd import use_winograd
 from crl.train.checkpoint import check_layout
-
-
-class ModelFileError(ValueError):
-    """A checkpoint that cannot serve as a model; the message names the file."""
 
 
 @dataclass
@@ -51,12 +48,7 @@ def read_model_file(path, any_layout=False):
     """torch.load a checkpoint and check it carries what inference needs, in the specs'
     concat layout (crl.train.checkpoint.LAYOUT) unless `any_layout`."""
     path = Path(path)
-    if not path.is_file():
-        raise ModelFileError(f"{path}: no such checkpoint")
-    try:
-        payload = torch.load(path, map_location="cpu", weights_only=False)
-    except Exception as error:  # torch raises many types for a corrupt file; name the file
-        raise ModelFileError(f"{path}: not a readable checkpoint ({error})") from error
+    payload = safe_load(path)
     missing = [key for key in ("model", "spec_text") if key not in payload] \
         if isinstance(payload, dict) else ["model", "spec_text"]
     if missing:

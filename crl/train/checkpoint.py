@@ -26,6 +26,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from crl.io.safe_load import ModelFileError, safe_load
+
 CHECKPOINT_PATTERN = re.compile(r"^checkpoint_iter_(\d+)\.pt$")
 LAST_POINTER = "last_checkpoint"
 FINAL_NAME = "model_final.pt"
@@ -123,11 +125,9 @@ def save_checkpoint(path, *, model_state, stage_prefixes, optimizer_state, sched
 def load_checkpoint(path):
     """The checkpoint at `path`; a LayoutError if its weights are in another concat layout
     than LAYOUT (`crl convert --relayout` reads any)."""
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"checkpoint {path} does not exist")
-    # weights_only=False: the payload carries numpy / python RNG states, not only tensors.
-    payload = torch.load(path, map_location="cpu", weights_only=False)
+    payload = safe_load(path)
+    if not isinstance(payload, dict) or "model" not in payload:
+        raise ModelFileError(f"{path}: not a crl checkpoint (it holds no 'model')")
     check_layout(payload, path)
     return payload
 

@@ -1,0 +1,1 @@
+"""File formats below both training and inference (model files)."""
