@@ -46,6 +46,7 @@ def test_accumulator_pools_counts_like_the_devkit_and_can_average_per_image():
     assert pooled["bad3"] == pytest.approx(20.0) and pooled["pixels"] == 5
     mean = accumulator.summary(per_image=True)["all"]
     assert mean["d1"] == pytest.approx((25.0 + 0.0) / 2) and mean["epe"] == pytest.approx((2.5 + 0) / 2)
+    assert mean["pixels"] == 5  # a count stays a whole number: the images' total
     assert [row["name"] for row in accumulator.per_image()] == ["a", "b"]
 
 

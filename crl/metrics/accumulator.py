@@ -129,5 +129,8 @@ class MetricAccumulator:
             for key in sorted(keys):
                 values = [row[region][key] for row in rows if region in row and key in row[region]]
                 finite = [v for v in values if not (isinstance(v, float) and math.isnan(v))]
-                result[region][key] = sum(finite) / len(finite) if finite else math.nan
+                if key == "pixels":  # a count: the images' total, not a mean
+                    result[region][key] = sum(finite)
+                else:
+                    result[region][key] = sum(finite) / len(finite) if finite else math.nan
         return result
