@@ -9,6 +9,10 @@ Scene/im0.png -> Scene.pfm).
 
 from crl.cli.pairs import find_pairs
 
+# The share of a map near the trained range's top that earns a warning: a few near pixels are
+# noise, one in a hundred is a surface.
+NEAR_RANGE_WARNING = 0.01
+
 HELP = "predict disparity for stereo pairs"
 EPILOG = """examples:
   crl infer --left im0.png --right im1.png --output out/
@@ -33,6 +37,11 @@ def add_arguments(parser):
                         help="comma list of pfm, png16, npy, color (default: pfm,color)")
     parser.add_argument("--pad", action="store_true",
                         help="pad to multiples of 64 instead of resizing")
+    parser.add_argument("--scale", type=float, default=1.0, metavar="S",
+                        help="run the net on the views resized by S (default 1), the disparities "
+                             "brought back to the input's size: S < 1 for pairs whose disparities "
+                             "exceed the range the model was trained on (the shipped model: up to "
+                             "about 144 px at the net's input; a warning says when a map nears it)")
     parser.add_argument("--device", default="cpu", help="torch device (default: cpu)")
     parser.add_argument("--bf16", action="store_true",
                         help="convolutions in bfloat16 (autocast): faster on CPUs with bfloat16 "
@@ -122,6 +131,7 @@ def release_predictor(args, device):
     if not (args.prototxt and args.caffemodel):
         raise ValueError("--prototxt and --caffemodel go together")
     options = {"--checkpoint": args.checkpoint, "--pad": args.pad, "--bf16": args.bf16,
+               "--scale": args.scale != 1.0,
                "--compile": args.compile, "--max-megapixels": args.max_megapixels,
                "--winograd": args.winograd, "--fuse": args.fuse}
     given = [flag for flag, value in options.items() if value]
@@ -129,6 +139,24 @@ def release_predictor(args, device):
         raise ValueError(f"--prototxt / --caffemodel run the release as it is: without "
                          f"{', '.join(given)} (convert it with crl convert to use those)")
     return ReleaseRunner(args.prototxt, args.caffemodel, device=device)
+
+
+def predict_checking_range(predictor, left, right, left_path, warn=_warn):
+    """The predictor's disparity for the pair; a warning when more of the map than
+    NEAR_RANGE_WARNING reads near the top of the range the model was trained on."""
+    from crl.inference import Predictor
+
+    if not isinstance(predictor, Predictor):  # a Caffe release run as it is
+        return predictor(left, right)
+    prediction = predictor.predict(left, right)
+    near = prediction.near_range_limit
+    if near is not None and near > NEAR_RANGE_WARNING:
+        top = predictor.disparity_range / predictor.scale
+        warn(f"warning: {left_path}: {100 * near:.1f}% of the map reads near the largest disparity "
+             f"the model was trained on ({predictor.disparity_range:g} px at the net's input, about "
+             f"{top:.0f} px in this image at --scale {predictor.scale:g}); nearer surfaces read too "
+             f"far: try --scale {predictor.scale / 2:g}")
+    return prediction.disparity
 
 
 def run(args):
@@ -144,6 +172,9 @@ def run(args):
     from crl.models import default_model_path
 
     formats = parse_formats(args.format)
+    if not args.scale > 0 or (args.scale != 1.0 and args.pad):
+        raise ValueError(f"--scale: expected a positive factor, without --pad (it resizes the views), "
+                         f"found {args.scale:g}{' with --pad' if args.pad else ''}")
     pairs = find_pairs(args.left, args.right)
     calib = read_calibration(args)
     device = resolve_device(args.device, "--device")
@@ -158,12 +189,13 @@ def run(args):
         predictor = load_predictor(checkpoint, device=device, fit_mode="pad" if args.pad else "resize",
                                    autocast_dtype=torch.bfloat16 if args.bf16 else None,
                                    compile=args.compile, max_megapixels=args.max_megapixels,
-                                   winograd=args.winograd, fuse=args.fuse)
+                                   winograd=args.winograd, fuse=args.fuse, scale=args.scale)
     progress = tqdm(pairs, unit="pair", disable=args.no_progress or len(pairs) == 1)
     for name, left_path, right_path in progress:
         left, right, left_rgb = read_pair(left_path, right_path,
                                           warn=lambda text: progress.write(text, file=sys.stderr))
-        disparity = predictor(left, right)
+        disparity = predict_checking_range(predictor, left, right, left_path,
+                                           warn=lambda text: progress.write(text, file=sys.stderr))
         written = write_disparity(output / name, disparity, formats, left_rgb, calib)
         progress.write(f"{left_path} -> " + ", ".join(str(p) for p in written))
     return 0

@@ -16,6 +16,9 @@ def add_arguments(parser):
     parser.add_argument("output", help="the model file to write")
     parser.add_argument("--half", action="store_true", help="store weight tensors as float16")
     parser.add_argument("--note", default="", help="provenance text kept in the file")
+    parser.add_argument("--disparity-range", type=float, metavar="PX",
+                        help="the largest disparity (net-input pixels) the model was trained on: "
+                             "crl infer warns when a map saturates near it")
 
 
 def run(args):
@@ -25,6 +28,9 @@ def run(args):
     from crl.inference.model_file import slim_model_file
 
     check_output_file(args.output)
-    path = slim_model_file(args.checkpoint, args.output, half=args.half, note=args.note)
+    if args.disparity_range is not None and not args.disparity_range > 0:
+        raise ValueError(f"--disparity-range: expected a positive number of pixels, got {args.disparity_range:g}")
+    path = slim_model_file(args.checkpoint, args.output, half=args.half, note=args.note,
+                           disparity_range=args.disparity_range)
     print(f"wrote {path} ({os.path.getsize(path) / 1e6:.1f} MB)")
     return 0

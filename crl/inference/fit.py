@@ -34,12 +34,21 @@ class InputFit:
     mode: str  # "resize" or "pad"
 
     @classmethod
-    def for_size(cls, height, width, mode="resize", multiple=NET_MULTIPLE):
+    def for_size(cls, height, width, mode="resize", multiple=NET_MULTIPLE, scale=1.0):
+        """scale (resize only): the net sees the views resized by about `scale` (each side to
+        the next multiple of 64 of its scaled length), so its disparities shrink by as much;
+        `from_net` brings them back to the image's pixels."""
         if mode not in ("resize", "pad"):
             raise ValueError(f"fit mode must be 'resize' or 'pad', got {mode!r}")
         if height <= 0 or width <= 0:
             raise ValueError(f"image size must be positive, got {height} x {width}")
-        return cls(height, width, next_multiple(height, multiple), next_multiple(width, multiple), mode)
+        if not scale > 0:
+            raise ValueError(f"scale must be positive, got {scale}")
+        if scale != 1.0 and mode == "pad":
+            raise ValueError("a scale other than 1 resizes the views; padding keeps their size")
+        net_height = next_multiple(max(1, round(height * scale)), multiple)
+        net_width = next_multiple(max(1, round(width * scale)), multiple)
+        return cls(height, width, net_height, net_width, mode)
 
     def to_net(self, images):
         """images: N x C x H x W -> N x C x net_h x net_w."""
@@ -99,12 +108,13 @@ def as_batch(image):
     raise ValueError(f"image must be 3 x H x W or N x 3 x H x W, got shape {tuple(image.shape)}")
 
 
-def fit_pair(left, right, mode="resize"):
-    """Check a pair and bring both views to net size. Returns (left, right, InputFit)."""
+def fit_pair(left, right, mode="resize", scale=1.0):
+    """Check a pair and bring both views to net size (resized by about `scale`, see
+    InputFit.for_size). Returns (left, right, InputFit)."""
     left, right = as_batch(left), as_batch(right)
     if left.shape != right.shape:
         raise ValueError(f"left and right images differ in shape: {tuple(left.shape)} vs "
                          f"{tuple(right.shape)}")
-    fit = InputFit.for_size(left.shape[-2], left.shape[-1], mode)
+    fit = InputFit.for_size(left.shape[-2], left.shape[-1], mode, scale=scale)
     with torch.no_grad():
         return fit.to_net(left), fit.to_net(right), fit

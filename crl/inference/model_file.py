@@ -12,7 +12,8 @@ from pathlib import Path
 from crl.inference.predictor import read_model_file
 from crl.train.checkpoint import atomic_torch_save
 
-KEEP = ("model", "stage_prefixes", "spec_text", "input_mean", "schedule", "iteration", "layout")
+KEEP = ("model", "stage_prefixes", "spec_text", "input_mean", "schedule", "iteration", "layout",
+        "disparity_range")
 
 
 def average_weights(payloads, names):
@@ -31,13 +32,14 @@ def average_weights(payloads, names):
             if tensor.is_floating_point() else tensor for key, tensor in last.items()}
 
 
-def slim_model_file(source, destination, half=False, note=""):
+def slim_model_file(source, destination, half=False, note="", disparity_range=None):
     """Copy the inference part of checkpoint `source` to `destination` (atomically).
 
     source: a checkpoint, or a list of snapshots of one net, whose weights are averaged
     (the rest comes from the last). half: store weight tensors (ndim > 1) as float16. note:
-    free text kept as provenance (e.g. the command that trained the model). Returns the
-    destination path.
+    free text kept as provenance (e.g. the command that trained the model). disparity_range:
+    the largest disparity (net-input pixels) the model was trained on, kept so that inference
+    can warn when a map saturates near it. Returns the destination path.
     """
     sources = [source] if isinstance(source, (str, Path)) else list(source)
     if not sources:
@@ -51,6 +53,10 @@ def slim_model_file(source, destination, half=False, note=""):
         # Only the weight tensors: biases and the input means are tiny and stay float32.
         slim["model"] = {name: tensor.half() if tensor.is_floating_point() and tensor.dim() > 1
                          else tensor for name, tensor in slim["model"].items()}
+    if disparity_range is not None:
+        if not disparity_range > 0:
+            raise ValueError(f"disparity_range: expected a positive number of pixels, got {disparity_range}")
+        slim["disparity_range"] = float(disparity_range)
     slim["provenance"] = {"source": " + ".join(Path(path).name for path in sources), "note": note,
                           "weights_dtype": "float16" if half else "float32"}
     atomic_torch_save(slim, destination)

@@ -26,11 +26,19 @@ class Prediction:
     """Disparities of one pair, 1 x H x W each, in pixels of the input images.
 
     `stages` maps each stage's final disparity blob ("pr_s1", "pr_s2", ...) to its map;
-    `disparity` is the last stage's (the model's answer).
+    `disparity` is the last stage's (the model's answer). `near_range_limit` is the share of
+    the answer's pixels that read, at the net's input, within 10% of the largest disparity
+    the model was trained on (None when the model file does not state that range): nearer
+    surfaces than that read too far, and a smaller `scale` brings them into range.
     """
 
     disparity: torch.Tensor
     stages: dict
+    near_range_limit: float | None = None
+
+
+# A prediction this close to the trained range's top is where a net saturates.
+RANGE_MARGIN = 0.9
 
 
 def build_from_specs(spec_texts, phase="TEST"):
@@ -86,6 +94,11 @@ class Predictor:
         max_megapixels: None (the whole pair in one pass) or the most net-input pixels of
             one pass, in millions: a larger pair runs in overlapping full-width bands
             (crl/inference/bands.py), for pairs whose whole pass would not fit in memory.
+        scale: the net sees the views resized by about this factor (resize mode only); 0.5
+            halves the disparities the net must read, for pairs whose near surfaces exceed
+            the trained range.
+        disparity_range: the largest disparity (net-input pixels) the model was trained on,
+            from its model file; None when unknown.
 
     Both views must be at least 64 pixels a side (crl.inference.fit.MIN_SIDE). Disparities
     come out clamped to >= 0, as the Caffe releases clamp their final outputs.
@@ -93,7 +106,7 @@ class Predictor:
 
     def __init__(self, network, device="cpu", fit_mode="resize",
                  memory_format=torch.channels_last, autocast_dtype=None, compile=False,
-                 max_megapixels=None, winograd=False, fuse=False):
+                 max_megapixels=None, winograd=False, fuse=False, scale=1.0, disparity_range=None):
         if fuse and compile:
             raise ValueError("fuse and compile: the compiled graph fuses its activations by "
                              "itself; give one of them")
@@ -104,6 +117,10 @@ class Predictor:
         self.winograd_layers = use_winograd(self.network) if winograd else 0
         self.fused_layers = fuse_activations(self.network) if fuse else 0
         self.fit_mode = fit_mode
+        if not scale > 0 or (scale != 1.0 and fit_mode == "pad"):
+            raise ValueError(f"scale: expected a positive factor (and the resize fit mode), "
+                             f"found {scale} with {fit_mode}")
+        self.scale, self.disparity_range = float(scale), disparity_range
         self.stage_blobs = self._stage_blobs()
         forward = forward_blobs(self.network, self.stage_blobs, self.device.type, autocast_dtype)
         self._forward = compile_forward(forward) if compile else forward
@@ -121,7 +138,7 @@ class Predictor:
     @classmethod
     def from_checkpoint(cls, path, device="cpu", fit_mode="resize",
                         memory_format=torch.channels_last, autocast_dtype=None, compile=False,
-                        max_megapixels=None, winograd=False, fuse=False):
+                        max_megapixels=None, winograd=False, fuse=False, scale=1.0):
         payload = read_model_file(path)
         network = build_from_specs(list(payload["spec_text"].values()))
         state = {name: tensor.float() if tensor.is_floating_point() else tensor
@@ -133,7 +150,8 @@ class Predictor:
                 from error
         return cls(network, device=device, fit_mode=fit_mode, memory_format=memory_format,
                    autocast_dtype=autocast_dtype, compile=compile, max_megapixels=max_megapixels,
-                   winograd=winograd, fuse=fuse)
+                   winograd=winograd, fuse=fuse, scale=scale,
+                   disparity_range=payload.get("disparity_range"))
 
     @torch.no_grad()
     def predict(self, left, right):
@@ -141,7 +159,7 @@ class Predictor:
         when given)."""
         batched = left.dim() == 4
         check_min_size(left.shape[-2], left.shape[-1], "image pair")
-        net_left, net_right, fit = fit_pair(left.float(), right.float(), self.fit_mode)
+        net_left, net_right, fit = fit_pair(left.float(), right.float(), self.fit_mode, self.scale)
         net_left, net_right = (view.to(self.device, memory_format=self.memory_format)
                                for view in (net_left, net_right))
         height, width = net_left.shape[-2:]
@@ -155,7 +173,11 @@ class Predictor:
             # A net without a final clamp can predict slightly negative values; d >= 0 always.
             disparity = fit.from_net(outputs[blob].float()).clamp_min(0).cpu().contiguous()
             stages[blob] = disparity if batched else disparity[0]
-        return Prediction(disparity=stages[self.stage_blobs[-1]], stages=stages)
+        near = None
+        if self.disparity_range:
+            final = outputs[self.stage_blobs[-1]].float()
+            near = float((final >= RANGE_MARGIN * self.disparity_range).float().mean())
+        return Prediction(disparity=stages[self.stage_blobs[-1]], stages=stages, near_range_limit=near)
 
     def __call__(self, left, right):
         """The evaluation method contract: (left, right) 3 x H x W -> 1 x H x W disparity."""
@@ -163,8 +185,9 @@ class Predictor:
 
 
 def load_predictor(path, device="cpu", fit_mode="resize", autocast_dtype=None, compile=False,
-                   max_megapixels=None, winograd=False, fuse=False):
+                   max_megapixels=None, winograd=False, fuse=False, scale=1.0):
     """A checkpoint file -> Predictor (used by tools/evaluate.py and the crl command)."""
     return Predictor.from_checkpoint(path, device=device, fit_mode=fit_mode,
                                      autocast_dtype=autocast_dtype, compile=compile,
-                                     max_megapixels=max_megapixels, winograd=winograd, fuse=fuse)
+                                     max_megapixels=max_megapixels, winograd=winograd, fuse=fuse,
+                                     scale=scale)

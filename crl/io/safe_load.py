@@ -41,12 +41,17 @@ def safe_load(path) -> object:
     try:
         with torch.serialization.safe_globals(_NUMPY_RNG_STATE):
             return torch.load(path, map_location="cpu", weights_only=True)
-    except pickle.UnpicklingError as error:
+    except (pickle.UnpicklingError, RuntimeError, EOFError, OSError, ValueError) as error:
         found = _UNSUPPORTED.search(str(error))
-        what = f"a Python object ({found.group(1)})" if found else "a Python object"
-        raise ModelFileError(f"{path}: refused: the file holds {what} that a model file does not "
-                             f"need; nothing of it was run (only tensors, numbers, strings and "
-                             f"RNG states are loaded)") from None
-    except (RuntimeError, EOFError, OSError, ValueError) as error:
-        first_line = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
-        raise ModelFileError(f"{path}: not a readable checkpoint ({first_line})") from None
+        if found:
+            raise ModelFileError(f"{path}: refused: the file holds a Python object ({found.group(1)}) "
+                                 f"that a model file does not need; nothing of it was run (only "
+                                 f"tensors, numbers, strings and RNG states are loaded)") from None
+        raise ModelFileError(f"{path}: not a readable checkpoint ({_first_line(error)})") from None
+
+
+def _first_line(error: BaseException) -> str:
+    """The gist of a library's message: torch's unpickling errors run to a paragraph."""
+    text = str(error).split("WeightsUnpickler error:", 1)[-1]
+    lines = [line.strip() for line in text.splitlines() if line.strip()]
+    return lines[0].split(". ")[0][:200] if lines else type(error).__name__
