@@ -47,7 +47,8 @@ def safe_load(path) -> object:
             raise ModelFileError(f"{path}: refused: the file holds a Python object ({found.group(1)}) "
                                  f"that a model file does not need; nothing of it was run (only "
                                  f"tensors, numbers, strings and RNG states are loaded)") from None
-        raise ModelFileError(f"{path}: not a readable checkpoint ({_first_line(error)})") from None
+        raise ModelFileError(f"{path}: not a readable checkpoint (truncated, or not a torch file: "
+                             f"{_first_line(error)})") from None
 
 
 def _first_line(error: BaseException) -> str:
