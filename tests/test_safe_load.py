@@ -69,7 +69,7 @@ def test_a_file_that_is_not_a_checkpoint_is_named_in_one_line(tmp_path):
         safe_load(tmp_path / "nothing.pt")
     truncated = tmp_path / "truncated.pt"
     truncated.write_bytes(write_checkpoint(tmp_path / "whole.pt").read_bytes()[:20000])
-    with pytest.raises(ModelFileError, match=r"truncated.pt: not a readable checkpoint \(.*zip archive") as caught:
+    with pytest.raises(ModelFileError, match=r"truncated.pt: not a readable checkpoint \(truncated, or not") as caught:
         safe_load(truncated)
     assert "miniz" not in str(caught.value) and len(str(caught.value)) < len(str(truncated)) + 150
 
