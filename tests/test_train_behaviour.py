@@ -53,18 +53,46 @@ def test_keep_zero_keeps_every_checkpoint(tmp_path, dataset):  # noqa: F811
     assert len(list(tmp_path.glob("checkpoint_iter_*.pt"))) == 4
 
 
-def test_ctrl_c_names_the_iteration_and_the_checkpoint_to_resume_from(tmp_path, dataset):  # noqa: F811
-    trainer = trainer_for(tmp_path, dataset, SOLVER.with_overrides(max_iter=8, snapshot=2),
-                          interrupt_at=5)
-    with pytest.raises(TrainingInterrupted, match=r"stopped at iteration 5: the last checkpoint is "
-                                                   r".*checkpoint_iter_00000004.pt; rerun the same"):
+def test_ctrl_c_saves_the_iteration_it_stopped_at_and_the_rerun_resumes_it_to_the_bit(tmp_path, dataset):  # noqa: F811
+    solver = SOLVER.with_overrides(max_iter=8, snapshot=4)
+    whole = trainer_for(tmp_path / "whole", dataset, solver)
+    whole.train()
+    whole.run_log.close()
+
+    trainer = trainer_for(tmp_path / "cut", dataset, solver, interrupt_at=6)
+    with pytest.raises(TrainingInterrupted, match=r"stopped at iteration 6: saved "
+                                                   r".*checkpoint_iter_00000006.pt; rerun the same"):
         trainer.train()
     trainer.run_log.close()
-    early = trainer_for(tmp_path / "early", dataset, SOLVER.with_overrides(max_iter=8, snapshot=4),
-                        interrupt_at=1)
-    with pytest.raises(TrainingInterrupted, match="no checkpoint was written yet"):
+    assert ckpt.latest_checkpoint(tmp_path / "cut").name == ckpt.checkpoint_name(6)
+    resumed = trainer_for(tmp_path / "cut", dataset, solver)
+    resumed.resume(ckpt.latest_checkpoint(tmp_path / "cut"))
+    assert resumed.iteration == 6
+    resumed.train()
+    resumed.run_log.close()
+    final_a = ckpt.load_checkpoint(tmp_path / "whole" / ckpt.FINAL_NAME)["model"]
+    final_b = ckpt.load_checkpoint(tmp_path / "cut" / ckpt.FINAL_NAME)["model"]
+    assert all(torch.equal(final_a[k], final_b[k]) for k in final_a)
+
+    early = trainer_for(tmp_path / "early", dataset, solver, interrupt_at=0)
+    with pytest.raises(TrainingInterrupted, match="no update was made yet"):
         early.train()
     early.run_log.close()
+
+
+def test_a_signal_inside_the_update_waits_for_the_step_to_end(tmp_path, dataset):  # noqa: F811
+    trainer = trainer_for(tmp_path, dataset, SOLVER.with_overrides(max_iter=8, snapshot=0))
+    update = trainer._apply_update
+
+    def update_then_signal(rate):
+        update(rate)
+        os.kill(os.getpid(), signal.SIGINT)  # lands after the weights moved, before the count did
+
+    trainer._apply_update = update_then_signal
+    with pytest.raises(TrainingInterrupted, match=r"stopped at iteration 1: saved .*checkpoint_iter_00000001"):
+        trainer.train()
+    trainer.run_log.close()
+    assert ckpt.load_checkpoint(tmp_path / ckpt.checkpoint_name(1))["iteration"] == 1
 
 
 def test_a_segment_is_final_only_after_its_last_validation(tmp_path, dataset):  # noqa: F811
@@ -147,7 +175,7 @@ def test_ctrl_c_of_train_sh_reaches_the_segment_and_says_how_to_resume(tmp_path)
     process.send_signal(signal.SIGINT)
     rest, _ = process.communicate(timeout=60)
     assert process.returncode == 130
-    assert "stopped at iteration" in rest and "rerun" in rest, rest
+    assert "stopped at iteration" in rest and "saved" in rest and "rerun" in rest, rest
     assert "Traceback" not in rest
     assert not segment_pids(tmp_path / "run")
 

@@ -14,6 +14,7 @@ from pathlib import Path
 import torch
 
 from crl.train import checkpoint as ckpt
+from crl.train.deferred_signals import signals_deferred
 from crl.train.distributed import DistContext, all_ranks_sum, barrier
 from crl.train.loss_schedule import check_tops, describe, weights_at
 from crl.train.lr_policy import apply_learning_rate, learning_rate
@@ -145,10 +146,23 @@ class Trainer:
         try:
             return self._train()
         except KeyboardInterrupt:
-            last = self.last_checkpoint or ckpt.latest_checkpoint(self.settings.out_dir)
-            where = (f"the last checkpoint is {last}; rerun the same command to resume from it"
-                     if last else "no checkpoint was written yet; rerunning starts the segment anew")
+            where = self._save_interrupted()
             raise TrainingInterrupted(f"stopped at iteration {self.iteration}: {where}") from None
+
+    def _save_interrupted(self):
+        """After Ctrl-C: a checkpoint of the current iteration (updates are whole: the signal
+        is held back inside them), written with the signals held back again so that a second
+        Ctrl-C cannot cut it; returns what the message says of it."""
+        if self.iteration == 0:
+            return "no update was made yet; rerunning starts the segment anew"
+        path = self.settings.out_dir / ckpt.checkpoint_name(self.iteration)
+        if not path.is_file():
+            try:
+                with signals_deferred():
+                    self.save(path)
+            except KeyboardInterrupt:
+                pass  # the save completed first; the second Ctrl-C changes nothing more
+        return f"saved {path}; rerun the same command to resume from it"
 
     def _train(self):
         if self.iteration >= self.solver.max_iter:
@@ -210,18 +224,20 @@ class Trainer:
             for name, value in self.model.loss_terms(outputs).items():
                 terms_sum[name] = terms_sum.get(name, 0.0) + value
 
-        tick = self._now()
-        rate = learning_rate(solver, iteration)
-        self._apply_update(rate)
-        times["optimizer"] += self._now() - tick
+        # From the update to the log row, the step is all or nothing: an interrupt waits.
+        with signals_deferred():
+            tick = self._now()
+            rate = learning_rate(solver, iteration)
+            self._apply_update(rate)
+            times["optimizer"] += self._now() - tick
 
-        self.iteration += 1
-        self.elapsed += time.perf_counter() - started
-        self.times.add(iterations=1, **times)
-        loss_value = all_ranks_sum(loss_sum / solver.iter_size, self.context) / self.context.world_size
-        self.loss_window.append(loss_value)
-        self._report(iteration, loss_value, rate, terms_sum, times, time.perf_counter() - started,
-                     batch, outputs)
+            self.iteration += 1
+            self.elapsed += time.perf_counter() - started
+            self.times.add(iterations=1, **times)
+            loss_value = all_ranks_sum(loss_sum / solver.iter_size, self.context) / self.context.world_size
+            self.loss_window.append(loss_value)
+            self._report(iteration, loss_value, rate, terms_sum, times, time.perf_counter() - started,
+                         batch, outputs)
 
     def _apply_loss_schedule(self, iteration):
         """Set the loss weights the solver's schedule gives for `iteration`; say so when they
