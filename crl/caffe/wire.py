@@ -48,6 +48,11 @@ def iter_fields(data, start=0, end=None):
             value, pos = read_varint(data, pos)
         elif wire_type == LENGTH:
             size, pos = read_varint(data, pos)
+            # Checked before slicing, so that a size claimed by hostile bytes is named as such
+            # rather than read as a shorter payload.
+            if size > end - pos:
+                raise WireError(f"field {number} at byte {key_at} claims {size} bytes, but its "
+                                f"message has {end - pos} left (it ends at byte {end})")
             value = data[pos:pos + size]
             pos += size
         elif wire_type == FIXED32:
