@@ -5,6 +5,10 @@ Grammar, as protobuf's TextFormat accepts it:
     field   := name ':' scalar | name ':' '[' scalar {',' scalar} ']'
              | name [':'] ( '{' message '}' | '<' message '>' ) | name [':'] '[' messages ']'
 Adjacent quoted strings concatenate ("a" "b" is "ab"), as in protobuf.
+
+Messages nest at most MAX_DEPTH deep, the default recursion limit of protobuf's parsers
+(CodedInputStream::kDefaultRecursionLimit); Caffe's prototxts nest four deep. Deeper text is
+refused at the brace that crosses the limit, rather than by a RecursionError.
 """
 
 import math
@@ -12,6 +16,7 @@ import os
 import re
 from pathlib import Path
 
+from crl.proto import tokenizer
 from crl.proto.errors import ProtoTextError
 from crl.proto.message import Enum, Field, Message
 from crl.proto.tokenizer import EOF, IDENT, NUMBER, PUNCT, STRING, Token, tokenize, unescape
@@ -22,6 +27,7 @@ _FLOAT_WORDS = {"inf": math.inf, "infinity": math.inf, "nan": math.nan}
 # Every prototxt field is `name: value` or `name { ... }`, so text without a newline or a
 # brace starts with a field name and a colon.
 _LEADING_FIELD = re.compile(r"\s*[A-Za-z_][A-Za-z0-9_]*\s*:")
+MAX_DEPTH = 100
 
 
 class _Parser:
@@ -29,6 +35,7 @@ class _Parser:
         self.filename = filename
         self.tokens = tokenize(text, filename)
         self.pos = 0
+        self.depth = 0
 
     @property
     def peek(self) -> Token:
@@ -52,7 +59,18 @@ class _Parser:
         return self.advance()
 
     def parse_message(self, closer: str, start: Token) -> Message:
-        """Fields up to `closer` ('}' / '>', or EOF for the top level)."""
+        """Fields up to `closer` ('}' / '>', or EOF for the top level), `start` its opener."""
+        if start is None:
+            return self.parse_fields(closer, start)
+        if self.depth == MAX_DEPTH:
+            raise ProtoTextError(self.filename, start.line, start.col,
+                                 f"expected messages nested at most {MAX_DEPTH} deep, found deeper")
+        self.depth += 1
+        message = self.parse_fields(closer, start)
+        self.depth -= 1
+        return message
+
+    def parse_fields(self, closer: str, start: Token) -> Message:
         line, col = (start.line, start.col) if start else (1, 1)
         message = Message(filename=self.filename, line=line, col=col)
         while True:
@@ -146,7 +164,26 @@ def parse_text(text: str, filename: str = "<string>") -> Message:
 def parse_file(path) -> Message:
     """Parse the prototxt file at `path` (errors name the path as given)."""
     path = Path(path)
-    return parse_text(path.read_text(encoding="utf-8"), str(path))
+    return parse_text(read_prototxt(path), str(path))
+
+
+def read_prototxt(path: Path) -> str:
+    """The UTF-8 text of `path`, newlines made "\\n" (as read_text does); reads no more than
+    tokenizer.MAX_PROTOTXT_BYTES + 1 bytes, so that a huge file is refused unread."""
+    limit = tokenizer.MAX_PROTOTXT_BYTES
+    with open(path, "rb") as handle:
+        data = handle.read(limit + 1)
+    if len(data) > limit:
+        allowed = data[:limit].decode("utf-8", errors="replace")
+        raise tokenizer.over_the_limit(allowed, len(allowed), str(path), unit="bytes")
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as error:
+        valid = data[:error.start].decode("utf-8")
+        line, col = tokenizer.line_col(valid, len(valid))
+        raise ProtoTextError(str(path), line, col, f"expected UTF-8 text, found byte "
+                                                   f"0x{data[error.start]:02x}") from None
+    return text.replace("\r\n", "\n").replace("\r", "\n")
 
 
 def prototxt_path(source):

@@ -3,6 +3,10 @@
 Tokens: identifiers (field names, enum values, true/false), numbers (ints, hex ints, floats
 such as `1e-4`, `.5`, `-0.5`, `1.0f`), quoted strings (single or double quotes, C escapes),
 and the punctuation `{ } < > [ ] : , ;`. `#` starts a comment that runs to the end of the line.
+
+A text longer than MAX_PROTOTXT_BYTES is refused where it crosses the limit: its tokens and
+fields take up to two hundred times its size in memory, so the limit is what bounds a hostile
+file's cost (a 1 GB line included), while the largest net prototxt here is 21 KB.
 """
 
 import re
@@ -11,6 +15,8 @@ from dataclasses import dataclass
 from crl.proto.errors import ProtoTextError
 
 IDENT, NUMBER, STRING, PUNCT, EOF = "identifier", "number", "string", "punctuation", "end of file"
+
+MAX_PROTOTXT_BYTES = 1 << 20
 
 _TOKEN_RE = re.compile(
     r"""
@@ -32,7 +38,7 @@ _SIMPLE_ESCAPES = {
 _ESCAPE_RE = re.compile(r"\\(x[0-9a-fA-F]{1,2}|[0-7]{1,3}|.)")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class Token:
     """One lexeme: its kind (IDENT, NUMBER, STRING, PUNCT or EOF), source text and position."""
 
@@ -69,8 +75,26 @@ def unescape(token: Token, filename: str) -> str:
     return _ESCAPE_RE.sub(replace, body)
 
 
+def line_col(text: str, offset: int) -> tuple[int, int]:
+    """The 1-based line and column of character `offset` of `text`."""
+    line_start = text.rfind("\n", 0, offset) + 1
+    return text.count("\n", 0, offset) + 1, offset - line_start + 1
+
+
+def over_the_limit(text: str, offset: int, filename: str,
+                   unit: str = "characters") -> ProtoTextError:
+    """The error for a text longer than MAX_PROTOTXT_BYTES, at `offset`: its first character
+    past the limit."""
+    line, col = line_col(text, offset)
+    return ProtoTextError(filename, line, col, f"expected a prototxt of at most "
+                                               f"{MAX_PROTOTXT_BYTES} {unit}, found more")
+
+
 def tokenize(text: str, filename: str = "<string>") -> list[Token]:
-    """Split `text` into tokens, ending with one EOF token; raises ProtoTextError on a bad character."""
+    """Split `text` into tokens, ending with one EOF token; raises ProtoTextError on a bad
+    character or a text longer than MAX_PROTOTXT_BYTES characters."""
+    if len(text) > MAX_PROTOTXT_BYTES:
+        raise over_the_limit(text, MAX_PROTOTXT_BYTES, filename)
     tokens = []
     line, line_start, pos = 1, 0, 0
     while pos < len(text):
