@@ -1,35 +1,38 @@
-"""Release-shaped deploy nets, written from what is known of the authors' releases, with random
-weights in a caffemodel written by crl.caffe.
+"""The authors' releases for the tests, with random weights in a caffemodel written by crl.caffe.
 
-DispNetC (dispflownet-release's DispNetCorr1D deploy.tpl.prototxt): ImageData inputs in
-0-255 BGR (labels silenced), Eltwise 1/255, DataAugmentation img0s_aug / img1s_aug with the
-stored mean, Resample to $ADAPTED_WIDTH x $ADAPTED_HEIGHT, one conv1 / conv2 layer over both
-images, corr and conv_redir concatenated in that order, the encoder, then per level a
-prediction ConvolutionN (predict_flowK), deconvK, upsample_flowKto(K-1) and a concat skip +
-deconvolution + upsampled prediction merged by the next ConvolutionN; predict_flow1 resampled
-to $TARGET size, times $SCALE_WIDTH, written by a PFMWriter. Predictions are d <= 0.
+CRL: the release's own deploy file, read from ../shared/releases/ beside the repository
+(crl_deploy_kitti.prototxt; a test that needs it is skipped, saying so, where it is absent),
+narrowed by `crl.proto.narrow` so that the tests stay fast.
 
-CRL (the CRL release): the same stage 1 plus a full-resolution level (deconv0,
-upsample_flow1to0, Concat image + deconv0 + prediction, Convolution12, Convolution13 =
-predict_flow0), clamped by NegReLU; fixed-size Input layers (320 x 1792 in the release);
-stage 2 with `_s2` names: Remap of the right image at x + d (a coordinate-grid input), the
-signed error left - warped, the stack stage-1 disparity + left + right + warped + error,
-Table 1's encoder and decoder (each sum NegReLU-clamped), and the final disparity flipped
-positive by Power scale -1.
-
-Widths are divided by `divide` (the releases are divide=1) so that the tests stay fast.
+DispNetC (dispflownet-release's DispNetCorr1D deploy.tpl.prototxt, not at hand): written from
+what is known of it. ImageData inputs in 0-255 BGR (labels silenced), Eltwise 1/255,
+DataAugmentation img0s_aug / img1s_aug with the stored mean, Resample to $ADAPTED_WIDTH x
+$ADAPTED_HEIGHT, one conv1 / conv2 layer over both images, corr and conv_redir concatenated in
+that order, the encoder, then per level a prediction ConvolutionN (predict_flowK), deconvK,
+upsample_flowKto(K-1) and a concat skip + deconvolution + upsampled prediction merged by the
+next ConvolutionN; predict_flow1 resampled to $TARGET size, times $SCALE_WIDTH, written by a
+PFMWriter. Predictions are d <= 0. Its stage 1 is the CRL release's stage 1 without the
+full-resolution level; widths are divided by `divide`.
 """
 
+from pathlib import Path
+
 import numpy as np
+import pytest
 
 from crl.caffe import write_caffemodel
+from crl.proto.narrow import narrow
+
+# The releases beside the repository: ../shared/releases from its root.
+RELEASES = Path(__file__).resolve().parents[1].parent / "shared" / "releases"
+CRL_DEPLOY = RELEASES / "crl_deploy_kitti.prototxt"
 
 INV_255 = 0.00392156862745098
 
 
 class Writer:
     def __init__(self, divide):
-        self.divide, self.parts, self.learned = divide, [], []
+        self.divide, self.parts = divide, []
 
     def width(self, channels):
         return channels if channels == 1 else max(channels // self.divide, 1)
@@ -48,7 +51,6 @@ class Writer:
                  f'  convolution_param {{ num_output: {self.width(num)} pad: {pad} kernel_size: {kernel} '
                  f'stride: {stride}\n    weight_filler {{ type: "msra" }} bias_filler {{ type: "constant" }}\n'
                  f'    engine: CUDNN }}')
-        self.learned.append((name, kind, self.width(num), kernel))
         if relu:
             for top in tops:
                 self.relu(top)
@@ -89,9 +91,9 @@ def images(w, template, height, width):
                  f"    mean_per_pixel: false\n{crop}  }}\n")
 
 
-def stage1(w, image0, image1, full_resolution):
-    """DispNetC (or, with full_resolution, DispFulNet) on the two images; returns the blob of the
-    finest prediction (negative disparity)."""
+def stage1(w, image0, image1):
+    """DispNetC on the two images; returns the blob of the finest prediction (negative
+    disparity)."""
     w.conv("conv1", [image0, image1], ["conv1a", "conv1b"], 64, 7, 2)
     w.conv("conv2", ["conv1a", "conv1b"], ["conv2a", "conv2b"], 128, 5, 2)
     w.conv("conv_redir", "conv2a", "conv_redir", 64, 1)
@@ -104,8 +106,8 @@ def stage1(w, image0, image1, full_resolution):
                               ("conv6", 1024, 2), ("conv6_1", 1024, 1)):
         w.conv(name, previous, name, num, 5 if name == "conv3" else 3, stride)
         previous = name
-    skips = ["conv5_1", "conv4_1", "conv3_1", "conv2a", "conv1a"] + ([image0] if full_resolution else [])
-    widths = [512, 256, 128, 64, 32, 16]
+    skips = ["conv5_1", "conv4_1", "conv3_1", "conv2a", "conv1a"]
+    widths = [512, 256, 128, 64, 32]
     merged, number = "conv6_1", 1
     for level, (skip, width) in enumerate(zip(skips, widths)):
         flow = 6 - level
@@ -133,7 +135,7 @@ def dispnetc_release(divide=8, template=True, height=64, width=128):
     for index in (0, 1):
         w.simple(f"Resample{index + 1}", "Resample", f"img{index}_aug", f"img{index}_nomean_resize",
                  f"  resample_param {{ width: {size[0]} height: {size[1]} type: LINEAR antialias: true }}\n")
-    final = stage1(w, "img0_nomean_resize", "img1_nomean_resize", full_resolution=False)
+    final = stage1(w, "img0_nomean_resize", "img1_nomean_resize")
     target = ("$TARGET_WIDTH", "$TARGET_HEIGHT") if template else (width, height)
     w.simple("Resample4", "Resample", final, "predict_disp_resize",
              f"  resample_param {{ width: {target[0]} height: {target[1]} type: LINEAR antialias: true }}\n")
@@ -142,77 +144,50 @@ def dispnetc_release(divide=8, template=True, height=64, width=128):
              f"  eltwise_param {{ operation: SUM coeff: {scale} }}\n")
     w.simple("PFMWriter1", "PFMWriter", "predict_disp_final", [],
              '  writer_param { folder: "." prefix: "dispnet-corr1d-pred-" suffix: "" scale: 1.0 }\n')
-    return w.text("DispNetCorr1D"), w.learned
+    return w.text("DispNetCorr1D")
 
 
-def crl_release(divide=8, height=64, width=192, signed_error=True):
-    """CRL release-shaped deploy text at a fixed input size."""
-    w = Writer(divide)
-    images(w, False, height, width)
-    w.simple("grid", "Input", [], "grid",
-             f"  input_param {{ shape {{ dim: 1 dim: 2 dim: {height} dim: {width} }} }}\n")
-    final = stage1(w, "img0_aug", "img1_aug", full_resolution=True)
-    w.simple("NegReLU_s1", "NegReLU", final, "disp_s1", "  relu_param { negative_slope: 0 }\n")
-    w.simple("Slice_grid", "Slice", "grid", ["grid_x", "grid_y"], "  slice_param { slice_point: 1 }\n")
-    w.simple("warp_x", "Eltwise", ["grid_x", "disp_s1"], "warp_x", "  eltwise_param { operation: SUM }\n")
-    w.simple("warp_xy", "Concat", ["warp_x", "grid_y"], "warp_xy")
-    w.simple("Remap1", "Remap", ["img1_aug", "warp_xy"], "img1_warped")
-    w.simple("error", "Eltwise", ["img0_aug", "img1_warped"], "error",
-             "  eltwise_param { operation: SUM coeff: 1 coeff: -1 }\n")
-    if not signed_error:
-        w.simple("abs_error", "AbsVal", "error", "error")
-    w.simple("Concat_s2", "Concat", ["disp_s1", "img0_aug", "img1_aug", "img1_warped", "error"],
-             "input_s2")
-    previous = "input_s2"
-    for name, num, kernel, stride in (("conv1", 64, 5, 1), ("conv2", 128, 5, 2), ("conv2_1", 128, 3, 1),
-                                      ("conv3", 256, 3, 2), ("conv3_1", 256, 3, 1), ("conv4", 512, 3, 2),
-                                      ("conv4_1", 512, 3, 1), ("conv5", 1024, 3, 2), ("conv5_1", 1024, 3, 1)):
-        w.conv(f"{name}_s2", previous, f"{name}_s2", num, kernel, stride)
-        previous = f"{name}_s2"
-    merged = "conv5_1_s2"
-    for factor, skip, up, width_ in ((16, "conv4_1_s2", "upconv4", 512), (8, "conv3_1_s2", "upconv3", 256),
-                                     (4, "conv2_1_s2", "upconv2", 128), (2, "conv1_s2", "upconv1", 64)):
-        w.conv(f"res_{factor}_s2", merged, f"res_{factor}_s2", 1, 3, relu=False)
-        w.simple(f"Downsample_{factor}", "Downsample", ["disp_s1", f"res_{factor}_s2"], f"disp_s1_{factor}")
-        w.simple(f"sum_{factor}", "Eltwise", [f"disp_s1_{factor}", f"res_{factor}_s2"], f"pr_s2_{factor}",
-                 "  eltwise_param { operation: SUM }\n")
-        w.simple(f"NegReLU_{factor}", "NegReLU", f"pr_s2_{factor}", f"pr_s2_{factor}")
-        w.conv(f"{up}_s2", merged, f"{up}_s2", width_, 4, 2, deconv=True)
-        w.conv(f"pr_s2_{factor}_up_s2", f"pr_s2_{factor}", f"pr_s2_{factor}_up", 1, 4, 2,
-               deconv=True, relu=False)
-        w.simple(f"Concat_{factor}_s2", "Concat", [skip, f"{up}_s2", f"pr_s2_{factor}_up"], f"cat_{factor}_s2")
-        if factor > 2:
-            merged = f"iconv{up[-1]}_s2"
-            w.conv(merged, f"cat_{factor}_s2", merged, width_, 3, relu=False)
-    w.conv("res_1_s2", "cat_2_s2", "res_1_s2", 1, 5, relu=False)
-    w.simple("sum_1", "Eltwise", ["disp_s1", "res_1_s2"], "pr_s2", "  eltwise_param { operation: SUM }\n")
-    w.simple("NegReLU_1", "NegReLU", "pr_s2", "pr_s2")
-    w.simple("flip", "Power", "pr_s2", "disparity", "  power_param { scale: -1 }\n")
-    return w.text("CRL"), w.learned
+def crl_deploy(divide=8):
+    """The CRL release's deploy text, every num_output > 1 divided by `divide` (1: as released);
+    skips the test where the file is absent."""
+    if not CRL_DEPLOY.is_file():
+        pytest.skip(f"{CRL_DEPLOY} is absent: the tests of the CRL release read its deploy file "
+                    f"from ../shared/releases/ beside the repository")
+    text = CRL_DEPLOY.read_text()
+    return text if divide == 1 else narrow(text, divide, str(CRL_DEPLOY))
 
 
-def random_caffemodel(path, learned, text, seed=0, mean=(0.41, 0.45, 0.48)):
-    """Random weights for every learned layer (shapes from the layer list), and a stored BGR
-    mean (as Caffe keeps it, 1 x 3 x 1 x 1) for each DataAugmentation layer of `text`."""
-    rng = np.random.default_rng(seed)
-    channels = _channels(learned, text)
-    layers = []
-    for name, kind, out, kernel in learned:
-        c_in = channels[name]
-        shape = (c_in, out, kernel, kernel) if kind == "Deconvolution" else (out, c_in, kernel, kernel)
-        scale = np.sqrt(2.0 / (c_in * kernel * kernel))
-        layers.append((name, kind, [rng.standard_normal(shape) * scale, rng.standard_normal(out) * 0.1]))
-    for index in (0, 1):
-        bgr = np.array(mean[::-1]) + 0.02 * index
-        layers.append((f"img{index}s_aug", "DataAugmentation", [bgr.reshape(1, 3, 1, 1)]))
-    write_caffemodel(path, layers)
-    return path
+def with_absolute_error(text):
+    """The CRL deploy text with |bright_err| fed to stage 2 (the paper's error) instead of the
+    signed one."""
+    feed = 'layer {\n  name: "feed"'
+    assert text.count(feed) == 1
+    return text.replace(feed, 'layer {\n  name: "abs_err"\n  type: "AbsVal"\n  bottom: "bright_err"\n'
+                              '  top: "bright_err"\n}\n' + feed)
 
 
-def _channels(learned, text):
-    """Input channels of each learned layer, by building the net (without weights loaded)."""
+def random_caffemodel(path, text, seed=0, mean=(0.41, 0.45, 0.48)):
+    """Random weights for every learned layer of the deploy `text` (He-scaled, shapes from the
+    net built from it), and a stored BGR mean (as Caffe keeps it, 1 x 3 x 1 x 1) for each
+    DataAugmentation layer, in Caffe's binary format."""
+    from crl.caffe.load import layer_tensors
     from crl.convert.release_net import deploy_net
 
+    rng = np.random.default_rng(seed)
     net = deploy_net(text, 64, 192)
-    return {entry.name: entry.bottom_shapes[0][1] for entry in net.setup_log
-            if entry.name in {name for name, *_ in learned}}
+    kinds = {entry.name: entry.type for entry in net.setup_log}
+    layers = []
+    for name, tensors in layer_tensors(net).items():
+        if kinds[name] == "DataAugmentation":
+            index = len([kind for kind, *_ in layers if kind.endswith("s_aug")])
+            bgr = np.array(mean[::-1]) + 0.02 * index
+            layers.append((name, kinds[name], [bgr.reshape(1, 3, 1, 1)]))
+            continue
+        weight, bias = (tuple(t.shape) for t in tensors)
+        # Fan-in: C_in k^2 for a convolution, C_in (k / 2)^2 for a stride-2 deconvolution.
+        fan_in = weight[1] * weight[2] * weight[3] if kinds[name] == "Convolution" else \
+            weight[0] * weight[2] * weight[3] / 4
+        layers.append((name, kinds[name], [rng.standard_normal(weight) * np.sqrt(2.0 / fan_in),
+                                           rng.standard_normal(bias) * 0.1]))
+    write_caffemodel(path, layers)
+    return path

@@ -10,16 +10,16 @@ import torch
 from crl.cli.convert import convert_release_files
 from crl.train import checkpoint as ckpt
 
-from release_fixtures import crl_release, random_caffemodel
+from release_fixtures import crl_deploy, random_caffemodel
 
 ROOT = Path(__file__).resolve().parents[1]
 SYNTHETIC = {"length": 4, "height": 96, "width": 160, "max_disparity": 24}
 
 
 def test_a_converted_crl_release_fine_tunes_through_train_sh(tmp_path, capsys):
-    text, learned = crl_release(divide=16, height=64, width=128)
+    text = crl_deploy(divide=16)
     (tmp_path / "deploy.prototxt").write_text(text)
-    caffemodel = random_caffemodel(tmp_path / "crl.caffemodel", learned, text)
+    caffemodel = random_caffemodel(tmp_path / "crl.caffemodel", text)
     converted = tmp_path / "crl_release.pt"
     convert_release_files(tmp_path / "deploy.prototxt", caffemodel, converted)
     payload = ckpt.load_checkpoint(converted)

@@ -10,7 +10,7 @@
 #    the real half-size scenes reach 116 px) into OUT/synthetic, once;
 # 2. 1M: stage 1 (1/2-width DispFulNet) from START on batches mixing the real training scenes
 #    with the synthetic ones (SHARE of the samples synthetic), DispNet augmentation, 256 x 512
-#    crops, prototxt/solver_real.prototxt (2400 iterations);
+#    crops, prototxt/solver_real.prototxt (2600 iterations);
 # 3. 2M: stage 2 (START's 1/4-width DispResNet) against the new stage 1, frozen, on the same
 #    mix (prototxt/solver_real_stage2.prototxt, 800 iterations);
 # 4. writes OUT/model.pt (float16, a note naming the recipe).
@@ -56,4 +56,4 @@ if grep -q -w -E "avx512_bf16|amx_bf16" /proc/cpuinfo 2>/dev/null; then TRAIN_PY
 "$ROOT/tools/train.sh" 2M "${COMMON[@]}" --solver "$ROOT/prototxt/solver_real_stage2.prototxt" \
     --weights "$OUT/1_1M/model_final.pt" --weights "$START" -- "${TRAIN_PY[@]}"
 "$PYTHON" -m crl.cli slim "$OUT/1_2M/model_final.pt" "$OUT/model.pt" --half \
-    --note "tools/train_real_model.sh (SHARE=$SHARE) from $(basename "$START"): 1M 2400 + 2M 800 iterations, Middlebury 2005/2006 training families mixed with synthetic scenes"
+    --note "tools/train_real_model.sh (SHARE=$SHARE) from $(basename "$START"): 1M 2600 + 2M 800 iterations, Middlebury 2005/2006 training families mixed with synthetic scenes"

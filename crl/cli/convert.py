@@ -3,6 +3,10 @@ to a wider spec of the same nets with the same outputs (--widen), or an
 authors' Caffe release (the CRL release, DispNetC from dispflownet-release) to a crl model
 file for our specs (--prototxt DEPLOY --caffemodel FILE --output OUT.pt).
 
+What was recognised is printed first: the net, each stage with its learned layers mapped, the
+layers without weights, the image means and the caffemodel layers left out. A file that is not
+exactly one release (a layer it cannot map, one it lacks) is refused, naming them.
+
 A converted release runs with `crl infer --checkpoint OUT.pt` and starts a training
 schedule with `tools/train.sh ... --weights OUT.pt` (the command printed names the specs).
 """
@@ -72,10 +76,11 @@ def convert_release_files(prototxt, caffemodel, output):
     from crl.convert.release import PROTOTXT, convert_release
     from crl.train.checkpoint import atomic_torch_save
 
-    payload, release = convert_release(prototxt, caffemodel)
+    payload, report = convert_release(prototxt, caffemodel)
+    print("\n".join(report.lines()))
     atomic_torch_save(payload, output)
     specs = [name.split(":", 1)[1] for name in payload["spec_text"]]
-    print(f"wrote {output}: {release.title} as {' + '.join(specs)}")
+    print(f"wrote {output}: {report.release.title} as {' + '.join(specs)}")
     files = [PROTOTXT / f"{name}.prototxt" for name in specs]
     if all(path.is_file() and path.read_text() == text
            for path, text in zip(files, payload["spec_text"].values())):

@@ -101,12 +101,9 @@ def _warn(text):
     print(text, file=sys.stderr)
 
 
-def read_pair(left_path, right_path, warn=_warn):
-    """-> (left, right) 3 x H x W tensors in [0, 1], and the left view as H x W x 3 uint8.
-
-    The views must be the same size, at least 64 x 64. A grey view beside a colour one is
-    matched by making both grey (a warning says so)."""
-    from crl.data.images import read_rgb, rgb_to_tensor
+def read_views(left_path, right_path):
+    """-> (left, right) H x W x 3 uint8 RGB: both readable, the same size, at least 64 x 64."""
+    from crl.data.images import read_rgb
     from crl.inference.fit import check_min_size
 
     left, right = read_rgb(left_path), read_rgb(right_path)
@@ -114,6 +111,17 @@ def read_pair(left_path, right_path, warn=_warn):
         raise ValueError(f"stereo pair sizes differ: {left_path} is {left.shape[1]} x {left.shape[0]}, "
                          f"{right_path} is {right.shape[1]} x {right.shape[0]} (width x height)")
     check_min_size(left.shape[0], left.shape[1], f"the pair {left_path}, {right_path}")
+    return left, right
+
+
+def read_pair(left_path, right_path, warn=_warn):
+    """-> (left, right) 3 x H x W tensors in [0, 1], and the left view as H x W x 3 uint8.
+
+    The views must be the same size, at least 64 x 64. A grey view beside a colour one is
+    matched by making both grey (a warning says so)."""
+    from crl.data.images import rgb_to_tensor
+
+    left, right = read_views(left_path, right_path)
     left_grey, right_grey = _is_grey(left), _is_grey(right)
     if left_grey != right_grey:
         grey_path, colour_path = (left_path, right_path) if left_grey else (right_path, left_path)
@@ -123,9 +131,9 @@ def read_pair(left_path, right_path, warn=_warn):
 
 
 def release_predictor(args, device):
-    """--prototxt / --caffemodel: the release net itself, at its own input size (or the
-    image's, for a template), fed BGR 0-255 and its d <= 0 turned positive
-    (crl.convert.release_net)."""
+    """--prototxt / --caffemodel: the release net itself, at the pair's size brought to
+    multiples of 64 as for --checkpoint (a template at the pair's own size), fed BGR 0-255, its
+    Remap's grid and zero plane filled, its d <= 0 turned positive (crl.convert.release_net)."""
     from crl.convert.release_net import ReleaseRunner
 
     if not (args.prototxt and args.caffemodel):
@@ -139,6 +147,49 @@ def release_predictor(args, device):
         raise ValueError(f"--prototxt / --caffemodel run the release as it is: without "
                          f"{', '.join(given)} (convert it with crl convert to use those)")
     return ReleaseRunner(args.prototxt, args.caffemodel, device=device)
+
+
+def check_flags(args):
+    """The flags' values, before anything is read."""
+    if not args.scale > 0 or (args.scale != 1.0 and args.pad):
+        raise ValueError(f"--scale: expected a positive factor, without --pad (it resizes the views), "
+                         f"found {args.scale:g}{' with --pad' if args.pad else ''}")
+    if args.max_megapixels is not None and not args.max_megapixels > 0:
+        raise ValueError(f"--max-megapixels: expected a positive number of megapixels, found "
+                         f"{args.max_megapixels:g}")
+
+
+def check_band_budget(args, height, width, pair):
+    """--max-megapixels leaves room for a band of the net input an H x W pair gets."""
+    from crl.inference.bands import window_rows
+    from crl.inference.fit import InputFit
+
+    fit = InputFit.for_size(height, width, "pad" if args.pad else "resize", scale=args.scale)
+    max_pixels = args.max_megapixels * 1e6
+    if fit.net_height * fit.net_width <= max_pixels:
+        return
+    try:
+        window_rows(max_pixels, fit.net_width)
+    except ValueError as error:
+        reason = str(error).removeprefix("max_megapixels: ")
+        raise ValueError(f"--max-megapixels {args.max_megapixels:g}: for the pair {pair}, "
+                         f"{reason}") from None
+
+
+def check_pairs(pairs, args, quiet=False):
+    """Read every pair once, as the run will, so that a missing, unreadable or mismatched
+    image is refused before any output is made; and check --max-megapixels against each
+    size (a Caffe release runs whole). `quiet`: no progress bar."""
+    from tqdm import tqdm
+
+    sizes = set()
+    banded = args.max_megapixels is not None and not (args.prototxt or args.caffemodel)
+    for _, left_path, right_path in tqdm(pairs, desc="checking", unit="pair", disable=quiet):
+        left, _ = read_views(left_path, right_path)
+        size = left.shape[:2]
+        if banded and size not in sizes:
+            check_band_budget(args, *size, f"{left_path}, {right_path}")
+        sizes.add(size)
 
 
 def predict_checking_range(predictor, left, right, left_path, warn=_warn):
@@ -165,20 +216,22 @@ def run(args):
     import torch
     from tqdm import tqdm
 
-    from crl.cli.outputs import prepare_output_folder
+    from crl.cli.outputs import check_output_folder, prepare_output_folder
     from crl.inference import load_predictor
     from crl.inference.device import bf16_emulation_warning, resolve_device
     from crl.inference.writers import parse_formats, write_disparity
     from crl.models import default_model_path
 
+    # Everything is checked before the output folder is made: the flags, the output's place,
+    # every pair, then the model.
     formats = parse_formats(args.format)
-    if not args.scale > 0 or (args.scale != 1.0 and args.pad):
-        raise ValueError(f"--scale: expected a positive factor, without --pad (it resizes the views), "
-                         f"found {args.scale:g}{' with --pad' if args.pad else ''}")
+    check_flags(args)
     pairs = find_pairs(args.left, args.right)
     calib = read_calibration(args)
     device = resolve_device(args.device, "--device")
-    output = prepare_output_folder(args.output)
+    check_output_folder(args.output)
+    quiet = args.no_progress or len(pairs) == 1
+    check_pairs(pairs, args, quiet)
     if args.prototxt or args.caffemodel:
         predictor = release_predictor(args, device)
     else:
@@ -190,7 +243,8 @@ def run(args):
                                    autocast_dtype=torch.bfloat16 if args.bf16 else None,
                                    compile=args.compile, max_megapixels=args.max_megapixels,
                                    winograd=args.winograd, fuse=args.fuse, scale=args.scale)
-    progress = tqdm(pairs, unit="pair", disable=args.no_progress or len(pairs) == 1)
+    output = prepare_output_folder(args.output)
+    progress = tqdm(pairs, unit="pair", disable=quiet)
     for name, left_path, right_path in progress:
         left, right, left_rgb = read_pair(left_path, right_path,
                                           warn=lambda text: progress.write(text, file=sys.stderr))

@@ -22,12 +22,19 @@ def _check_writable_under(path: Path, argument: str) -> None:
         raise ValueError(f"{argument} {path}: {existing} is not writable")
 
 
-def prepare_output_folder(path, argument: str = "--output") -> Path:
-    """Check that `path` is (or can be made) a writable folder, and make it."""
+def check_output_folder(path, argument: str = "--output") -> Path:
+    """Check that `path` is (or can be made) a writable folder, making nothing: a command
+    that fails its later checks leaves no empty folder behind."""
     path = Path(path)
     if path.exists() and not path.is_dir():
         raise ValueError(f"{argument} {path}: is a file, expected a folder")
     _check_writable_under(path, argument)
+    return path
+
+
+def prepare_output_folder(path, argument: str = "--output") -> Path:
+    """Check that `path` is (or can be made) a writable folder, and make it."""
+    path = check_output_folder(path, argument)
     try:
         path.mkdir(parents=True, exist_ok=True)
     except OSError as error:

@@ -16,6 +16,7 @@ Our spec must agree with the release on every slice; where they differ (a concat
 missing input) the conversion stops and names the layer.
 """
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -23,7 +24,7 @@ import torch
 
 from crl.caffe.caffemodel import read_caffemodel
 from crl.convert.release_graph import ReleaseGraph
-from crl.convert.release_layouts import detect_release, is_disparity_valued
+from crl.convert.release_layouts import Recognition, detect_release, is_disparity_valued
 from crl.convert.release_values import Roots, Value, ValueTracer, concat_parts
 from crl.train.checkpoint import LAYOUT, input_mean_buffers
 
@@ -100,13 +101,35 @@ def width_divisor(release, model, source):
     return 64 // channels
 
 
+@dataclass
+class ConversionReport:
+    """What `convert_release` recognised and what it left out of the caffemodel."""
+
+    recognition: Recognition
+    specs: list        # our spec per stage
+    means: dict        # {"left" / "right": the DataAugmentation layer whose mean it takes}
+    ignored: list      # caffemodel layers with blobs that the conversion does not read
+
+    @property
+    def release(self):
+        return self.recognition.release
+
+    def lines(self):
+        means = ", ".join(f"{side} from '{layer}'" if layer else f"{side}: none"
+                          for side, layer in self.means.items())
+        ignored = ", ".join(self.ignored) or "none"
+        return self.recognition.lines(self.specs) + [
+            f"  image means: {means}", f"  caffemodel layers ignored: {ignored}"]
+
+
 def convert_release(prototxt, caffemodel):
-    """-> (crl model payload, ReleaseLayout). Raises ValueError naming the file and layer."""
+    """-> (crl model payload, ConversionReport). Raises ValueError naming the file and layer."""
     prototxt, caffemodel = Path(prototxt), Path(caffemodel)
     if not prototxt.is_file():
         raise ValueError(f"{prototxt}: no such prototxt")
     graph = ReleaseGraph(prototxt.read_text(), str(prototxt))
-    release = detect_release([layer.name for layer in graph.layers], str(prototxt))
+    recognition = detect_release(graph.layers, str(prototxt))
+    release = recognition.release
     model = read_caffemodel(caffemodel)
     layers = model.by_name()
     missing = [n for n in release.release_layers() if n not in layers or not layers[n].blobs]
@@ -116,9 +139,11 @@ def convert_release(prototxt, caffemodel):
     stages = our_stages(release, graph, width_divisor(release, model, caffemodel))
     tracer = ValueTracer(graph, release_roots(graph, release))
     state, prefixes = {}, [""] if len(stages) == 1 else [f"stages.{i}." for i in range(len(stages))]
+    means = {}
     for stage, layout, prefix in zip(stages, release.stages, prefixes):
-        converted = StageConversion(stage, layout, graph, tracer, layers, caffemodel).run()
-        state.update({prefix + key: value for key, value in converted.items()})
+        conversion = StageConversion(stage, layout, graph, tracer, layers, caffemodel)
+        state.update({prefix + key: value for key, value in conversion.run().items()})
+        means.update(conversion.means)
     payload = {
         "model": state, "stage_prefixes": prefixes, "layout": LAYOUT,
         "spec_text": {f"stage{s.index + 1}:{s.name}": s.text for s in stages},
@@ -126,7 +151,9 @@ def convert_release(prototxt, caffemodel):
         "provenance": {"source": caffemodel.name, "weights_dtype": "float32",
                        "note": f"converted from {release.title}: {prototxt.name}, {caffemodel.name}"},
     }
-    return payload, release
+    read = set(release.release_layers()) | set(means.values())
+    ignored = [layer.name for layer in model.layers if layer.blobs and layer.name not in read]
+    return payload, ConversionReport(recognition, [s.name for s in stages], means, ignored)
 
 
 class StageConversion:
@@ -145,6 +172,9 @@ class StageConversion:
 
     def convert_layer(self, entry):
         theirs = self.graph.by_name[self.layout.layers[entry.name]]
+        if theirs.type != entry.type:
+            raise ValueError(f"{self.graph.filename}: the release's '{theirs.name}' is a {theirs.type}, "
+                             f"our '{entry.name}' a {entry.type}")
         if len(theirs.bottoms) != len(entry.bottoms):
             raise ValueError(f"{self.source}: the release's '{theirs.name}' reads "
                              f"{len(theirs.bottoms)} blobs, our '{entry.name}' {len(entry.bottoms)}")
@@ -158,6 +188,7 @@ class StageConversion:
         sign = -1.0 if is_disparity_valued(entry.name) else 1.0
         weight_key, bias_key = f"{entry.name}.weight", f"{entry.name}.bias"
         blobs = self.blobs[theirs.name].blobs
+        self._check_outputs(theirs, blobs, entry.type)
         weight = self._blob(theirs, blobs, 0, self.state[weight_key].shape)
         axis = 1 if entry.type == "Convolution" else 0
         shape = [1] * weight.dim()
@@ -165,6 +196,17 @@ class StageConversion:
         self.state[weight_key] = sign * weight.index_select(axis, index) * factors.view(shape)
         if bias_key in self.state:
             self.state[bias_key] = sign * self._blob(theirs, blobs, 1, self.state[bias_key].shape)
+
+    def _check_outputs(self, theirs, blobs, kind):
+        """The caffemodel's weight must have the outputs the prototxt gives the layer (a
+        caffemodel of another net, or of another width, is refused here)."""
+        block = theirs.message.get("convolution_param")
+        expected = block.get("num_output") if block is not None else None
+        shape = tuple(blobs[0].shape) if blobs else ()
+        axis = 0 if kind == "Convolution" else 1
+        if expected is not None and (len(shape) < 2 or shape[axis] != expected):
+            raise ValueError(f"{self.source}: layer '{theirs.name}' has a weight of shape {shape}, "
+                             f"but {self.graph.filename} gives it num_output {expected}")
 
     def _our_index(self, name):
         return next(layer.index for layer in self.stage.graph.layers if layer.name == name)
@@ -267,7 +309,9 @@ def _key_text(key):
     if kind == "corr":
         return "the correlation"
     if kind == "warp":
-        return f"a warp of {_key_text(key[1])}"
+        shift, weight = key[2]
+        return (f"{_key_text(key[1])} sampled at x {'+' if weight > 0 else '-'} {abs(weight):g} "
+                f"x {_key_text(shift)}")
     if kind == "sum":
         return "(" + " + ".join(f"{w:g} x {_key_text(k)}" for k, w in key[1:]) + ")"
     return f"the {key[1]} layer '{key[2]}'"

@@ -54,7 +54,8 @@ class ValueTracer:
             value = Value(("corr",) + tuple(self.value(b, root.index).key for b in root.bottoms))
         elif root.type in WARP_TYPES:
             image = self.value(root.bottoms[0], root.index)
-            value = Value(("warp", image.key), image.coeff, image.bgr, means=image.means)
+            value = Value(("warp", image.key, self._shift(root)), image.coeff, image.bgr,
+                          means=image.means)
         elif root.type == "Eltwise" and len(root.bottoms) > 1:
             value = self._sum(root)
         else:
@@ -64,6 +65,36 @@ class ValueTracer:
         if trace.absolute:
             value.coeff, value.absolute = abs(value.coeff), True
         return value
+
+    def _shift(self, layer):
+        """(key, w): a warp samples each row at x + w q, q the quantity `key` names in our
+        convention (a blob holds coeff q).
+        Warp samples at x - d. Remap samples at its coordinates, which must be a pixel-grid
+        input plus the concat (horizontal shift, vertical-shift input) that the CRL release
+        builds (coord_map = (d, zero) + coord_canon)."""
+        if layer.type == "Warp":
+            disparity = self.value(layer.bottoms[1], layer.index)
+            return disparity.key, round(-disparity.coeff, 6)
+        where = f"{self.graph.filename}: Remap '{layer.name}'"
+        coords = self.graph.trace(layer.bottoms[1], layer.index)
+        sum_layer = coords.root
+        if sum_layer.type != "Eltwise" or len(sum_layer.bottoms) != 2:
+            raise ValueError(f"{where}: expected its coordinates to be an Eltwise SUM of a pixel "
+                             f"grid and a displacement, found {sum_layer.type} '{sum_layer.name}'")
+        parts = [self.graph.trace(b, sum_layer.index) for b in sum_layer.bottoms]
+        coeffs = [coords.factor * c * p.factor for c, p in zip(eltwise_coeffs(sum_layer), parts)]
+        kinds = ["grid" if p.root.type in DATA_TYPES else p.root.type for p in parts]
+        if sorted(kinds) != ["Concat", "grid"]:
+            raise ValueError(f"{where}: expected its coordinates to be a pixel-grid input plus a "
+                             f"Concat of the displacements, found {' + '.join(kinds)}")
+        grid, shift = (0, 1) if kinds[0] == "grid" else (1, 0)
+        concat = parts[shift].root
+        if abs(coeffs[grid] - 1.0) > 1e-6 or len(concat.bottoms) != 2 or \
+                self.graph.trace(concat.bottoms[1], concat.index).root.type not in DATA_TYPES:
+            raise ValueError(f"{where}: expected coordinates 1 x grid + (horizontal shift, "
+                             f"vertical-shift input) from Concat '{concat.name}'")
+        horizontal = self.value(concat.bottoms[0], concat.index)
+        return horizontal.key, round(coeffs[shift] * horizontal.coeff, 6)
 
     def _sum(self, layer) -> Value:
         """sum_i c_i x_i, keyed by the terms' keys with their weights normalised by the first

@@ -16,12 +16,15 @@ compiles on its first call, which takes tens of seconds to minutes on two cores 
 it g++ on the generated kernels; docs/inference.md), and later calls at that size reuse it.
 Each size holds its own frozen copy of the weights. torch keeps at most
 `torch._dynamo.config.recompile_limit` sizes per function (8 by default); beyond that it
-warns and runs the further sizes eagerly.
+warns and runs the further sizes eagerly. Since a compile is long and otherwise silent, a
+line on stderr says when a size starts compiling and another how long it took.
 
 The custom ops run as themselves inside the compiled graph (their `register_fake` rules give
 inductor the shapes; under autocast they keep their float32 rule, crl/ops/_autocast.py).
 """
 
+import sys
+import time
 from collections.abc import Callable, Sequence
 from typing import Optional
 
@@ -47,24 +50,48 @@ def forward_blobs(network: nn.Module, blobs: Sequence[str], device_type: str,
     return forward
 
 
-def compile_forward(forward: Forward, fullgraph: bool = False) -> Forward:
+def report_to_stderr(line: str) -> None:
+    """Print `line` on stderr; through tqdm, so that a progress bar on screen stays whole."""
+    from tqdm import tqdm
+
+    tqdm.write(line, file=sys.stderr)
+
+
+def compile_forward(forward: Forward, fullgraph: bool = False,
+                    report: Callable[[str], None] = report_to_stderr) -> Forward:
     """torch.compile(forward) for inference: inductor, static shapes, frozen weights.
 
     Freezing applies to calls made with gradients off (Predictor.predict runs under
     no_grad); the weights are read when a size is compiled, so changing them afterwards does
     not reach the compiled graph. `fullgraph=True` turns a graph break into an error (the
-    tests use it to show that the shipped specs compile whole).
+    tests use it to show that the shipped specs compile whole). `report` gets a line when a
+    new input (shape, dtype, device) starts compiling and one with the seconds its first call
+    took, compile included.
     """
+    from torch._dynamo import config as dynamo_config
     from torch._inductor import config as inductor_config  # loads inductor: only when asked
 
     compiled = torch.compile(forward, backend="inductor", dynamic=False, fullgraph=fullgraph)
+    seen = set()
 
     def run(left: torch.Tensor, right: torch.Tensor) -> dict:
+        key = (tuple(left.shape), tuple(right.shape), left.dtype, left.device)
+        # Past the recompile limit torch runs new sizes eagerly: nothing to announce.
+        announce = key not in seen and len(seen) < dynamo_config.recompile_limit
+        if announce:
+            size = f"{left.shape[-2]} x {left.shape[-1]}"
+            report(f"compiling the net for its {size} input (once per size; a minute or more "
+                   f"on a CPU)")
+            start = time.perf_counter()
         # Dynamo reads the freezing flag while it traces (parameters become constants of the
         # graph rather than inputs), not only inductor while it compiles, so the flag is set
         # around the call, which is where tracing happens; torch.compile(options=...) would
         # reach inductor alone and leave nothing to freeze.
         with inductor_config.patch(freezing=True):
-            return compiled(left, right)
+            outputs = compiled(left, right)
+        if announce:
+            seen.add(key)
+            report(f"compiled the net for its {size} input in {time.perf_counter() - start:.1f} s")
+        return outputs
 
     return run
