@@ -173,8 +173,8 @@ class StageConversion:
     def convert_layer(self, entry):
         theirs = self.graph.by_name[self.layout.layers[entry.name]]
         if theirs.type != entry.type:
-            raise ValueError(f"{self.graph.filename}: the release's '{theirs.name}' is a {theirs.type}, "
-                             f"our '{entry.name}' a {entry.type}")
+            raise ValueError(f"{self.graph.filename}: the release's '{theirs.name}' is a "
+                             f"{theirs.type}, our '{entry.name}' a {entry.type}")
         if len(theirs.bottoms) != len(entry.bottoms):
             raise ValueError(f"{self.source}: the release's '{theirs.name}' reads "
                              f"{len(theirs.bottoms)} blobs, our '{entry.name}' {len(entry.bottoms)}")

@@ -109,7 +109,8 @@ class Recognition:
         lines = [f"recognised {self.release.title} in {self.source}"]
         for index, stage in enumerate(self.release.stages):
             spec = specs[index] if specs else stage.spec
-            renamed = [f"{ours}={theirs}" for ours, theirs in stage.layers.items() if ours != theirs]
+            renamed = [f"{ours}={theirs}" for ours, theirs in stage.layers.items()
+                       if ours != theirs]
             text = (f"stage {index + 1}, {stage.net} as {spec}: {len(stage.layers)} learned layers "
                     f"mapped, {len(stage.layers) - len(renamed)} by their own name"
                     + (f", ours=theirs: {', '.join(renamed)}" if renamed else ""))
