@@ -80,3 +80,19 @@ def test_crl_infer_compile_asks_for_a_compiled_predictor(tmp_path, monkeypatch):
                  str(tmp_path / "right.png"), "--output", str(tmp_path / "out"), "--format", "npy",
                  "--compile"]) == 0
     assert asked["compile"] is True and (tmp_path / "out" / "left.npy").is_file()
+
+
+def test_each_new_size_says_it_compiles_and_how_long_it_took(monkeypatch):
+    from crl.inference.compiled import compile_forward
+
+    monkeypatch.setattr(torch, "compile", lambda function, **options: function)  # no inductor
+    lines = []
+    run = compile_forward(lambda left, right: {"sum": left + right}, report=lines.append)
+    small, wide = torch.zeros(1, 3, 64, 128), torch.zeros(1, 3, 64, 256)
+    run(small, small)
+    run(small, small)
+    run(wide, wide)
+    assert len(lines) == 4
+    assert lines[0] == "compiling the net for its 64 x 128 input (once per size; a minute or more on a CPU)"
+    assert lines[1].startswith("compiled the net for its 64 x 128 input in ") and lines[1].endswith(" s")
+    assert lines[2].startswith("compiling the net for its 64 x 256 input")
