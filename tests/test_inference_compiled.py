@@ -93,6 +93,8 @@ def test_each_new_size_says_it_compiles_and_how_long_it_took(monkeypatch):
     run(small, small)
     run(wide, wide)
     assert len(lines) == 4
-    assert lines[0] == "compiling the net for its 64 x 128 input (once per size; a minute or more on a CPU)"
-    assert lines[1].startswith("compiled the net for its 64 x 128 input in ") and lines[1].endswith(" s")
+    assert lines[0] == ("compiling the net for its 64 x 128 input (once per size; a minute or "
+                        "more on a CPU)")
+    assert lines[1].startswith("compiled the net for its 64 x 128 input in ")
+    assert lines[1].endswith(" s")
     assert lines[2].startswith("compiling the net for its 64 x 256 input")

@@ -67,7 +67,8 @@ def test_text_over_the_limit_is_refused_where_it_crosses_it(monkeypatch):
     monkeypatch.setattr(tokenizer, "MAX_PROTOTXT_BYTES", 100)
     text = "a: 1\n" * 10 + "b: '" + "x" * 10**6 + "'\n"
     message, peak = refusal(parse_text, text, "long.prototxt")
-    assert message == "long.prototxt:11:51: expected a prototxt of at most 100 characters, found more"
+    assert message == ("long.prototxt:11:51: expected a prototxt of at most 100 characters, "
+                       "found more")
     assert peak < 1 << 20  # refused before a token is made
 
 
