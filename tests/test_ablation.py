@@ -188,7 +188,7 @@ def test_the_paper_table_has_the_ten_models():
 
 @pytest.mark.parametrize("arguments, message", [
     (["--dataset", "X"], "--dataset X: not a dataset letter; known: F (flyingthings3d), K (kitti2015), "
-                         "S (synthetic)"),
+                         "M (middlebury0506), S (synthetic)"),
     (["--dataset", "F"], "--dataset F (flyingthings3d) needs its folder: --data F=DIR"),
     (["--dataset", "F", "--data", "F=/no/such/folder"], "--data F=/no/such/folder: no such folder"),
     (["--dataset", "S", "--data", "K=/tmp"], "--data K=...: this ablation trains on S only"),
