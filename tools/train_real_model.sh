@@ -21,7 +21,7 @@
 # test scenes and Motorcycle (reported, never selected on), into OUT/1_1M/val_log.csv and
 # OUT/1_2M/val_log.csv. Rerunning the command continues where a killed run stopped.
 #
-# Environment: START=FILE (default crl/models/default.pt), SHARE (default 0.5), SEED
+# Environment: START=FILE (default crl/models/default.pt), SHARE (default 0.25), SEED
 # (default 1), REAL=DIR (default ../shared/data/middlebury0506 beside the repository).
 # About 60 minutes on 2 cores with AVX-512 BF16 (bfloat16 is used only where the CPU has it).
 set -euo pipefail
@@ -30,7 +30,7 @@ ROOT="$(cd "$(dirname "$0")/.." && pwd)"
 PYTHON="${PYTHON:-$ROOT/.venv/bin/python}"
 OUT="${1:-runs/real_model}"
 START="${START:-$ROOT/crl/models/default.pt}"
-SHARE="${SHARE:-0.5}"
+SHARE="${SHARE:-0.25}"
 REAL="${REAL:-$ROOT/../shared/data/middlebury0506}"
 [ -f "$START" ] || { echo "tools/train_real_model.sh: START=$START: no such file" >&2; exit 2; }
 [ -d "$REAL" ] || { echo "tools/train_real_model.sh: REAL=$REAL: no such folder" >&2; exit 2; }
