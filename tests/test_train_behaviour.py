@@ -89,8 +89,13 @@ def test_a_signal_inside_the_update_waits_for_the_step_to_end(tmp_path, dataset)
         os.kill(os.getpid(), signal.SIGINT)  # lands after the weights moved, before the count did
 
     trainer._apply_update = update_then_signal
-    with pytest.raises(TrainingInterrupted, match=r"stopped at iteration 1: saved .*checkpoint_iter_00000001"):
-        trainer.train()
+    # A suite started in the background inherits SIGINT ignored: give it Python's handler here.
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with pytest.raises(TrainingInterrupted, match=r"stopped at iteration 1: saved .*checkpoint_iter_00000001"):
+            trainer.train()
+    finally:
+        signal.signal(signal.SIGINT, previous)
     trainer.run_log.close()
     assert ckpt.load_checkpoint(tmp_path / ckpt.checkpoint_name(1))["iteration"] == 1
 
