@@ -11,12 +11,9 @@
 # 2. 1M: stage 1 (1/2-width DispFulNet) from START on batches mixing the real training scenes
 #    with the synthetic ones (SHARE of the samples synthetic), DispNet augmentation, 256 x 512
 #    crops, prototxt/solver_real.prototxt (2600 iterations);
-# 3. averages stage 1's snapshots at 2200 and 2400 with its final weights (crl slim): the
-#    validation families' figures move by up to 1 px from one snapshot to the next, and the
-#    average smooths that out;
-# 4. 2M: stage 2 (START's 1/4-width DispResNet) against the averaged stage 1, frozen, on the
-#    same mix (prototxt/solver_real_stage2.prototxt, 800 iterations);
-# 5. writes OUT/model.pt (float16, a note naming the recipe, the trained range: 144 px).
+# 3. 2M: stage 2 (START's 1/4-width DispResNet) against the new stage 1, frozen, on the same
+#    mix (prototxt/solver_real_stage2.prototxt, 800 iterations);
+# 4. writes OUT/model.pt (float16, a note naming the recipe, the trained range: 144 px).
 # Both segments validate every 200 iterations on the validation families, the 16 synthetic
 # test scenes and Motorcycle (reported, never selected on), into OUT/1_1M/val_log.csv and
 # OUT/1_2M/val_log.csv. Rerunning the command continues where a killed run stopped.
@@ -56,10 +53,7 @@ if grep -q -w -E "avx512_bf16|amx_bf16" /proc/cpuinfo 2>/dev/null; then TRAIN_PY
 
 "$ROOT/tools/train.sh" 1M "${COMMON[@]}" --solver "$ROOT/prototxt/solver_real.prototxt" \
     --weights "$START" -- "${TRAIN_PY[@]}"
-STAGE1="$OUT/1_1M/model_averaged.pt"
-[ -f "$STAGE1" ] || "$PYTHON" -m crl.cli slim "$OUT/1_1M/checkpoint_iter_00002200.pt" \
-    "$OUT/1_1M/checkpoint_iter_00002400.pt" "$OUT/1_1M/model_final.pt" "$STAGE1"
 "$ROOT/tools/train.sh" 2M "${COMMON[@]}" --solver "$ROOT/prototxt/solver_real_stage2.prototxt" \
-    --weights "$STAGE1" --weights "$START" -- "${TRAIN_PY[@]}"
+    --weights "$OUT/1_1M/model_final.pt" --weights "$START" -- "${TRAIN_PY[@]}"
 "$PYTHON" -m crl.cli slim "$OUT/1_2M/model_final.pt" "$OUT/model.pt" --half --disparity-range 144 \
-    --note "tools/train_real_model.sh (SHARE=$SHARE) from $(basename "$START"): 1M 2600 (snapshots 2200, 2400, 2600 averaged) + 2M 800 iterations, Middlebury 2005/2006 training families mixed with synthetic scenes"
+    --note "tools/train_real_model.sh (SHARE=$SHARE) from $(basename "$START"): 1M 2600 + 2M 800 iterations, Middlebury 2005/2006 training families mixed with synthetic scenes"
