@@ -74,7 +74,7 @@ def write_csv(curves: dict, path: Path) -> None:
                 writer.writerow({"run": label, **row})
 
 
-def plot(curves: dict, path: Path, title: str) -> None:
+def plot(curves: dict, path: Path, title: str, main_name: str = "held-out split") -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -83,7 +83,7 @@ def plot(curves: dict, path: Path, title: str) -> None:
     metrics = epe_columns(curves)
     figure, axes = plt.subplots(len(metrics), 2, figsize=(11, 3.4 * len(metrics)), squeeze=False)
     for row_axes, metric in zip(axes, metrics):
-        name = metric[:-len("epe")].rstrip("_") or "synthetic validation"
+        name = metric[:-len("epe")].rstrip("_") or main_name
         for label, rows in curves.items():
             points = [r for r in rows if metric in r]
             for axis, x_key, scale in ((row_axes[0], "iteration", 1.0), (row_axes[1], "elapsed_s", 60.0)):
@@ -118,12 +118,15 @@ def main(argv=None) -> int:
     parser.add_argument("--out", type=Path, required=True, help="PNG to write")
     parser.add_argument("--csv", type=Path, help="also write the plotted points to this CSV")
     parser.add_argument("--title", default="validation EPE")
+    parser.add_argument("--split-name", default="held-out split",
+                        help="what the runs' own validation split is, for its panel's label "
+                             "(e.g. 'Middlebury validation families')")
     args = parser.parse_args(argv)
     curves = {label: read_curve(folder) for label, folder in args.run}
     empty = [label for label, rows in curves.items() if not rows]
     if empty:
         parser.error(f"no validation rows in the run(s) {', '.join(empty)}")
-    plot(curves, args.out, args.title)
+    plot(curves, args.out, args.title, args.split_name)
     if args.csv:
         write_csv(curves, args.csv)
     print(f"wrote {args.out}" + (f" and {args.csv}" if args.csv else ""))
