@@ -1,4 +1,7 @@
 #!/usr/bin/env bash
+# The synthetic part of the shipped model's training: its result is the file that
+# tools/train_real_model.sh fine-tunes on real scenes into crl/models/default.pt (START=FILE
+# below trains on from another file than the shipped one).
 # Trains the default model that crl ships (crl/models/default.pt): CRL (DispFulNet ->
 # DispResNet), narrowed with at least 16 channels a layer, on synthetic scenes, with the
 # paper's schedule 1F-2F: stage 1 alone, then stage 2 with stage 1 frozen. (A further 0F
