@@ -2,22 +2,18 @@
 read from a dry run with train.sh and Python replaced by stubs that print their arguments."""
 
 import os
-import shutil
 import subprocess
 from pathlib import Path
 
 import pytest
 
+from script_stubs import stub_tools
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def dry_run(tmp_path, *arguments, seed=None, start=None, check=True):
-    shutil.copytree(ROOT / "tools", tmp_path / "tools", ignore=shutil.ignore_patterns("*.py", "__pycache__"))
-    stub = "#!/bin/sh\necho {} \"$@\"\n"
-    (tmp_path / "tools" / "train.sh").write_text(stub.format("train.sh"))
-    (tmp_path / "python").write_text(stub.format("python"))
-    for path in (tmp_path / "tools" / "train.sh", tmp_path / "python"):
-        path.chmod(0o755)
+    stub_tools(tmp_path)
     out = tmp_path / "out"
     (out / "synthetic").mkdir(parents=True)
     env = dict(os.environ, PYTHON=str(tmp_path / "python"))

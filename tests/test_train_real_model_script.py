@@ -3,20 +3,16 @@ segments it trains from which weights on which mix, read from a dry run with tra
 Python replaced by stubs that print their arguments; and its refusals."""
 
 import os
-import shutil
 import subprocess
 from pathlib import Path
+
+from script_stubs import stub_tools
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def dry_run(tmp_path, real=None, check=True, **env_changes):
-    shutil.copytree(ROOT / "tools", tmp_path / "tools", ignore=shutil.ignore_patterns("*.py", "__pycache__"))
-    stub = "#!/bin/sh\necho {} \"$@\"\n"
-    (tmp_path / "tools" / "train.sh").write_text(stub.format("train.sh"))
-    (tmp_path / "python").write_text(stub.format("python"))
-    for path in (tmp_path / "tools" / "train.sh", tmp_path / "python"):
-        path.chmod(0o755)
+    stub_tools(tmp_path)
     (tmp_path / "out" / "synthetic").mkdir(parents=True)
     (tmp_path / "crl" / "models").mkdir(parents=True)
     (tmp_path / "crl" / "models" / "default.pt").write_bytes(b"stand-in")
