@@ -3,13 +3,11 @@ read from a dry run with train.sh and Python replaced by stubs that print their 
 
 import os
 import subprocess
-from pathlib import Path
 
 import pytest
 
 from script_stubs import stub_tools
 
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def dry_run(tmp_path, *arguments, seed=None, start=None, check=True):

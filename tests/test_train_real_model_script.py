@@ -4,11 +4,9 @@ Python replaced by stubs that print their arguments; and its refusals."""
 
 import os
 import subprocess
-from pathlib import Path
 
 from script_stubs import stub_tools
 
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def dry_run(tmp_path, real=None, check=True, **env_changes):
