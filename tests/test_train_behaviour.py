@@ -24,7 +24,8 @@ from test_train_loop import SOLVER, dataset, standin_model  # noqa: F401 (fixtur
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def trainer_for(out, dataset, solver, validator=None, keep=3, interrupt_at=None):  # noqa: F811
+def trainer_for(out, dataset, solver, validator=None, keep=3, interrupt_at=None,  # noqa: F811
+                snapshot_seconds=1800.0):
     def batches(first):
         stream = training_batches(dataset, 2, transform=RandomCrop((32, 64)), seed=5, start_iteration=first)
         for iteration, batch in enumerate(stream, start=first):
@@ -35,7 +36,8 @@ def trainer_for(out, dataset, solver, validator=None, keep=3, interrupt_at=None)
     run_log = RunLog(out, total=solver.max_iter, start=0, tensorboard=False, progress=False)
     return Trainer(standin_model(1), solver, batches, run_log=run_log, run_info={"segment": "1S"},
                    validator=validator,
-                   settings=LoopSettings(out_dir=out, keep_checkpoints=keep))
+                   settings=LoopSettings(out_dir=out, keep_checkpoints=keep,
+                                         snapshot_seconds=snapshot_seconds))
 
 
 def test_only_the_newest_checkpoints_are_kept(tmp_path, dataset):  # noqa: F811
@@ -44,6 +46,19 @@ def test_only_the_newest_checkpoints_are_kept(tmp_path, dataset):  # noqa: F811
     trainer.run_log.close()
     names = sorted(p.name for p in tmp_path.glob("*.pt"))
     assert names == [ckpt.checkpoint_name(7), ckpt.checkpoint_name(8), ckpt.FINAL_NAME]
+
+
+def test_a_checkpoint_is_written_when_its_wall_time_interval_has_passed(tmp_path, dataset):  # noqa: F811
+    solver = SOLVER.with_overrides(max_iter=4, snapshot=0)  # no snapshots by iteration count
+    timed = trainer_for(tmp_path / "timed", dataset, solver, keep=0, snapshot_seconds=1e-9)
+    timed.train()
+    timed.run_log.close()
+    assert sorted(p.name for p in (tmp_path / "timed").glob("checkpoint_iter_*.pt")) == \
+        [ckpt.checkpoint_name(i) for i in range(1, 5)]
+    untimed = trainer_for(tmp_path / "untimed", dataset, solver, keep=0, snapshot_seconds=0)
+    untimed.train()
+    untimed.run_log.close()
+    assert not list((tmp_path / "untimed").glob("checkpoint_iter_*.pt"))
 
 
 def test_keep_zero_keeps_every_checkpoint(tmp_path, dataset):  # noqa: F811

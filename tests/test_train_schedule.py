@@ -218,6 +218,14 @@ def test_train_py_refuses_an_old_layout_weights_file_in_one_line(specs, tmp_path
     assert "crl convert --relayout" in result.stderr and "Traceback" not in result.stderr
 
 
+def test_train_py_refuses_negative_snapshot_minutes(specs, tmp_path):
+    command = [sys.executable, str(ROOT / "tools/train.py"), "--segment", "1S", "--net1", specs[0],
+               "--solver", str(ROOT / "prototxt/solver_synthetic.prototxt"), "--out", str(tmp_path),
+               "--snapshot-minutes", "-1"]
+    result = subprocess.run(command, capture_output=True, text=True, timeout=120)
+    assert result.returncode == 2 and "--snapshot-minutes: expected minutes >= 0" in result.stderr
+
+
 def test_train_py_reports_bad_crop(specs, tmp_path):
     command = [sys.executable, str(ROOT / "tools/train.py"), "--segment", "1S", "--net1", specs[0],
                "--solver", str(ROOT / "prototxt/solver_synthetic.prototxt"), "--out", str(tmp_path),

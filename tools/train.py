@@ -64,6 +64,16 @@ def parse_probability(text):
     return probability
 
 
+def parse_minutes(text):
+    try:
+        minutes = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number of minutes, got {text!r}") from None
+    if not minutes >= 0:
+        raise argparse.ArgumentTypeError(f"expected minutes >= 0, got {text}")
+    return minutes
+
+
 def parse_share(text):
     share = parse_probability(text)
     if not 0 < share < 1:
@@ -151,6 +161,10 @@ def build_parser():
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--image-every", type=int, default=0, help="TensorBoard images every N its")
     p.add_argument("--snapshot", type=int, default=-1, help="override the solver's snapshot")
+    p.add_argument("--snapshot-minutes", type=parse_minutes, default=30.0, metavar="M",
+                   help="also write a checkpoint whenever M minutes have passed since the last one "
+                        "(default 30; 0: the solver's snapshots only), so that a kill -9 loses at "
+                        "most M minutes")
     p.add_argument("--keep-checkpoints", type=int, default=3, metavar="K",
                    help="keep the K newest checkpoint_iter_*.pt besides model_final.pt (0: all)")
     p.add_argument("--display", type=int, default=-1, help="override the solver's display")
@@ -190,7 +204,8 @@ def options_from_args(args):
         val_split=args.val_split, val_real=tuple(args.val_real), no_validation=args.no_validation,
         tensorboard=not args.no_tensorboard, progress=not args.no_progress,
         image_every=args.image_every, snapshot=args.snapshot,
-        keep_checkpoints=args.keep_checkpoints, display=args.display,
+        keep_checkpoints=args.keep_checkpoints, snapshot_minutes=args.snapshot_minutes,
+        display=args.display,
         device=args.device, channels_last=not args.no_channels_last, bf16=args.bf16,
         winograd=args.winograd, edge_weight=args.edge_weight,
         stage2_truth_mix=args.stage2_truth_mix)

@@ -69,6 +69,7 @@ class SegmentOptions:
     image_every: int = 0
     snapshot: int = -1                 # -1: the solver's
     keep_checkpoints: int = 3          # checkpoint_iter_*.pt kept besides model_final.pt (0: all)
+    snapshot_minutes: float = 30.0     # a checkpoint at least this often besides the solver's (0: off)
     display: int = -1                  # -1: the solver's
     device: str = ""                   # "" : cuda when available
     stop_after: int = 0                # leave after N updates (tests / benchmarks)
@@ -280,7 +281,8 @@ def _train(options, segment, context):
                       settings=LoopSettings(out_dir=out, image_every=options.image_every,
                                             val_every=options.val_every,
                                             stop_after=options.stop_after,
-                                            keep_checkpoints=options.keep_checkpoints))
+                                            keep_checkpoints=options.keep_checkpoints,
+                                            snapshot_seconds=60.0 * options.snapshot_minutes))
     if resume_path is not None:
         trainer.resume(resume_path)
     try:

@@ -41,6 +41,10 @@ class LoopSettings:
     val_every: int = 0        # validation every N iterations (0: only at the end, if a validator)
     stop_after: int = 0       # leave the loop after N updates of this process (tests, benchmarks)
     keep_checkpoints: int = 3  # checkpoint_iter_*.pt kept besides model_final.pt (0: all)
+    # A checkpoint at least this often (seconds of wall time since the last one) besides the
+    # solver's `snapshot`: the paper's solvers snapshot every 10k-50k iterations, days on a CPU,
+    # so a kill -9 would lose days. 0: the solver's snapshots only.
+    snapshot_seconds: float = 1800.0
     extra_info: dict = field(default_factory=dict)
 
     def __post_init__(self):
@@ -97,6 +101,7 @@ class Trainer:
         self.validated_at = None  # the iteration of the last validation, not to repeat it
         self.loss_window = deque(maxlen=max(solver.average_loss, 1))
         self.last_checkpoint = None
+        self.last_save_time = time.monotonic()
         self.times = StepTimes()
 
     # ---- state -------------------------------------------------------------------------
@@ -118,6 +123,7 @@ class Trainer:
             ckpt.write_last_pointer(self.settings.out_dir, path)
             ckpt.prune_checkpoints(self.settings.out_dir, self.settings.keep_checkpoints)
         self.last_checkpoint = Path(path)
+        self.last_save_time = time.monotonic()
         return path
 
     def resume(self, path):
@@ -173,7 +179,7 @@ class Trainer:
         while self.iteration < self.solver.max_iter:
             self.run_step(batches)
             done_here += 1
-            if self.solver.snapshot and self.iteration % self.solver.snapshot == 0:
+            if self.solver.snapshot and self.iteration % self.solver.snapshot == 0 or self._snapshot_due():
                 self.save(self.settings.out_dir / ckpt.checkpoint_name(self.iteration))
             if self.validator is not None and self.settings.val_every and \
                     self.iteration % self.settings.val_every == 0:
@@ -181,6 +187,11 @@ class Trainer:
             if self.settings.stop_after and done_here >= self.settings.stop_after:
                 return None
         return self._finish()
+
+    def _snapshot_due(self):
+        """Whether `snapshot_seconds` of wall time have passed since the last checkpoint."""
+        limit = self.settings.snapshot_seconds
+        return bool(limit) and time.monotonic() - self.last_save_time >= limit
 
     def _finish(self):
         """Validate the final weights, then write model_final.pt (the segment's 'done')."""
