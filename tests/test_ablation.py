@@ -14,7 +14,7 @@ import pytest
 from crl.ablation import cli
 from crl.ablation.models import (PAPER_TABLE3, STAGE_NAMES, TABLE3, Model, final_checkpoint,
                                  model_dir)
-from crl.ablation.recipe import DEFAULT_SOLVER1, AblationError, Recipe, Workspace, prepare
+from crl.ablation.recipe import DEFAULT_SOLVER1, AblationError, Recipe, Workspace, check_recipe, prepare
 from crl.ablation.solvers import solver_text, spec_loss_weights
 from crl.ablation.table import csv_rows, mean_and_spread, markdown, summarise
 from crl.ablation.training import train_command
@@ -172,6 +172,22 @@ def test_each_model_trains_its_last_segment_with_its_kind_of_solver(tmp_path):
     assert command[command.index("--solver") + 1] == "zero.prototxt"
     assert command[command.index("--iters") + 1] == "10"
     assert command[command.index("--net2") + 1].endswith("dispnets.prototxt")
+    assert "--weights" not in command
+
+
+def test_dispnetc_can_start_from_the_release_weights_as_the_papers_did(tmp_path):
+    release = tmp_path / "dispnetc_release.pt"
+    release.write_bytes(b"a converted release")
+    recipe = Recipe(letter="S", divide=8, dispnetc_weights=str(release))
+    workspace = Workspace(tmp_path, {name: Path(f"{name}.prototxt") for name in STAGE_NAMES},
+                          {(net, stage): Path("s.prototxt") for net in ("dispnetc", "dispfulnet")
+                           for stage in (1, 2, 0)})
+    command = train_command(recipe, workspace, Model("dispnetc"), 1)
+    assert command[command.index("--weights") + 1] == str(release)
+    for model in (Model("dispfulnet"), Model("dispnetc", "dispresnet")):  # stage 1 is shared, not retrained
+        assert "--weights" not in train_command(recipe, workspace, model, 1)
+    with pytest.raises(AblationError, match="--dispnetc-weights .*: no such file"):
+        check_recipe(Recipe(letter="S", dispnetc_weights=str(tmp_path / "none.pt")))
 
 
 def test_a_folder_started_with_another_recipe_is_refused(tmp_path):

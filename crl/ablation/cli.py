@@ -61,6 +61,10 @@ def build_parser():
     p.add_argument("--solver2", default=str(DEFAULT_SOLVER2), help="solver of stage-2 segments")
     p.add_argument("--solver0", default="", help="solver of fine-tuning segments (default --solver2)")
     p.add_argument("--nproc", type=int, default=1, help="processes per segment (DDP, tools/train.sh)")
+    p.add_argument("--dispnetc-weights", default="", metavar="MODEL",
+                   help="start DispNetC's stage 1 from this model file (e.g. the authors' DispNetC "
+                        "release converted by crl convert), as the paper's DispNetC rows did; "
+                        "default: from scratch like every other model")
     p.add_argument("--real", action="append", default=None, metavar="DATASET",
                    help="real pairs to evaluate on too, repeatable (default motorcycle)")
     p.add_argument("--no-real", action="store_true", help="evaluate on the held-out split only")
@@ -85,7 +89,8 @@ def recipe_from_args(args, extra):
     solvers = {1: args.solver1, 2: args.solver2, 0: args.solver0 or args.solver2}
     return Recipe(letter=letter, data_root=str(Path(root).resolve()) if root else "",
                   divide=args.divide, min_channels=args.min_channels, iters=iters,
-                  crop=args.crop or "", solvers=solvers, nproc=args.nproc, extra=tuple(extra))
+                  crop=args.crop or "", solvers=solvers, nproc=args.nproc, extra=tuple(extra),
+                  dispnetc_weights=str(Path(args.dispnetc_weights).resolve()) if args.dispnetc_weights else "")
 
 
 def check_evaluation(args):
@@ -119,6 +124,13 @@ def describe(recipe, out, seeds):
              f"seeds {', '.join(map(str, seeds))}."]
     if recipe.extra:
         lines.append(f"tools/train.py flags: `{' '.join(recipe.extra)}`.")
+    if recipe.dispnetc_weights:
+        lines.append(f"DispNetC's stage 1 started from `{recipe.dispnetc_weights}`, as the paper's "
+                     f"started from the released DispNetC; every other model from scratch.")
+    else:
+        lines.append("Every model, DispNetC included, was trained from scratch; the paper's DispNetC "
+                     "rows started from the released DispNetC weights (`--dispnetc-weights` does "
+                     "the same with a converted release).")
     return lines
 
 

@@ -34,6 +34,10 @@ def held_out_dataset(options):
         dataset_options.setdefault("width", options["crop"][1])
     split = options["val_split"] or VALIDATION_SPLITS.get(segment.dataset, "val")
     dataset = make_dataset(segment.dataset, options["data_root"] or None, split, **dataset_options)
+    # The folder is named: a FlyingThings3D-layout folder may hold our rendered scenes, and the
+    # heading must not pass them off as the paper's FlyingThings3D test split.
+    if options["data_root"]:
+        return dataset, f"{segment.dataset} layout, {split} split of {options['data_root']}"
     return dataset, f"{segment.dataset} {split}"
 
 

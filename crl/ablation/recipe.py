@@ -53,6 +53,7 @@ class Recipe:
                                                    0: str(DEFAULT_SOLVER2)})
     nproc: int = 1
     extra: tuple = ()
+    dispnetc_weights: str = ""  # a crl model file DispNetC's stage-1 segment starts from
 
     @property
     def dataset(self):
@@ -75,6 +76,8 @@ def check_recipe(recipe, seeds=(1,)):
                             f"--data {recipe.letter}=DIR")
     elif not Path(recipe.data_root).is_dir():
         raise AblationError(f"--data {recipe.letter}={recipe.data_root}: no such folder")
+    if recipe.dispnetc_weights and not Path(recipe.dispnetc_weights).is_file():
+        raise AblationError(f"--dispnetc-weights {recipe.dispnetc_weights}: no such file")
     if recipe.divide < 1 or recipe.min_channels < 1:
         raise AblationError(f"--divide and --min-channels must be positive, got {recipe.divide} "
                             f"and {recipe.min_channels}")
@@ -124,6 +127,7 @@ def recipe_record(recipe, texts):
         "iters": {str(k): v for k, v in recipe.iters.items()}, "extra": list(recipe.extra),
         "specs": {name: _digest(text) for name, text in texts.items()},
         "solvers": {str(k): _digest(Path(path).read_text()) for k, path in recipe.solvers.items()},
+        "dispnetc_weights": recipe.dispnetc_weights,
     }
 
 

@@ -171,7 +171,9 @@ def markdown(results, models, seeds, sets, preamble=()):
     untrained = [model.label for model in models if model not in scored]
     lines = ["# Table 3 ablation", "", *preamble, "",
              f"EPE in pixels, 3PE in % of valid pixels with an error over 3 px; {spread}. The "
-             f"paper's numbers: FlyingThings3D test, full width (Pang et al. 2017, Table 3).", ""]
+             f"paper's numbers: FlyingThings3D test, full width (Pang et al. 2017, Table 3); ours are "
+             f"on the held-out split named in each table's heading, not FlyingThings3D's unless "
+             f"it says so.", ""]
     if untrained:
         lines += [f"Not trained in any run yet: {'; '.join(untrained)}.", ""]
     for name in sets:

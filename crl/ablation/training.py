@@ -63,6 +63,8 @@ def train_command(recipe, workspace, model, seed):
         command += ["--crop", recipe.crop]
     if recipe.nproc > 1:
         command += ["--nproc", str(recipe.nproc)]
+    if recipe.dispnetc_weights and model.stage1 == "dispnetc" and stage == 1:
+        command += ["--weights", recipe.dispnetc_weights]  # the paper's DispNetC was the release's
     return command + ["--", "--seed", str(seed), *recipe.extra]
 
 

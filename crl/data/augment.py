@@ -155,10 +155,11 @@ class DispNetAugment:
             iterations (0: full from the start); needs the iteration passed in.
         seed: seeds the augmenter's own generator, used when none is passed in.
 
-    The defaults are DispNet's ranges as far as they are published (zoom, squeeze,
-    chromatic ranges and noise of FlowNet / DispNet's augmentation). The zoom is raised
-    where needed so the transformed image always covers the output (no padding enters the
-    sample).
+    The kinds of change are DispNet's; the ranges are ours, not the release's: its
+    `augmentation_param` draws luminance, saturation and colour parameters of its own,
+    noise from U[0, 0.06], and perturbs the right view's parameters by a Gaussian of 0.01,
+    ramped in. The zoom is raised where needed so the transformed image always covers the
+    output (no padding enters the sample).
     """
 
     def __init__(
