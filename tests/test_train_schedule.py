@@ -218,20 +218,17 @@ def test_train_py_refuses_an_old_layout_weights_file_in_one_line(specs, tmp_path
     assert "crl convert --relayout" in result.stderr and "Traceback" not in result.stderr
 
 
-def test_train_py_refuses_negative_snapshot_minutes(specs, tmp_path):
+@pytest.mark.parametrize("flags, message", [
+    (["--snapshot-minutes", "-1"], "--snapshot-minutes: expected minutes >= 0"),
+    (["--edge-weight", "heavy"], "--edge-weight: expected a weight, got 'heavy'"),
+    (["--crop", "60x128"], "multiples of 64"),
+])
+def test_train_py_refuses_bad_flags_in_one_line(specs, tmp_path, flags, message):
     command = [sys.executable, str(ROOT / "tools/train.py"), "--segment", "1S", "--net1", specs[0],
                "--solver", str(ROOT / "prototxt/solver_synthetic.prototxt"), "--out", str(tmp_path),
-               "--snapshot-minutes", "-1"]
+               *flags]
     result = subprocess.run(command, capture_output=True, text=True, timeout=120)
-    assert result.returncode == 2 and "--snapshot-minutes: expected minutes >= 0" in result.stderr
-
-
-def test_train_py_reports_bad_crop(specs, tmp_path):
-    command = [sys.executable, str(ROOT / "tools/train.py"), "--segment", "1S", "--net1", specs[0],
-               "--solver", str(ROOT / "prototxt/solver_synthetic.prototxt"), "--out", str(tmp_path),
-               "--crop", "60x128"]
-    result = subprocess.run(command, capture_output=True, text=True, timeout=120)
-    assert result.returncode == 2 and "multiples of 64" in result.stderr
+    assert result.returncode == 2 and message in result.stderr, result.stderr
 
 
 def write_real_scenes(root):

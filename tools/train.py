@@ -44,14 +44,17 @@ def die_with_parent():
         raise SystemExit("tools/train.py: the launching script is gone; not starting")
 
 
-def parse_edge_weight(text):
-    try:
-        weight = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--edge-weight expects a number, got {text!r}") from None
-    if not weight >= 0:
-        raise argparse.ArgumentTypeError(f"--edge-weight must be >= 0, got {text}")
-    return weight
+def non_negative(what):
+    """An argparse type: a number >= 0, refused in words that say `what` it is."""
+    def parse(text):
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
+        if not value >= 0:
+            raise argparse.ArgumentTypeError(f"expected {what} >= 0, got {text}")
+        return value
+    return parse
 
 
 def parse_probability(text):
@@ -62,16 +65,6 @@ def parse_probability(text):
     if not 0 <= probability <= 1:
         raise argparse.ArgumentTypeError(f"expected a probability in [0, 1], got {text}")
     return probability
-
-
-def parse_minutes(text):
-    try:
-        minutes = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number of minutes, got {text!r}") from None
-    if not minutes >= 0:
-        raise argparse.ArgumentTypeError(f"expected minutes >= 0, got {text}")
-    return minutes
 
 
 def parse_share(text):
@@ -161,7 +154,7 @@ def build_parser():
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--image-every", type=int, default=0, help="TensorBoard images every N its")
     p.add_argument("--snapshot", type=int, default=-1, help="override the solver's snapshot")
-    p.add_argument("--snapshot-minutes", type=parse_minutes, default=30.0, metavar="M",
+    p.add_argument("--snapshot-minutes", type=non_negative("minutes"), default=30.0, metavar="M",
                    help="also write a checkpoint whenever M minutes have passed since the last one "
                         "(default 30; 0: the solver's snapshots only), so that a kill -9 loses at "
                         "most M minutes")
@@ -178,7 +171,7 @@ def build_parser():
     p.add_argument("--winograd", action="store_true",
                    help="the forward's wide 3 x 3 convolutions by Winograd F(4x4, 3x3) on the CPU "
                         "(float32; the backward stays direct; docs/inference.md)")
-    p.add_argument("--edge-weight", type=parse_edge_weight, default=0.0, metavar="W",
+    p.add_argument("--edge-weight", type=non_negative("a weight"), default=0.0, metavar="W",
                    help="weigh the loss's errors within 2 px of a depth edge of the ground truth "
                         "by 1 + W (default 0: the paper's plain L1; docs/training.md)")
     p.add_argument("--stage2-truth-mix", type=parse_probability, default=0.0, metavar="P",
