@@ -71,7 +71,8 @@ def test_weight_zero_trains_exactly_as_without_it(specs, tmp_path):  # noqa: F81
     assert final["iteration"] == 3
 
 
-@pytest.mark.parametrize("value, message", [("-1", "must be >= 0"), ("lots", "expects a number")])
+@pytest.mark.parametrize("value, message", [("-1", "expected a weight >= 0, got -1"),
+                                            ("lots", "expected a weight, got 'lots'")])
 def test_train_py_refuses_a_bad_edge_weight(specs, tmp_path, value, message):  # noqa: F811
     command = [sys.executable, str(ROOT / "tools/train.py"), "--segment", "1S", "--net1", specs[0],
                "--solver", str(ROOT / "prototxt/solver_synthetic.prototxt"), "--out", str(tmp_path),

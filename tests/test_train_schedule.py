@@ -220,7 +220,6 @@ def test_train_py_refuses_an_old_layout_weights_file_in_one_line(specs, tmp_path
 
 @pytest.mark.parametrize("flags, message", [
     (["--snapshot-minutes", "-1"], "--snapshot-minutes: expected minutes >= 0"),
-    (["--edge-weight", "heavy"], "--edge-weight: expected a weight, got 'heavy'"),
     (["--crop", "60x128"], "multiples of 64"),
 ])
 def test_train_py_refuses_bad_flags_in_one_line(specs, tmp_path, flags, message):
