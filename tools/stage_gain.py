@@ -31,10 +31,18 @@ def positive_int(text: str) -> int:
 
 
 def pooled_errors(maps, truths) -> dict:
-    """EPE and 3PE pooled over every pixel with a (positive) ground truth of all pairs."""
-    errors = np.concatenate([np.abs(disparity - truth)[np.isfinite(truth) & (truth > 0)]
-                             for disparity, truth in zip(maps, truths)])
-    return {"epe": float(errors.mean()), "three_pe": 100.0 * float((errors > 3.0).mean())}
+    """EPE and 3PE pooled over every pixel with a (positive) ground truth of all pairs, the
+    pixels crl.metrics.paired scores."""
+    import torch
+
+    from crl.metrics import MetricAccumulator
+
+    accumulator = MetricAccumulator(thresholds=(3.0,))
+    for disparity, truth in zip(maps, truths):
+        scored = np.where(np.isfinite(truth) & (truth > 0), truth, np.nan)
+        accumulator.update(torch.from_numpy(disparity), torch.from_numpy(scored))
+    figures = accumulator.summary()["all"]
+    return {"epe": figures["epe"], "three_pe": figures["bad3"]}
 
 
 def main(argv=None) -> int:

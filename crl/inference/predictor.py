@@ -13,8 +13,8 @@ import torch
 from crl.inference.bands import run_in_bands, window_rows
 from crl.inference.compiled import compile_forward, forward_blobs
 from crl.inference.device import resolve_device
+from crl.inference.fit import MIN_SIDE, InputFit, check_min_size, fit_pair
 from crl.io.safe_load import ModelFileError, safe_load
-from crl.inference.fit import check_min_size, fit_pair
 from crl.net.cascade import STAGE1_DISPARITY  # the blob that joins the stages
 from crl.net.fuse import fuse_activations
 from crl.ops.winograd import use_winograd
@@ -117,9 +117,7 @@ class Predictor:
         self.winograd_layers = use_winograd(self.network) if winograd else 0
         self.fused_layers = fuse_activations(self.network) if fuse else 0
         self.fit_mode = fit_mode
-        if not scale > 0 or (scale != 1.0 and fit_mode == "pad"):
-            raise ValueError(f"scale: expected a positive factor (and the resize fit mode), "
-                             f"found {scale} with {fit_mode}")
+        InputFit.for_size(MIN_SIDE, MIN_SIDE, fit_mode, scale=scale)  # refuses a scale it cannot use
         self.scale, self.disparity_range = float(scale), disparity_range
         self.stage_blobs = self._stage_blobs()
         forward = forward_blobs(self.network, self.stage_blobs, self.device.type, autocast_dtype)

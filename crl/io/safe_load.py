@@ -3,8 +3,9 @@
 A `.pt` file is a pickle, and unpickling may call any function the file names: a model file
 handed around could run a shell command the moment it is loaded. Every crl reader loads with
 `torch.load(weights_only=True)`, which rebuilds only tensors, numbers, strings, lists, tuples
-and dicts, plus the three numpy names that a checkpoint's numpy RNG state needs (an array of
-integers and its dtype; an array's own contents go through the same allowlist). A file naming
+and dicts, plus the numpy names that a checkpoint's numpy RNG state needs (an array of
+integers rebuilt by numpy, and its dtype; an array's own contents go through the same
+allowlist). A file naming
 anything else is refused in one line that names the file and the object.
 """
 
@@ -23,7 +24,8 @@ class ModelFileError(ValueError):
 
 
 # np.random.get_state() pickles as an ndarray of uint32 rebuilt by numpy's _reconstruct.
-_NUMPY_RNG_STATE = [np._core.multiarray._reconstruct, np.ndarray, np.dtype,
+_NUMPY_CORE = getattr(np, "_core", None) or np.core  # numpy 2 renamed np.core to np._core
+_NUMPY_RNG_STATE = [_NUMPY_CORE.multiarray._reconstruct, np.ndarray, np.dtype,
                     type(np.dtype(np.uint32))]
 
 _UNSUPPORTED = re.compile(r"Unsupported global: GLOBAL (\S+)")

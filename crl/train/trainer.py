@@ -179,7 +179,8 @@ class Trainer:
         while self.iteration < self.solver.max_iter:
             self.run_step(batches)
             done_here += 1
-            if self.solver.snapshot and self.iteration % self.solver.snapshot == 0 or self._snapshot_due():
+            on_schedule = bool(self.solver.snapshot) and self.iteration % self.solver.snapshot == 0
+            if on_schedule or self._snapshot_due():
                 self.save(self.settings.out_dir / ckpt.checkpoint_name(self.iteration))
             if self.validator is not None and self.settings.val_every and \
                     self.iteration % self.settings.val_every == 0:
