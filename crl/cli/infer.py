@@ -12,6 +12,7 @@ from crl.cli.pairs import find_pairs
 # The share of a map near the trained range's top that earns a warning: a few near pixels are
 # noise, one in a hundred is a surface.
 NEAR_RANGE_WARNING = 0.01
+DEFAULT_ADAPT_STEPS = 20
 
 HELP = "predict disparity for stereo pairs"
 EPILOG = """examples:
@@ -21,6 +22,8 @@ EPILOG = """examples:
   crl infer --left im0.png --right im1.png --calib calib.txt --calib-scale 0.25   # + depth, PLY
   crl infer --left 'kitti/image_2/*_10.png' --right 'kitti/image_3/*_10.png' --compile --bf16
   crl infer --left im0.png --right im1.png --winograd
+  crl infer --left im0.png --right im1.png --adapt --confidence --report report.json
+  crl infer --left 'drive/left/*.png' --right 'drive/right/*.png' --adapt 5 --adapt-across
   crl infer --left im0.png --right im1.png --prototxt deploy.prototxt --caffemodel crl.caffemodel
 """
 
@@ -69,6 +72,27 @@ def add_arguments(parser):
     calib.add_argument("--focal", type=float, help="focal length in pixels")
     calib.add_argument("--baseline", type=float, help="baseline (depth comes out in its unit)")
     calib.add_argument("--doffs", type=float, default=0.0, help="x-difference of principal points")
+    views = parser.add_argument_group("test-time adaptation and confidence (docs/inference.md)")
+    views.add_argument("--adapt", nargs="?", type=int, const=DEFAULT_ADAPT_STEPS, metavar="N",
+                       help=f"adapt the model on each pair before predicting it: N steps "
+                            f"(default {DEFAULT_ADAPT_STEPS}) of a self-supervised loss (the right "
+                            f"view warped onto the left, smoothness, SGBM's confident pixels); "
+                            f"the model file is not changed")
+    views.add_argument("--adapt-across", action="store_true",
+                       help="with --adapt: each pair starts from the weights the previous pair "
+                            "adapted (pairs from one camera, in order)")
+    views.add_argument("--save-adapted", metavar="FILE",
+                       help="with --adapt: write the last adapted weights as a model file")
+    views.add_argument("--seed", type=int, default=0, help="with --adapt: its seed (default 0)")
+    views.add_argument("--right-disparity", action="store_true",
+                       help="also write the right view's map, <name>_right.* (one more pass)")
+    views.add_argument("--confidence", action="store_true",
+                       help="also write <name>_confidence.png and .npy: per-pixel confidence in "
+                            "[0, 1] from the left-right check and the warp's error")
+    views.add_argument("--report", metavar="FILE.json",
+                       help="write, per pair, the figures that need no ground truth (warp error, "
+                            "left-right inconsistent and out-of-view shares; with --adapt, before "
+                            "and after)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -139,7 +163,8 @@ def release_predictor(args, device):
     if not (args.prototxt and args.caffemodel):
         raise ValueError("--prototxt and --caffemodel go together")
     options = {"--checkpoint": args.checkpoint, "--pad": args.pad, "--bf16": args.bf16,
-               "--scale": args.scale != 1.0,
+               "--scale": args.scale != 1.0, "--right-disparity": args.right_disparity,
+               "--confidence": args.confidence, "--report": args.report,
                "--compile": args.compile, "--max-megapixels": args.max_megapixels,
                "--winograd": args.winograd, "--fuse": args.fuse}
     given = [flag for flag, value in options.items() if value]
@@ -157,6 +182,26 @@ def check_flags(args):
     if args.max_megapixels is not None and not args.max_megapixels > 0:
         raise ValueError(f"--max-megapixels: expected a positive number of megapixels, found "
                          f"{args.max_megapixels:g}")
+    check_adapt_flags(args)
+
+
+def check_adapt_flags(args):
+    """--adapt and the flags that need it or exclude it."""
+    if args.adapt is None:
+        needs = [flag for flag, given in (("--adapt-across", args.adapt_across),
+                                          ("--save-adapted", args.save_adapted)) if given]
+        if needs:
+            raise ValueError(f"{', '.join(needs)}: only with --adapt")
+        return
+    if args.adapt < 1:
+        raise ValueError(f"--adapt: expected a number of steps >= 1, found {args.adapt}")
+    excluded = [flag for flag, given in (("--compile", args.compile), ("--fuse", args.fuse),
+                                         ("--max-megapixels", args.max_megapixels is not None),
+                                         ("--prototxt", args.prototxt),
+                                         ("--caffemodel", args.caffemodel)) if given]
+    if excluded:
+        raise ValueError(f"--adapt: not with {', '.join(excluded)} (adaptation trains an eager "
+                         f"copy of the model's whole pass)")
 
 
 def check_band_budget(args, height, width, pair):
@@ -192,14 +237,16 @@ def check_pairs(pairs, args, quiet=False):
         sizes.add(size)
 
 
-def predict_checking_range(predictor, left, right, left_path, warn=_warn):
-    """The predictor's disparity for the pair; a warning when more of the map than
-    NEAR_RANGE_WARNING reads near the top of the range the model was trained on."""
+def predict_checking_range(predictor, left, right, left_path, warn=_warn, adapt=None,
+                           both_views=False):
+    """The predictor's Prediction for the pair (adapted first with `adapt`, an AdaptOptions);
+    a warning when more of the map than NEAR_RANGE_WARNING reads near the top of the range
+    the model was trained on. A Caffe release run as it is gives its disparity alone."""
     from crl.inference import Predictor
 
-    if not isinstance(predictor, Predictor):  # a Caffe release run as it is
+    if not isinstance(predictor, Predictor):
         return predictor(left, right)
-    prediction = predictor.predict(left, right)
+    prediction = predictor.predict(left, right, adapt=adapt, both_views=both_views)
     near = prediction.near_range_limit
     if near is not None and near > NEAR_RANGE_WARNING:
         top = predictor.disparity_range / predictor.scale
@@ -207,20 +254,49 @@ def predict_checking_range(predictor, left, right, left_path, warn=_warn):
              f"the model was trained on ({predictor.disparity_range:g} px at the net's input, about "
              f"{top:.0f} px in this image at --scale {predictor.scale:g}); nearer surfaces read too "
              f"far: try --scale {predictor.scale / 2:g}")
-    return prediction.disparity
+    return prediction
+
+
+def adapt_line(name, report):
+    """One line on how a pair's adaptation went."""
+    adapt = report["adapt"]
+    steps, seconds = adapt["steps"], adapt["seconds"]
+    before, after = adapt["before"], adapt["after"]
+    figures = (f"warp error {before['photometric']:.4f} -> {after['photometric']:.4f}, "
+               f"left-right inconsistent {100 * before['left_right_inconsistent']:.1f}% -> "
+               f"{100 * after['left_right_inconsistent']:.1f}%")
+    verdict = "kept the starting map: adapting made its figures worse" if adapt["kept_start"] \
+        else "adapted"
+    return f"{name}: {steps} steps in {seconds:.1f} s ({seconds / steps:.2f} s/step), {figures}; {verdict}"
+
+
+def adapt_progress_bar(name, steps, disable):
+    """A tqdm bar over a pair's adaptation steps and the callback that advances it."""
+    from tqdm import tqdm
+
+    bar = tqdm(total=steps, desc=f"adapting {name}", unit="step", leave=False, disable=disable)
+
+    def advance(step, loss, seconds):
+        bar.set_postfix_str(f"loss {loss:.4f}, {seconds:.2f} s/step")
+        bar.update(1)
+
+    return bar, advance
 
 
 def run(args):
+    import json
     import sys
 
     import torch
     from tqdm import tqdm
 
-    from crl.cli.outputs import check_output_folder, prepare_output_folder
+    from crl.cli.outputs import check_output_file, check_output_folder, prepare_output_folder
     from crl.inference import load_predictor
+    from crl.inference.adapt import AdaptOptions
     from crl.inference.device import bf16_emulation_warning, resolve_device
-    from crl.inference.writers import parse_formats, write_disparity
+    from crl.inference.writers import parse_formats, write_confidence, write_disparity
     from crl.models import default_model_path
+    from crl.train.checkpoint import atomic_write_text
 
     # Everything is checked before the output folder is made: the flags, the output's place,
     # every pair, then the model.
@@ -230,6 +306,9 @@ def run(args):
     calib = read_calibration(args)
     device = resolve_device(args.device, "--device")
     check_output_folder(args.output)
+    for flag, path in (("--save-adapted", args.save_adapted), ("--report", args.report)):
+        if path:
+            check_output_file(path, flag)
     quiet = args.no_progress or len(pairs) == 1
     check_pairs(pairs, args, quiet)
     if args.prototxt or args.caffemodel:
@@ -243,13 +322,44 @@ def run(args):
                                    autocast_dtype=torch.bfloat16 if args.bf16 else None,
                                    compile=args.compile, max_megapixels=args.max_megapixels,
                                    winograd=args.winograd, fuse=args.fuse, scale=args.scale)
+        predictor.adapt_across = args.adapt_across
+    adapt = AdaptOptions(steps=args.adapt, seed=args.seed) if args.adapt else None
+    both_views = bool(args.right_disparity or args.confidence or args.report)
     output = prepare_output_folder(args.output)
     progress = tqdm(pairs, unit="pair", disable=quiet)
+    reports = {}
+
+    def say(text):
+        progress.write(text, file=sys.stderr)
+
     for name, left_path, right_path in progress:
-        left, right, left_rgb = read_pair(left_path, right_path,
-                                          warn=lambda text: progress.write(text, file=sys.stderr))
-        disparity = predict_checking_range(predictor, left, right, left_path,
-                                           warn=lambda text: progress.write(text, file=sys.stderr))
+        left, right, left_rgb = read_pair(left_path, right_path, warn=say)
+        bar = None
+        if adapt is not None:
+            bar, predictor.adapt_progress = adapt_progress_bar(name, adapt.steps, args.no_progress)
+        prediction = predict_checking_range(predictor, left, right, left_path, warn=say,
+                                            adapt=adapt, both_views=both_views)
+        if bar is not None:
+            bar.close()
+        disparity = getattr(prediction, "disparity", prediction)
         written = write_disparity(output / name, disparity, formats, left_rgb, calib)
+        if args.right_disparity:
+            written += write_disparity(output / f"{name}_right", prediction.right_disparity, formats)
+        if args.confidence:
+            written += write_confidence(output / name, prediction.confidence)
+        if adapt is not None:
+            say(adapt_line(name, prediction.report))
+        if args.report:
+            reports[name] = prediction.report
+            # Rewritten after every pair, so an interrupted run keeps what it finished.
+            atomic_write_text(json.dumps(reports, indent=1) + "\n", args.report)
         progress.write(f"{left_path} -> " + ", ".join(str(p) for p in written))
+    if args.save_adapted:
+        if predictor.adapted_network is None:
+            say(f"warning: --save-adapted {args.save_adapted}: not written, the starting weights "
+                f"were kept on every pair")
+        else:
+            predictor.save_adapted(args.save_adapted, note=f"crl infer --adapt {args.adapt} on "
+                                   f"{len(pairs)} pair(s), last {pairs[-1][1]}")
+            say(f"adapted weights -> {args.save_adapted}")
     return 0

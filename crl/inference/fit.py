@@ -60,16 +60,23 @@ class InputFit:
         return F.interpolate(images, size=(self.net_height, self.net_width), mode="bilinear",
                              align_corners=False)
 
+    def values_from_net(self, values):
+        """A per-pixel map N x C x h x w at any scale of the net input (a confidence, an
+        error: values that do not scale with the image) -> N x C x H x W on the image's grid."""
+        if self.mode == "pad":
+            if values.shape[-2:] != (self.net_height, self.net_width):
+                values = F.interpolate(values, size=(self.net_height, self.net_width),
+                                       mode="bilinear", align_corners=False)
+            return values[..., : self.height, : self.width]
+        return F.interpolate(values, size=(self.height, self.width), mode="bilinear",
+                             align_corners=False)
+
     def from_net(self, disparity):
         """disparity: N x 1 x h x w at any scale of the net input, in net-input pixels
         -> N x 1 x H x W in pixels of the original image."""
+        out = self.values_from_net(disparity)
         if self.mode == "pad":
-            if disparity.shape[-2:] != (self.net_height, self.net_width):
-                disparity = F.interpolate(disparity, size=(self.net_height, self.net_width),
-                                          mode="bilinear", align_corners=False)
-            return disparity[..., : self.height, : self.width]
-        out = F.interpolate(disparity, size=(self.height, self.width), mode="bilinear",
-                            align_corners=False)
+            return out
         # Net-input pixels -> original pixels: scale by the width ratio (DispNet protocol).
         return out * (self.width / self.net_width)
 

@@ -61,3 +61,15 @@ def slim_model_file(source, destination, half=False, note="", disparity_range=No
                           "weights_dtype": "float16" if half else "float32"}
     atomic_torch_save(slim, destination)
     return Path(destination)
+
+
+def write_model_file(model_file, state, destination, note=""):
+    """A model file of new weights for the net `model_file` describes (what
+    Predictor.from_checkpoint read, less its weights: specs, layout, input mean, range).
+    Written atomically; returns the destination path."""
+    payload = {key: model_file[key] for key in KEEP if key in model_file and key != "model"}
+    payload["model"] = state
+    payload["provenance"] = {"source": Path(model_file.get("path", "")).name, "note": note,
+                             "weights_dtype": "float32"}
+    atomic_torch_save(payload, destination)
+    return Path(destination)

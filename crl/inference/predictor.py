@@ -5,7 +5,7 @@ writes) carries the prototxt text of every stage it trained, so the net is rebui
 the spec it was trained with: no spec file has to travel beside the weights.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import torch
@@ -14,6 +14,8 @@ from crl.inference.bands import run_in_bands, window_rows
 from crl.inference.compiled import compile_forward, forward_blobs
 from crl.inference.device import resolve_device
 from crl.inference.fit import MIN_SIDE, InputFit, check_min_size, fit_pair
+from crl.inference.self_supervision import right_view_disparity
+from crl.inference.views import describe_views
 from crl.io.safe_load import ModelFileError, safe_load
 from crl.net.cascade import STAGE1_DISPARITY  # the blob that joins the stages
 from crl.net.fuse import fuse_activations
@@ -30,11 +32,18 @@ class Prediction:
     the answer's pixels that read, at the net's input, within 10% of the largest disparity
     the model was trained on (None when the model file does not state that range): nearer
     surfaces than that read too far, and a smaller `scale` brings them into range.
+
+    With both views (`Predictor.predict(both_views=True)` or `adapt`): `right_disparity`, the
+    right view's map; `confidence`, 1 x H x W in [0, 1] (crl.inference.self_supervision);
+    `report`, the no-ground-truth figures, and with `adapt` those before and after.
     """
 
     disparity: torch.Tensor
     stages: dict
     near_range_limit: float | None = None
+    right_disparity: torch.Tensor | None = None
+    confidence: torch.Tensor | None = None
+    report: dict = field(default_factory=dict)
 
 
 # A prediction this close to the trained range's top is where a net saturates.
@@ -122,6 +131,11 @@ class Predictor:
         self.stage_blobs = self._stage_blobs()
         forward = forward_blobs(self.network, self.stage_blobs, self.device.type, autocast_dtype)
         self._forward = compile_forward(forward) if compile else forward
+        self.compiled = compile
+        # Test-time adaptation (predict(adapt=...)): the last adapted copy of the net, where
+        # the next pair starts when adapt_across is set; adapt_progress(step, loss, seconds).
+        self.adapted_network, self.adapt_across, self.adapt_progress = None, False, None
+        self.model_file = None  # what from_checkpoint read, less the weights
         if max_megapixels is not None and not max_megapixels > 0:
             raise ValueError(f"max_megapixels: expected a positive number of megapixels, found "
                              f"{max_megapixels}")
@@ -146,36 +160,113 @@ class Predictor:
         except RuntimeError as error:
             raise ModelFileError(f"{path}: weights do not fit the spec stored with them: {error}") \
                 from error
-        return cls(network, device=device, fit_mode=fit_mode, memory_format=memory_format,
-                   autocast_dtype=autocast_dtype, compile=compile, max_megapixels=max_megapixels,
-                   winograd=winograd, fuse=fuse, scale=scale,
-                   disparity_range=payload.get("disparity_range"))
+        predictor = cls(network, device=device, fit_mode=fit_mode, memory_format=memory_format,
+                        autocast_dtype=autocast_dtype, compile=compile,
+                        max_megapixels=max_megapixels, winograd=winograd, fuse=fuse, scale=scale,
+                        disparity_range=payload.get("disparity_range"))
+        predictor.model_file = {key: value for key, value in payload.items() if key != "model"}
+        predictor.model_file["path"] = str(path)
+        return predictor
 
-    @torch.no_grad()
-    def predict(self, left, right):
-        """left, right: 3 x H x W RGB in [0, 1] (or N x 3 x H x W) -> Prediction (N dims kept
-        when given)."""
-        batched = left.dim() == 4
+    def _net_pair(self, left, right):
         check_min_size(left.shape[-2], left.shape[-1], "image pair")
         net_left, net_right, fit = fit_pair(left.float(), right.float(), self.fit_mode, self.scale)
         net_left, net_right = (view.to(self.device, memory_format=self.memory_format)
                                for view in (net_left, net_right))
+        return net_left, net_right, fit
+
+    def _run(self, net_left, net_right):
+        """{stage blob: float map} at the net's input: in bands when the pass is too large."""
         height, width = net_left.shape[-2:]
         if self.max_pixels is not None and height * width > self.max_pixels:
             outputs = run_in_bands(self._forward, net_left, net_right,
                                    window_rows(self.max_pixels, width))
         else:
             outputs = self._forward(net_left, net_right)
+        return {blob: outputs[blob].float() for blob in self.stage_blobs}
+
+    def predict(self, left, right, adapt=None, both_views=False):
+        """left, right: 3 x H x W RGB in [0, 1] (or N x 3 x H x W) -> Prediction (N dims kept
+        when given).
+
+        adapt: an AdaptOptions to adapt the net on this pair first (crl.inference.adapt; one
+        pair at a time); the loaded weights stay as they are, unless `adapt_across` is set,
+        when the adapted weights are where the next pair's adaptation starts. both_views: also
+        the right view's map (flip-and-swap), the confidence map and the no-ground-truth
+        figures (one more pass); adaptation gives them anyway."""
+        batched = left.dim() == 4
+        net_left, net_right, fit = self._net_pair(left, right)
+        if adapt is not None:
+            return self._predict_adapted(left, right, net_left, net_right, fit, adapt, batched)
+        with torch.no_grad():
+            maps = self._run(net_left, net_right)
+            right_map = None
+            if both_views:
+                right_map = right_view_disparity(
+                    lambda a, b: self._run(a, b)[self.stage_blobs[-1]], net_left, net_right)
+            prediction = self._prediction(maps, fit, batched)
+            if right_map is not None:
+                describe_views(prediction, net_left, net_right, maps[self.stage_blobs[-1]],
+                               right_map, fit, batched)
+        return prediction
+
+    def _check_adaptable(self, left):
+        problems = [flag for flag, given in (("compile", self.compiled), ("fuse", self.fused_layers),
+                                             ("max_megapixels", self.max_pixels is not None)) if given]
+        if problems:
+            raise ValueError(f"adapt: not with {', '.join(problems)} (adaptation trains an eager "
+                             f"copy of the whole pass)")
+        if left.dim() == 4 and left.shape[0] != 1:
+            raise ValueError(f"adapt: one pair at a time, found a batch of {left.shape[0]}")
+
+    def _predict_adapted(self, left, right, net_left, net_right, fit, options, batched):
+        from crl.inference.adapt import adapt_pair
+        from crl.inference.views import sgbm_proxy
+
+        self._check_adaptable(left)
+        proxy = known = None
+        if options.proxy > 0:
+            proxy, known = (tensor.to(self.device) for tensor in sgbm_proxy(left, right, fit))
+        start = self.adapted_network if self.adapt_across and self.adapted_network is not None \
+            else self.network
+        result = adapt_pair(start, net_left, net_right, options, proxy, known,
+                            autocast_dtype=self.autocast_dtype, report=self.adapt_progress)
+        if not result.kept_start:
+            self.adapted_network = result.network
+        with torch.no_grad():
+            prediction = self._prediction(result.stages, fit, batched)
+            describe_views(prediction, net_left, net_right, result.disparity,
+                           result.right_disparity, fit, batched, proxy, known)
+        prediction.report["adapt"] = {
+            "steps": options.steps, "seconds": round(sum(result.step_seconds), 3),
+            "kept_start": result.kept_start, "before": result.start.as_dict(),
+            "after": result.adapted.as_dict()}
+        return prediction
+
+    def _prediction(self, maps, fit, batched):
         stages = {}
         for blob in self.stage_blobs:
             # A net without a final clamp can predict slightly negative values; d >= 0 always.
-            disparity = fit.from_net(outputs[blob].float()).clamp_min(0).cpu().contiguous()
+            disparity = fit.from_net(maps[blob]).clamp_min(0).cpu().contiguous()
             stages[blob] = disparity if batched else disparity[0]
         near = None
         if self.disparity_range:
-            final = outputs[self.stage_blobs[-1]].float()
+            final = maps[self.stage_blobs[-1]]
             near = float((final >= RANGE_MARGIN * self.disparity_range).float().mean())
         return Prediction(disparity=stages[self.stage_blobs[-1]], stages=stages, near_range_limit=near)
+
+    def save_adapted(self, path, note=""):
+        """Write the last adapted weights as a model file (crl.inference.model_file)."""
+        from crl.inference.model_file import write_model_file
+
+        if self.adapted_network is None:
+            raise ValueError("save_adapted: no pair was adapted (or the guard kept the start for "
+                             "every pair)")
+        if self.model_file is None:
+            raise ValueError("save_adapted: this predictor was not loaded from a model file")
+        state = {name: tensor.detach().cpu().contiguous()
+                 for name, tensor in self.adapted_network.state_dict().items()}
+        return write_model_file(self.model_file, state, path, note)
 
     def __call__(self, left, right):
         """The evaluation method contract: (left, right) 3 x H x W -> 1 x H x W disparity."""

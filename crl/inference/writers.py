@@ -5,7 +5,8 @@
     npy    float32 numpy array H x W, <stem>.npy
     color  a colourised PNG for looking at, <stem>_color.png
 With a calibration, also <stem>_depth.pfm (depth in the baseline's unit) and <stem>.ply
-(a coloured point cloud of the left view).
+(a coloured point cloud of the left view). A confidence map goes to <stem>_confidence.png
+(8-bit grey, 255 = 1) and <stem>_confidence.npy (float32 in [0, 1]).
 """
 
 from pathlib import Path
@@ -60,3 +61,17 @@ def write_disparity(stem, disparity, formats, left_rgb=None, calib=None):
         written.append(stem.with_name(stem.name + ".ply"))
         write_ply(written[-1], points, colors)
     return written
+
+
+def write_confidence(stem, confidence):
+    """confidence: 1 x H x W in [0, 1] -> <stem>_confidence.png and .npy; returns the paths."""
+    import cv2
+
+    stem = Path(stem)
+    stem.parent.mkdir(parents=True, exist_ok=True)
+    values = confidence.detach().float().cpu().reshape(confidence.shape[-2:]).numpy()
+    image, array = (stem.with_name(stem.name + "_confidence" + ending) for ending in (".png", ".npy"))
+    if not cv2.imwrite(str(image), np.round(values.clip(0, 1) * 255).astype(np.uint8)):
+        raise OSError(f"{image}: could not be written")
+    np.save(array, values.astype(np.float32))
+    return [image, array]
