@@ -10,10 +10,13 @@ colourised disparity and error maps.
 HELP = "run the model on the bundled Middlebury Motorcycle pair, beside SGBM"
 EPILOG = """examples:
   crl demo
+  crl demo --adapt
   crl demo --checkpoint runs/crl/3_0F/model_final.pt --output demo_maps
 """
 
-NAMES = {"pr_s1": "CRL stage 1 (pr_s1)", "pr_s2": "CRL cascade (pr_s2)", "sgbm": "SGBM (OpenCV)"}
+ADAPTED = "adapted"
+NAMES = {"pr_s1": "CRL stage 1 (pr_s1)", "pr_s2": "CRL cascade (pr_s2)",
+         ADAPTED: "CRL cascade, --adapt", "sgbm": "SGBM (OpenCV)"}
 COLUMNS = (("epe", "EPE", "{:>8.3f}"), ("bad3", "3PE", "{:>8.2f}%"), ("d1", "D1-all", "{:>8.2f}%"))
 
 
@@ -21,6 +24,9 @@ def add_arguments(parser):
     parser.add_argument("--checkpoint", help="model file (default: the shipped model)")
     parser.add_argument("--output", default="crl_demo", help="where the maps go (default: crl_demo)")
     parser.add_argument("--device", default="cpu", help="torch device (default: cpu)")
+    parser.add_argument("--adapt", nargs="?", type=int, const=-1, metavar="N",
+                        help="also the cascade adapted on the pair, N steps (default: crl "
+                             "infer's)")
 
 
 def score(disparity, ground_truth):
@@ -49,9 +55,12 @@ def timed(function, *args):
     return result, time.perf_counter() - start
 
 
-def write_maps(output, left, ground_truth, maps, figures):
-    """The single maps and panel.png: left view and ground truth, then a row of disparities
-    and a row of error maps (one column per method), disparities on one shared scale."""
+def write_maps(output, left, ground_truth, maps, figures, trust=None):
+    """The single maps and panel.png: left view, ground truth and (given) the confidence map,
+    then a row of disparities and a row of error maps (one column per method), disparities
+    on one shared scale."""
+    import numpy as np
+
     from crl.data.images import tensor_to_rgb, write_rgb
     from crl.metrics.panel import compose_panel
     from crl.metrics.visualize import colourise_disparity, colourise_error
@@ -71,7 +80,13 @@ def write_maps(output, left, ground_truth, maps, figures):
                        error_rgb))
     height, width = left_rgb.shape[:2]
     scale = min(1.0, 400 / width)
-    rows = [[("left view", left_rgb), ("ground truth", truth_rgb)], disparities, errors]
+    first = [("left view", left_rgb), ("ground truth", truth_rgb)]
+    if trust is not None:
+        grey = (trust.reshape(trust.shape[-2:]).clamp(0, 1) * 255).round().byte().numpy()
+        trust_rgb = np.repeat(grey[..., None], 3, axis=2)
+        write_rgb(output / "confidence.png", trust_rgb)
+        first.append(("cascade confidence (white: trusted)", trust_rgb))
+    rows = [first, disparities, errors]
     panel = compose_panel(rows, round(width * scale), round(height * scale), top)
     write_rgb(output / "panel.png", panel)
     return output / "panel.png"
@@ -82,9 +97,12 @@ def run(args):
     from crl.cli.outputs import prepare_output_folder
     from crl.data.motorcycle import load_motorcycle
     from crl.inference import load_predictor
+    from crl.inference.adapt import AdaptOptions
     from crl.inference.device import resolve_device
     from crl.models import default_model_path
 
+    if args.adapt is not None and args.adapt != -1 and args.adapt < 1:
+        raise ValueError(f"--adapt: expected a number of steps >= 1, found {args.adapt}")
     device = resolve_device(args.device, "--device")
     output = prepare_output_folder(args.output)
     checkpoint = args.checkpoint or default_model_path()
@@ -95,14 +113,23 @@ def run(args):
     prediction, model_seconds = timed(predictor.predict, left, right)
     sgbm, sgbm_seconds = timed(SGBM(), left, right)
 
-    maps = {**prediction.stages, "sgbm": sgbm}
+    maps, seconds = dict(prediction.stages), {}
+    trust = predictor.predict(left, right, both_views=True).confidence
+    if args.adapt is not None:
+        options = AdaptOptions() if args.adapt == -1 else AdaptOptions(steps=args.adapt)
+        adapted, seconds[ADAPTED] = timed(predictor.predict, left, right, options)
+        maps[ADAPTED] = adapted.disparity
+    maps["sgbm"] = sgbm
+    seconds["sgbm"] = sgbm_seconds
     figures = {blob: score(disparity, ground_truth) for blob, disparity in maps.items()}
-    rows = [(NAMES.get(blob, blob), figures[blob], sgbm_seconds if blob == "sgbm" else model_seconds)
+    rows = [(NAMES.get(blob, blob), figures[blob], seconds.get(blob, model_seconds))
             for blob in maps]
     print(f"Middlebury 2014 Motorcycle, quarter scale ({left.shape[2]} x {left.shape[1]}), "
           f"all pixels with ground truth; model {checkpoint}")
     print(format_rows(rows))
-    print("(CRL times are one forward pass of the whole cascade)")
-    panel = write_maps(output, left, ground_truth, maps, figures)
+    print("(CRL times are one forward pass of the whole cascade"
+          + (", and for --adapt the adaptation with its SGBM proxy and final pass)"
+             if args.adapt is not None else ")"))
+    panel = write_maps(output, left, ground_truth, maps, figures, trust)
     print(f"maps written to {output}/, all of them in {panel}")
     return 0

@@ -222,7 +222,7 @@ def adapt_pair(network, left, right, options: AdaptOptions, proxy=None, proxy_kn
         result.losses.append(float(loss.detach()))
         result.step_seconds.append(time.perf_counter() - began)
         if report is not None:
-            report(step, float(loss), result.step_seconds[-1])
+            report(step, result.losses[-1], result.step_seconds[-1])
 
     with torch.no_grad():
         stages = runner.stage_maps(left, right)
