@@ -1,4 +1,4 @@
-"""tools/bench_inference.py (crl.bench.network.inference): the side-by-side table and the size
+"""`crl bench inference` (crl.bench.network.inference): the side-by-side table and the size
 sweep run end to end on the 1/16-width specs at tiny sizes, and the sweep's memory rule
 sends a point that would not fit into bands."""
 
@@ -7,14 +7,18 @@ import json
 
 import pytest
 
-from crl.bench.network.inference import main
 from crl.bench.network.modes import parse_modes
 from crl.bench.network.scaling import band_budget, predicted_peak, size_for
+from crl.cli import main
+
+
+def bench_inference(argv):
+    return main(["bench", "inference", *argv])
 
 
 def test_side_by_side_smoke(tmp_path, capsys):
     report = tmp_path / "modes.json"
-    assert main(["--nets", "full", "--divide", "16", "--size", "60x120", "--repeats", "1",
+    assert bench_inference(["--nets", "full", "--divide", "16", "--size", "60x120", "--repeats", "1",
                  "--warmup", "0", "--modes", "eager-fp32-cl,eager-bf16-cl,winograd-fp32-cl,fused-fp32-cl,onnxruntime-fp32",
                  "--json", str(report)]) == 0
     printed = capsys.readouterr().out
@@ -33,7 +37,7 @@ def test_side_by_side_smoke(tmp_path, capsys):
 
 
 def test_scaling_smoke(tmp_path, capsys):
-    assert main(["--scaling", "--nets", "full", "--divide", "16", "--megapixels", "0.01,0.02",
+    assert bench_inference(["--scaling", "--nets", "full", "--divide", "16", "--megapixels", "0.01,0.02",
                  "--modes", "eager-fp32-cl", "--repeats", "1", "--out-dir", str(tmp_path)]) == 0
     with open(tmp_path / "scaling.csv") as handle:
         rows = list(csv.DictReader(handle))
@@ -66,8 +70,14 @@ def test_the_memory_rule_bands_only_what_would_not_fit():
     assert predicted_peak([row(100_000, 50.0, bands=3), {"status": "timed out"}], 0) is None
 
 
-def test_unknown_modes_are_named():
+def test_unknown_modes_are_named(capsys):
     with pytest.raises(ValueError, match="unknown .*'eager-fp64'.*known: eager-fp32-nchw"):
         parse_modes("eager-fp32-cl,eager-fp64")
+    assert bench_inference(["--modes", "eager-fp32-cl,eager-fp64"]) == 2
+    assert capsys.readouterr().err.startswith("crl bench inference: error: --modes: unknown ['eager-fp64']")
+    assert bench_inference(["--scaling", "--modes", "onnxruntime-fp32"]) == 2
+    assert capsys.readouterr().err == ("crl bench inference: error: --scaling: the torch modes only "
+                                       "(eager-*, compiled-*)\n")
     with pytest.raises(SystemExit):
-        main(["--scaling", "--modes", "onnxruntime-fp32"])
+        bench_inference(["--nets", "full,tiny"])
+    assert "--nets: unknown ['tiny']; known: full, shipped" in capsys.readouterr().err

@@ -1,6 +1,8 @@
-"""The crl command as a user runs it: infer on files, folders and globs; demo; slim."""
+"""The crl command as a user runs it: infer on files, folders and globs; demo; slim; evaluate
+on what infer wrote."""
 
 import argparse
+import json
 import os
 from pathlib import Path
 
@@ -17,7 +19,6 @@ from crl.data.kitti_png import read_kitti_disparity
 from crl.data.pfm import read_pfm, write_pfm
 
 from inference_fixtures import write_checkpoint
-from tool_scripts import load_tool
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -319,13 +320,12 @@ def test_infer_over_a_middlebury_folder_writes_what_evaluate_reads(checkpoint, t
                  "--output", str(out), "--no-progress"]) == 0
     assert sorted(p.name for p in out.iterdir()) == ["Aloe.pfm", "Aloe_color.png", "Bike.pfm",
                                                      "Bike_color.png"]
-    report = load_evaluate_tool().main(["--dataset", "middlebury2014", "--root", str(tmp_path / "mb"),
-                                        "--downscale", "1", "--method", str(out), "--no-progress"])
+    report_file = tmp_path / "report.json"
+    assert main(["evaluate", "--dataset", "middlebury2014", "--root", str(tmp_path / "mb"),
+                 "--downscale", "1", "--method", str(out), "--no-progress", "--json",
+                 str(report_file)]) == 0
+    report = json.loads(report_file.read_text())
     assert report["images"] == 2
     expected = np.mean([np.abs(read_pfm(out / f"{s}.pfm") - 5.0).mean() for s in ("Aloe", "Bike")])
     assert report["summary"]["all"]["epe"] == pytest.approx(expected, rel=1e-5)
     assert "middlebury2014 (all, 2 images, 1/1 of full resolution" in capsys.readouterr().out
-
-
-def load_evaluate_tool():
-    return load_tool("evaluate")

@@ -1,4 +1,4 @@
-"""Export (crl.export, `crl export`) and the whole-net benchmark (crl.bench.network).
+"""Export (crl.export, `crl export`) and the whole-net benchmark (`crl bench net`).
 
 Nets are the shipped specs at 1/16 width with random weights (tests/inference_fixtures.py)
 on 64 x 128 inputs, so every export runs in seconds.
@@ -239,11 +239,9 @@ def test_handcoded_crl_equals_the_prototxt_graph(stage1_only):
 
 
 def test_bench_net_smoke(tmp_path, capsys):
-    from crl.bench.network.timing import main as bench_net_main
-
     report = tmp_path / "bench.json"
-    assert bench_net_main(["--divide", "16", "--size", "60x120", "--repeats", "1",
-                           "--probe-repeats", "1", "--json", str(report)]) == 0
+    assert crl_main(["bench", "net", "--divide", "16", "--size", "60x120", "--repeats", "1",
+                     "--probe-repeats", "1", "--json", str(report)]) == 0
     printed = capsys.readouterr().out
     assert "graph / hand" in printed and "where the time goes" in printed
     result = json.loads(report.read_text())
@@ -260,7 +258,6 @@ def test_bench_net_smoke(tmp_path, capsys):
 
 
 def test_bench_net_compile_times_both_implementations_compiled(tmp_path, capsys, monkeypatch):
-    from crl.bench.network import timing
     from crl.inference import compiled
 
     wrapped = []
@@ -271,8 +268,8 @@ def test_bench_net_compile_times_both_implementations_compiled(tmp_path, capsys,
 
     monkeypatch.setattr(compiled, "compile_forward", record)
     report = tmp_path / "bench.json"
-    assert timing.main(["--stage1", "--divide", "16", "--size", "64x128", "--repeats", "1",
-                        "--probe-repeats", "0", "--compile", "--json", str(report)]) == 0
+    assert crl_main(["bench", "net", "--stage1", "--divide", "16", "--size", "64x128", "--repeats",
+                     "1", "--probe-repeats", "0", "--compile", "--json", str(report)]) == 0
     printed = capsys.readouterr().out
     assert len(wrapped) == 2 and "compiled" in printed and "where the time goes" not in printed
     result = json.loads(report.read_text())

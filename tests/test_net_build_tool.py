@@ -1,19 +1,22 @@
-"""tools/build_net.py: the Table-1-style listing, totals, and argument errors."""
+"""`crl spec show` (tools/build_net.py): the Table-1-style listing, totals, and argument errors."""
 
 from pathlib import Path
 
 import pytest
 
-from tool_scripts import load_tool
+from crl.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
-tool = load_tool("build_net")
+
+
+def show(*argv):
+    return main(["spec", "show", *map(str, argv)])
 
 
 def test_prints_the_table_with_totals(capsys):
-    assert tool.main([str(ROOT / "prototxt" / "dispresnet.prototxt"), "--brief",
-                      "--input", "left=1x3x128x256", "--input", "right=1x3x128x256",
-                      "--input", "pr_s1=1x1x128x256"]) == 0
+    assert show(ROOT / "prototxt" / "dispresnet.prototxt", "--brief",
+                "--input", "left=1x3x128x256", "--input", "right=1x3x128x256",
+                "--input", "pr_s1=1x1x128x256") == 0
     lines = capsys.readouterr().out.splitlines()
     assert lines[0].split()[:6] == ["name", "type", "kernel", "str.", "ch", "I/O"]
     conv1 = next(line.split() for line in lines if line.startswith("conv1 "))
@@ -30,15 +33,18 @@ def test_prints_the_table_with_totals(capsys):
 def test_reports_errors_without_a_traceback(tmp_path, capsys):
     bad = tmp_path / "bad.prototxt"
     bad.write_text('layer { name: "x" type: "ReLU" bottom: "nothing" top: "y" }\n')
-    assert tool.main([str(bad)]) == 1
+    assert show(bad) == 2
     assert f"{bad}:1:32: layer 'x' (ReLU): expected bottom 'nothing'" in capsys.readouterr().err
     with pytest.raises(SystemExit):
-        tool.main([str(bad), "--input", "left"])   # not NAME=NxCxHxW
+        show(bad, "--input", "left")   # not NAME=NxCxHxW
+    assert "--input: expected NAME=NxCxHxW, found 'left'" in capsys.readouterr().err
+    assert show(bad, bad, bad) == 2
+    assert capsys.readouterr().err == "crl spec show: error: expected one or two prototxt files, found 3\n"
 
 
 def test_a_solver_file_is_named_as_one(capsys):
     solver = ROOT / "prototxt" / "solver_dispnet.prototxt"
-    assert tool.main([str(solver)]) == 1
+    assert show(solver) == 2
     err = capsys.readouterr().err
-    assert err.startswith(f"build_net.py: error: {solver}:")
+    assert err.startswith(f"crl spec show: error: {solver}:")
     assert "found a solver prototxt" in err and "pass the net spec instead" in err

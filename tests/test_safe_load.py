@@ -95,11 +95,10 @@ def run_tool(*args):
     return subprocess.run([sys.executable, *map(str, args)], capture_output=True, text=True, timeout=300)
 
 
-def test_evaluate_and_training_refuse_it(hostile, tmp_path):
+def test_evaluate_and_training_refuse_it(hostile, tmp_path, capsys):
     path, marker = hostile
-    evaluate = run_tool(ROOT / "tools/evaluate.py", "--dataset", "motorcycle", "--method", path,
-                        "--no-progress")
-    assert evaluate.returncode != 0 and "refused" in evaluate.stderr and "Traceback" not in evaluate.stderr
+    assert main(["evaluate", "--dataset", "motorcycle", "--method", str(path), "--no-progress"]) == 2
+    assert "refused" in capsys.readouterr().err
     train = [ROOT / "tools/train.py", "--segment", "1S", "--net1", ROOT / "prototxt/dispfulnet.prototxt",
              "--solver", ROOT / "prototxt/solver_synthetic.prototxt", "--crop", "64x128", "--no-progress"]
     weights = run_tool(*train, "--out", tmp_path / "w", "--weights", path)

@@ -1,10 +1,11 @@
 """tools/score_splits.py: renders the held-out synthetic splits once, scores every model on
-each with the same figures as tools/evaluate.py, and refuses a split written with other flags."""
+each with the same figures as `crl evaluate`, and refuses a split written with other flags."""
 
 import json
 
 import pytest
 
+from crl.cli import main
 from inference_fixtures import write_checkpoint
 from tool_scripts import load_tool
 
@@ -33,11 +34,11 @@ def test_each_model_gets_a_row_of_the_chosen_splits(scored, capsys):
     assert saved["first"] == rows["tiny"]["first"] and saved["model"] == str(model)
 
 
-def test_the_figures_are_evaluate_py_s_on_the_same_folder(scored):
+def test_the_figures_are_crl_evaluate_s_on_the_same_folder(scored):
     root, model, splits, rows = scored
-    report = load_tool("evaluate").main(
-        ["--dataset", "flyingthings3d", "--root", str(splits / "curved"), "--split", "test",
-         "--method", str(model), "--no-progress"])
+    assert main(["evaluate", "--dataset", "flyingthings3d", "--root", str(splits / "curved"), "--split",
+                 "test", "--method", str(model), "--no-progress", "--json", str(root / "evaluate.json")]) == 0
+    report = json.loads((root / "evaluate.json").read_text())
     assert rows["tiny"]["curved"]["epe"] == pytest.approx(report["summary"]["all"]["epe"])
     assert rows["tiny"]["curved"]["bad3"] == pytest.approx(report["summary"]["all"]["bad3"])
 

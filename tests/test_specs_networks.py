@@ -9,8 +9,8 @@ import pytest
 import torch
 
 import crl.ops
+from crl.cli import main
 from crl.net import build_net
-from tool_scripts import load_tool
 
 PROTOTXT = Path(__file__).resolve().parents[1] / "prototxt"
 HEIGHT, WIDTH = 64, 128   # the smallest input with all six stride-2 levels (1/64 = 1 x 2)
@@ -207,25 +207,29 @@ def test_narrow_specs_are_generated_from_the_current_sources(narrow):
 
 
 def narrow_spec_main(argv):
-    return load_tool("narrow_spec").main(argv)
+    return main(["spec", "narrow", *argv])
 
 
 def test_narrow_spec_keeps_a_fraction_of_the_width_or_says_which_layer_cannot(tmp_path, capsys):
     out = tmp_path / "w5_8.prototxt"
-    narrow_spec_main([str(PROTOTXT / "dispfulnet.prototxt"), "--width", "5/8", "--min-channels", "16",
-                      "-o", str(out)])
+    assert narrow_spec_main([str(PROTOTXT / "dispfulnet.prototxt"), "--width", "5/8", "--min-channels",
+                             "16", "-o", str(out)]) == 0
     full = build_net(PROTOTXT / "dispfulnet.prototxt", "TEST", shapes("dispfulnet"))
     kept = build_net(out, "TEST", shapes("dispfulnet"))
     for name in ("conv1", "conv6", "iconv0", "pr_s1"):
         full_width = getattr(full, name).out_channels
         assert getattr(kept, name).out_channels == max(full_width * 5 // 8, min(full_width, 16)), name
-    for bad, message in (("2/3", r"dispfulnet.prototxt:\d+:\d+: num_output 64 is not a whole number of "
-                                 r"channels at 2/3 width"),
-                         ("3/2", "--width must be a fraction in"), ("x", "invalid _fraction value")):
-        with pytest.raises(SystemExit):
-            narrow_spec_main([str(PROTOTXT / "dispfulnet.prototxt"), "--width", bad,
-                              "-o", str(tmp_path / "bad.prototxt")])
+    for bad, message in (("2/3", r"^crl spec narrow: error: \S*dispfulnet.prototxt:\d+:\d+: num_output 64 "
+                                 r"is not a whole number of channels at 2/3 width"),
+                         ("3/2", "^crl spec narrow: error: --width must be a fraction in")):
+        assert narrow_spec_main([str(PROTOTXT / "dispfulnet.prototxt"), "--width", bad,
+                                 "-o", str(tmp_path / "bad.prototxt")]) == 2
         assert re.search(message, capsys.readouterr().err)
+    with pytest.raises(SystemExit):
+        narrow_spec_main([str(PROTOTXT / "dispfulnet.prototxt"), "--width", "x",
+                          "-o", str(tmp_path / "bad.prototxt")])
+    assert "invalid fraction value: 'x'" in capsys.readouterr().err
+    assert not (tmp_path / "bad.prototxt").exists()
 
 
 def test_signed_error_variant_is_dispresnet_without_the_absval():

@@ -1,15 +1,9 @@
 #!/usr/bin/env python
-"""Times a whole CRL forward pass (TEST phase) and says where the time goes.
-
-    python tools/bench_net.py [--stage1] [--size HxW] [--threads N] [--repeats R]
-                              [--json FILE] [--divide D] [--channels-last] [--bf16]
-
-The benchmark is crl.bench.network.timing (its --help says what it measures).
-"""
+"""Times a whole CRL forward pass: `crl bench net` (the same flags; see its --help)."""
 
 import sys
 
-from crl.bench.network.timing import main
+from crl.cli import main
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(main(["bench", "net", *sys.argv[1:]]))

@@ -1,14 +1,9 @@
 #!/usr/bin/env python
-"""Benchmarks crl's custom ops against pure-PyTorch baselines.
-
-    python tools/bench_ops.py [--threads N] [--json FILE] [--only NAME]
-
-The benchmarks are crl.bench.ops (one module per op).
-"""
+"""Benchmarks crl's custom ops: `crl bench ops` (the same flags; see its --help)."""
 
 import sys
 
-from crl.bench.ops import main
+from crl.cli import main
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(main(["bench", "ops", *sys.argv[1:]]))

@@ -1,7 +1,7 @@
 """Timing, roofline and table helpers shared by the op benchmarks in crl/bench/ops/<op>.py.
 
 Each crl/bench/ops/<op>.py defines `run(report: Report) -> None` and calls `report.compare(...)`
-once per measured case; tools/bench_ops.py builds the Report (measuring the machine's roofline
+once per measured case; `crl bench ops` builds the Report (measuring the machine's roofline
 first) and calls every module's `run`. A case is timed as the median of repeated calls after
 a warm-up (the fastest call is shown too), ours and its baselines called in turn round by
 round, and printed with its GFLOP/s, GB/s and the share of the roofline bound it reaches:

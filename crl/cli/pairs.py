@@ -1,5 +1,5 @@
 """Finding stereo pairs from --left / --right (a file, a folder or a glob pattern each) and
-naming their outputs so that tools/evaluate.py finds them.
+naming their outputs so that `crl evaluate` finds them.
 
 An output is named after its left image relative to the folder the user named: the file's
 own folder, the folder given, or the part of a glob before its first wildcard. When every

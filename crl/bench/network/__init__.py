@@ -1,2 +1,3 @@
-"""Whole-net benchmark (tools/bench_net.py): timing.main, the hand-coded CRL it compares the
-prototxt graph with (handcoded_crl), and the profile grouped by kind of op (breakdown)."""
+"""Whole-net benchmarks: `crl bench net` (timing.run), the hand-coded CRL it compares the
+prototxt graph with (handcoded_crl) and the profile grouped by kind of op (breakdown);
+`crl bench inference` (inference.run), its modes, side-by-side table and size sweep."""

@@ -1,6 +1,6 @@
 """CRL (DispFulNet -> DispResNet, TEST phase) written out by hand as plain nn.Modules.
 
-This is the yardstick for tools/bench_net.py: the same layers as prototxt/dispfulnet.prototxt
+This is the yardstick for `crl bench net`: the same layers as prototxt/dispfulnet.prototxt
 and prototxt/dispresnet.prototxt, called directly (nn.Conv2d, nn.ConvTranspose2d,
 F.leaky_relu, torch.cat and the torch.ops.crl ops) instead of through CaffeNet's blob
 dictionary. Submodules carry the layer names, so a CaffeNet's / Cascade's state_dict loads

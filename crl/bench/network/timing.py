@@ -1,22 +1,9 @@
-"""Times a whole CRL forward pass (TEST phase) and says where the time goes.
-
-The image size (default KITTI's 375 x 1242) is brought to the net's input size by the
-DispNet protocol (resized to the next multiples of 64: 384 x 1280), and the net runs on
-that 1 x 3 x 384 x 1280 pair. Two implementations of the same architecture share one set
-of weights:
-  graph  the prototxt specs built by crl.net (CaffeNet's blob graph), as users run them;
-  hand   crl/bench/network/handcoded_crl.py, the same layers written as a plain nn.Module.
-Their outputs are compared (max |diff|), they are timed alternately (medians, so that the
-machine's drift hits both alike), and the graph/hand ratio shows what the prototxt graph
-costs on top. One profiled pass of each splits the time by kind of op (convolutions,
-deconvolutions, the three custom ops, the rest, and Python outside any op), with the
-multiply-accumulates of the layers (the setup log) and the rate they reach.
---stage1 times DispFulNet alone; --divide D the 1/D-width specs (crl.proto.narrow).
---compile runs both through torch.compile as `crl infer --compile` does (inductor, frozen
-weights; crl.inference.compiled), each compiled before it is timed.
+"""The whole-net benchmark, `crl bench net` (its --help says what it measures): the
+prototxt graph (crl.net) and the hand-coded CRL (handcoded_crl) on one set of weights, timed
+alternately, compared, profiled by kind of op (breakdown), and a probe of the graph walk's
+own cost.
 """
 
-import argparse
 import json
 import statistics
 import time
@@ -28,7 +15,6 @@ from crl.bench.common import measure_roofline
 from crl.bench.network.breakdown import (format_shares, macs_by_category, profile_pass,
                                          shares_to_json)
 from crl.bench.network.handcoded_crl import HandCRL, load_caffenet_weights
-from crl.cli.size_text import size_type
 from crl.inference import compiled
 from crl.inference.fit import InputFit
 from crl.net import build_cascade, build_net
@@ -37,15 +23,6 @@ from crl.proto.narrow import narrow
 ROOT = Path(__file__).resolve().parents[3]  # the repository, which holds prototxt/
 
 SPECS = (ROOT / "prototxt" / "dispfulnet.prototxt", ROOT / "prototxt" / "dispresnet.prototxt")
-EPILOG = """examples:
-  tools/bench_net.py --repeats 3
-  tools/bench_net.py --channels-last --bf16
-  tools/bench_net.py --channels-last --compile --probe-repeats 0
-  tools/bench_net.py --divide 8 --size 500x741        # the shipped model's width, demo pair size
-"""
-
-
-parse_size = size_type(example="375x1242")
 
 
 def build_graph(stage1: bool, divide: int, shape: tuple):
@@ -115,31 +92,10 @@ def max_abs_diff(first, second) -> float:
     return max((a.double() - b.double()).abs().max().item() for a, b in zip(first, second))
 
 
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__, epilog=EPILOG,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--stage1", action="store_true", help="DispFulNet alone (CRL's stage 1)")
-    parser.add_argument("--size", type=parse_size, default=(375, 1242),
-                        help="image size HxW before fitting to the net (default 375x1242, KITTI)")
-    parser.add_argument("--threads", type=int, help="torch / OpenMP threads (default: torch's)")
-    parser.add_argument("--repeats", type=int, default=3,
-                        help="timed passes of each implementation (default 3)")
-    parser.add_argument("--warmup", type=int, default=1, help="untimed passes of each (default 1)")
-    parser.add_argument("--divide", type=int, default=1,
-                        help="time the 1/D-width specs instead of the full-width ones")
-    parser.add_argument("--probe-repeats", type=int, default=40,
-                        help="passes of each in the graph-overhead probe (default 40; 0 skips)")
-    parser.add_argument("--json", metavar="FILE", help="also write the results to FILE as JSON")
-    parser.add_argument("--channels-last", action="store_true",
-                        help="weights and inputs channels_last, as crl infer runs them")
-    parser.add_argument("--bf16", action="store_true",
-                        help="bfloat16 autocast, as crl infer --bf16 (the custom ops stay float32)")
-    parser.add_argument("--compile", action="store_true",
-                        help="both through torch.compile, as crl infer --compile (the first "
-                             "pass of each compiles, minutes at full width)")
-    args = parser.parse_args(argv)
+def run(args) -> int:
+    """`crl bench net`: the flags of crl.cli.bench.add_net_arguments."""
     if args.repeats < 1:
-        parser.error(f"--repeats: expected at least 1, found {args.repeats}")
+        raise ValueError(f"--repeats: expected at least 1, found {args.repeats}")
     if args.threads is not None:
         torch.set_num_threads(args.threads)
     torch.manual_seed(0)

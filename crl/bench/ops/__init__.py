@@ -1,14 +1,10 @@
-"""Benchmarks of crl's custom ops against pure-PyTorch baselines (`main` is tools/bench_ops.py).
+"""Benchmarks of crl's custom ops against pure-PyTorch baselines: `run(args)` is
+`crl bench ops` (its --help says what it prints and its flags).
 
-    python tools/bench_ops.py [--threads N] [--json FILE] [--only NAME]
-
-Prints the machine's fp32 roofline (a large sgemm and a copy), then for every op module of
-this package (correlation1d, warp, downsample, ...) a table per case: median ms, our speedup
-over each baseline, GFLOP/s, GB/s and % of the roofline bound. Each op module defines
+Each op module of this package (correlation1d, warp, downsample, ...) defines
 `run(report: crl.bench.common.Report)`.
 """
 
-import argparse
 import importlib
 import json
 import pkgutil
@@ -23,15 +19,8 @@ def bench_modules() -> list[str]:
     return sorted(m.name for m in pkgutil.iter_modules(__path__) if not m.ispkg)
 
 
-def main(argv: list[str] | None = None) -> int:
-    names = bench_modules()
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--threads", type=int, default=None,
-                        help="torch / OpenMP threads (default: torch's default)")
-    parser.add_argument("--json", metavar="FILE", help="also write all rows to FILE as JSON")
-    parser.add_argument("--only", metavar="NAME", action="append", choices=names,
-                        help=f"run only this op (repeatable); one of {', '.join(names)}")
-    args = parser.parse_args(argv)
+def run(args) -> int:
+    """`crl bench ops`: args.threads, args.json, args.only (op names, None for all)."""
     if args.threads is not None:
         torch.set_num_threads(args.threads)
     torch.manual_seed(0)
@@ -41,7 +30,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"roofline: fp32 sgemm {roofline.gflops:.1f} GFLOP/s, copy {roofline.gbps:.1f} GB/s")
     report = Report(roofline)
     with torch.inference_mode(False):
-        for name in args.only or names:
+        for name in args.only or bench_modules():
             importlib.import_module(f"{__name__}.{name}").run(report)
     if args.json:
         with open(args.json, "w") as f:
