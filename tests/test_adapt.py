@@ -277,3 +277,15 @@ def test_infer_default_steps_are_the_adapt_options_default():
     from crl.cli.infer import DEFAULT_ADAPT_STEPS
 
     assert DEFAULT_ADAPT_STEPS == AdaptOptions().steps
+
+
+def test_split_proxy_holds_out_a_fifth_in_blocks_repeatably():
+    from crl.inference.adapt import split_proxy
+
+    known = torch.rand(1, 1, 200, 300, generator=torch.Generator().manual_seed(3)) < 0.7
+    fitted, held = split_proxy(known, seed=0)
+    assert not (fitted & held).any() and torch.equal(fitted | held, known)
+    assert 0.1 < held.sum() / known.sum() < 0.3
+    again, _ = split_proxy(known, seed=0)
+    other, _ = split_proxy(known, seed=1)
+    assert torch.equal(again, fitted) and not torch.equal(other, fitted)

@@ -34,6 +34,10 @@ from crl.inference.self_supervision import (LEFT_RIGHT_TOLERANCE, PairFigures,
                                             photometric_error, right_view_disparity)
 
 WEIGHT_CHOICES = ("stage2", "all")
+HELD_OUT_SHARE, HELD_OUT_BLOCK = 0.2, 16
+# The share of left-right inconsistent pixels moves by a point or two between runs that
+# change the map little; a rise beyond that is a sign the map got worse.
+INCONSISTENCY_SLACK = 0.02
 
 
 @dataclass(frozen=True)
@@ -194,8 +198,11 @@ def adapt_pair(network, left, right, options: AdaptOptions, proxy=None, proxy_kn
         start_difference = left_right_difference(start_left, start_right)
     consistent = start_difference <= LEFT_RIGHT_TOLERANCE
     mask = consistent if options.mask_occlusions else torch.ones_like(consistent)
-    start = pair_figures(left, right, start_left, start_right, proxy, proxy_known, consistent)
-    use_proxy = options.proxy > 0 and proxy is not None and proxy_known is not None
+    fitted = held_out = None
+    if proxy is not None and proxy_known is not None:
+        fitted, held_out = split_proxy(proxy_known, options.seed)
+    start = pair_figures(left, right, start_left, start_right, proxy, held_out, consistent)
+    use_proxy = options.proxy > 0 and fitted is not None
 
     optimizer = torch.optim.Adam(runner.parameters, lr=options.learning_rate)
     result = AdaptResult(start_left, start_right, start_left, start_right, start, start, True,
@@ -211,7 +218,7 @@ def adapt_pair(network, left, right, options: AdaptOptions, proxy=None, proxy_kn
         if options.smoothness > 0:
             loss = loss + options.smoothness * edge_aware_smoothness(left_map, left)
         if use_proxy:
-            known = proxy_known.float()
+            known = fitted.float()
             loss = loss + options.proxy * ((left_map - proxy).abs() * known).sum() / \
                 known.sum().clamp_min(1)
         if right_map is not None:
@@ -229,18 +236,33 @@ def adapt_pair(network, left, right, options: AdaptOptions, proxy=None, proxy_kn
         end_left = stages[runner.network.disparity_blob]
         end_right = runner.right_map(left, right)
     result.adapted_stages = stages
-    adapted = pair_figures(left, right, end_left, end_right, proxy, proxy_known, consistent)
+    adapted = pair_figures(left, right, end_left, end_right, proxy, held_out, consistent)
     result.adapted_left, result.adapted_right, result.adapted = end_left, end_right, adapted
     result.kept_start = options.guard and _got_worse(start, adapted)
     result.network = runner.network
     return result
 
 
+def split_proxy(known, seed):
+    """The proxy's pixels -> (fitted, held out): HELD_OUT_SHARE of them, in square blocks of
+    HELD_OUT_BLOCK pixels drawn with `seed`, are left out of the loss, so that the guard can
+    ask whether the adapted map agrees better with pixels it was not fitted to."""
+    generator = torch.Generator().manual_seed(seed)
+    count, _, height, width = known.shape
+    rows, columns = -(-height // HELD_OUT_BLOCK), -(-width // HELD_OUT_BLOCK)
+    blocks = torch.rand(count, 1, rows, columns, generator=generator) < HELD_OUT_SHARE
+    held = blocks.repeat_interleave(HELD_OUT_BLOCK, 2).repeat_interleave(HELD_OUT_BLOCK, 3)
+    held = held[..., :height, :width].to(known.device)
+    return known & ~held, known & held
+
+
 def _got_worse(start: PairFigures, adapted: PairFigures) -> bool:
-    """Whether the adapted map's figures say it is worse than the start."""
+    """Whether the adapted map's figures say it is worse than the start: a larger warp error
+    on the pixels the start's views agreed on, INCONSISTENCY_SLACK more left-right
+    inconsistent pixels, or a larger disagreement with the held-out proxy pixels."""
     if adapted.photometric > start.photometric:
         return True
-    if adapted.inconsistent > start.inconsistent:
+    if adapted.inconsistent > start.inconsistent + INCONSISTENCY_SLACK:
         return True
     if start.proxy_disagreement is not None and adapted.proxy_disagreement is not None:
         return adapted.proxy_disagreement > start.proxy_disagreement

@@ -225,7 +225,7 @@ class Predictor:
 
         self._check_adaptable(left)
         proxy = known = None
-        if options.proxy > 0:
+        if options.proxy > 0 or options.guard:  # the guard referees with held-out pixels
             proxy, known = (tensor.to(self.device) for tensor in sgbm_proxy(left, right, fit))
         start = self.adapted_network if self.adapt_across and self.adapted_network is not None \
             else self.network
