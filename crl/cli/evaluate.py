@@ -64,6 +64,10 @@ def add_arguments(parser):
     parser.add_argument("--length", type=int, default=100, help="synthetic: number of samples")
     parser.add_argument("--seed", type=int, default=0, help="synthetic: seed")
     parser.add_argument("--limit", type=int, help="score only the first N samples")
+    parser.add_argument("--confidence", action="store_true",
+                        help="with a PREDICTIONS_DIR from crl infer --confidence: also the "
+                             "error of the pixels the <name>_confidence.npy maps trust most, as "
+                             "the share kept shrinks")
     parser.add_argument("--device", default="cpu", help="device for checkpoint methods")
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
 
@@ -81,6 +85,9 @@ def check_arguments(args):
         check_output_file(args.json, "--json")
     if args.save_maps:
         check_output_folder(args.save_maps, "--save-maps")
+    if args.confidence and not Path(args.method).is_dir():
+        raise ValueError(f"--confidence: needs --method PREDICTIONS_DIR written by crl infer "
+                         f"--confidence, found {args.method}")
 
 
 def build_dataset(args):
@@ -158,11 +165,41 @@ def score(args) -> dict:
         "summary": summary,
         "per_image": accumulator.per_image(),
     }
+    if args.confidence:
+        from crl.metrics.sparsification import format_curve
+
+        report["confidence"] = confidence_curve(dataset, method, args.max_disp)
+        print(format_curve(report["confidence"]))
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         with open(args.json, "w", encoding="utf-8") as handle:
             json.dump(_json_safe(report), handle, indent=2)
     return report
+
+
+def confidence_curve(dataset, predictions, max_disparity=None) -> dict:
+    """The sparsification summary of the confidence maps beside the predictions in a
+    PredictionsDirectory (<name>_confidence.npy, as crl infer --confidence writes them)."""
+    import numpy as np
+    import torch
+
+    from crl.data.errors import StereoDataError
+    from crl.metrics.sparsification import ConfidenceCurve
+
+    curve = ConfidenceCurve()
+    for index in range(len(dataset)):
+        sample = dataset[index]
+        path = Path(predictions.find(sample["name"]))
+        trust_path = path.with_name(path.stem + "_confidence.npy")
+        if not trust_path.is_file():
+            raise StereoDataError(f"{trust_path}: no confidence map beside {path} (crl infer "
+                                  f"--confidence writes one)")
+        trust = torch.from_numpy(np.load(trust_path, allow_pickle=False)).float()[None]
+        gt = sample["disparity"]
+        if max_disparity is not None:
+            gt = torch.where(gt <= max_disparity, gt, torch.full_like(gt, float("nan")))
+        curve.update(predictions(sample), gt, trust)
+    return curve.summary()
 
 
 def run(args):
