@@ -177,7 +177,7 @@ def small_model(tmp_path_factory):
 def test_same_seed_same_answer_and_stage2_adapts_stage2_only(small_model):
     predictor = load_predictor(small_model)
     left, right = shifted_pair(4, 64, 128)
-    options = AdaptOptions(steps=3, learning_rate=1e-3, guard=False)
+    options = AdaptOptions(steps=3, learning_rate=1e-3, guard=False, weights="stage2")
     first = predictor.predict(left[0], right[0], adapt=options)
     second = predictor.predict(left[0], right[0], adapt=options)
     assert torch.equal(first.disparity, second.disparity)

@@ -8,15 +8,17 @@ Starting from the loaded weights, a few Adam steps lower a self-supervised loss 
   pixels both views see: in view, and (`mask_occlusions`) consistent between the starting
   left and right maps, so occluded pixels, which no warp can explain, teach nothing;
 - edge-aware smoothness of the map, weighted by the left view's gradients;
-- optionally L1 to a proxy map (SGBM's confident pixels, crl.baselines.sgbm), which holds
-  the weakly textured regions that the photometric term alone drives wrong;
+- L1 to a proxy map (SGBM's confident pixels where the image is textured,
+  crl.inference.views.sgbm_proxy), which holds the weakly textured regions that the
+  photometric term alone drives wrong;
 - optionally left-right consistency with the right view's map (flip-and-swap), at twice
   the cost of a step.
 
 `weights="stage2"` adapts the refinement stage only (as MAD adapts one block of MADNet): stage
 1 runs once, and each step is stage 2's forward and backward. A guard compares the adapted
-map's no-ground-truth figures with the starting map's and keeps the start when they got
-worse (`AdaptResult.kept_start`). The model passed in is never changed: a copy is adapted.
+map's no-ground-truth figures with the starting map's (among them the disagreement with a
+fifth of the proxy's pixels held out of the loss) and keeps the start when they got worse
+(`AdaptResult.kept_start`). The model passed in is never changed: a copy is adapted.
 """
 
 import copy
@@ -46,13 +48,19 @@ class AdaptOptions:
     or "all"; smoothness, proxy, left_right: the terms' weights beside the photometric
     term's 1; scales: octaves of the photometric term; mask_occlusions: leave the pixels
     the starting left and right maps disagree on out of the photometric term; guard: keep
-    the starting map when the figures got worse; seed: fixes what the run draws."""
+    the starting map when the figures got worse; seed: fixes what the run draws.
+
+    The defaults were chosen on the validation families of middlebury0506 (docs/inference.md
+    has the measurements): adapting every weight beat adapting stage 2 alone (4.13 against
+    4.53 px mean EPE without a proxy), the proxy took the mean from 4.13 to 3.59 px, a
+    learning rate of 1e-4 broke the textureless scenes, and a left-right term or three times
+    the smoothness were worse."""
 
     steps: int = 20
     learning_rate: float = 3e-5
-    weights: str = "stage2"
+    weights: str = "all"
     smoothness: float = 0.1
-    proxy: float = 0.0
+    proxy: float = 0.02
     left_right: float = 0.0
     scales: int = 3
     mask_occlusions: bool = True
