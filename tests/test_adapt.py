@@ -137,7 +137,15 @@ def test_left_right_check_and_confidence_mark_the_occluded_strip():
     assert (difference[visible] <= 1).float().mean() > 0.95
     trust = confidence(left, right, left_truth, right_truth)
     assert trust.min() >= 0 and trust.max() <= 1
-    assert trust[occluded].mean() < 0.2 < 0.8 < trust[visible].mean()
+    assert trust[occluded].mean() < 0.6 * trust[visible].mean()
+    assert trust[visible].mean() > 0.7
+    # A blank wall whose views agree is not trusted: nothing there tells right from wrong.
+    blank = torch.full_like(left, 0.5)
+    assert confidence(blank, blank, left_truth, left_truth)[visible].max() < 0.05
+    # A proxy that disagrees lowers the trust where it holds.
+    proxy = left_truth + 6
+    known = torch.ones_like(visible)
+    assert confidence(left, right, left_truth, right_truth, proxy, known)[visible].mean() < 0.3
 
 
 def test_losses_are_zero_for_the_true_map_and_smoothness_scale_free():

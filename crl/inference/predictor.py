@@ -206,9 +206,17 @@ class Predictor:
                     lambda a, b: self._run(a, b)[self.stage_blobs[-1]], net_left, net_right)
             prediction = self._prediction(maps, fit, batched)
             if right_map is not None:
+                proxy = known = None
+                if net_left.shape[0] == 1:  # SGBM runs on one pair
+                    proxy, known = self._proxy(left, right, fit)
                 describe_views(prediction, net_left, net_right, maps[self.stage_blobs[-1]],
-                               right_map, fit, batched)
+                               right_map, fit, batched, proxy, known)
         return prediction
+
+    def _proxy(self, left, right, fit):
+        from crl.inference.views import sgbm_proxy
+
+        return tuple(tensor.to(self.device) for tensor in sgbm_proxy(left, right, fit))
 
     def _check_adaptable(self, left):
         problems = [flag for flag, given in (("compile", self.compiled), ("fuse", self.fused_layers),
@@ -221,12 +229,11 @@ class Predictor:
 
     def _predict_adapted(self, left, right, net_left, net_right, fit, options, batched):
         from crl.inference.adapt import adapt_pair
-        from crl.inference.views import sgbm_proxy
 
         self._check_adaptable(left)
         proxy = known = None
         if options.proxy > 0 or options.guard:  # the guard referees with held-out pixels
-            proxy, known = (tensor.to(self.device) for tensor in sgbm_proxy(left, right, fit))
+            proxy, known = self._proxy(left, right, fit)
         start = self.adapted_network if self.adapt_across and self.adapted_network is not None \
             else self.network
         result = adapt_pair(start, net_left, net_right, options, proxy, known,

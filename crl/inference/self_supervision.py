@@ -118,10 +118,40 @@ def pair_figures(left, right, left_disparity, right_disparity, proxy=None, proxy
     return PairFigures(photometric, inconsistent, float((~seen).float().mean()), disagreement)
 
 
-def confidence(left, right, left_disparity, right_disparity) -> torch.Tensor:
-    """Per-pixel confidence in [0, 1] (N x 1 x H x W): high where the views agree on the
-    disparity and the warp reproduces the left view, 0 where the match leaves the right
-    view. exp(-left-right difference) x (1 - photometric error)."""
+# Texture: the grey level's standard deviation over a TEXTURE_WINDOW square (of 1 = white).
+TEXTURE_WINDOW = 9
+# The confidence's scales, chosen on the validation families of middlebury0506 (of the
+# variants measured there, this one's 20% least trusted pixels held the most of the errors
+# over 3 px: 52%, against 46% for the left-right check and the warp error alone).
+CONFIDENCE_LEFT_RIGHT_SCALE = 10.0  # px: the check's difference saturates there
+CONFIDENCE_TEXTURE = 4.0 / 255  # a deviation this large or larger is fully textured
+CONFIDENCE_PROXY_SCALE = 3.0  # px of disagreement with the proxy's pixels
+
+
+def texture_deviation(image: torch.Tensor) -> torch.Tensor:
+    """N x 3 x H x W in [0, 1] -> N x 1 x H x W: the grey level's standard deviation over a
+    TEXTURE_WINDOW square around each pixel."""
+    grey = image.float().mean(1, keepdim=True)
+    pad = TEXTURE_WINDOW // 2
+    pool = lambda x: F.avg_pool2d(F.pad(x, (pad,) * 4, mode="reflect"), TEXTURE_WINDOW, 1)  # noqa: E731
+    return (pool(grey * grey) - pool(grey) ** 2).clamp_min(0).sqrt()
+
+
+def confidence(left, right, left_disparity, right_disparity, proxy=None,
+               proxy_known=None) -> torch.Tensor:
+    """Per-pixel confidence in [0, 1] (N x 1 x H x W), 0 where the match leaves the right
+    view. The product of what can vouch for a pixel: the views agree on its disparity
+    (exp(-difference / 10 px)), the warp reproduces it (1 - photometric error), it has
+    texture to match (deviation / (4/255), at most 1), and it agrees with the proxy where
+    the proxy holds (exp(-|d - proxy| / 3 px)). A blank wall whose views agree still reads
+    low: nothing there could have told a wrong disparity from a right one."""
     difference = left_right_difference(left_disparity, right_disparity)
-    error = photometric_error(left, right, left_disparity).clamp(0, 1)
-    return torch.exp(-difference) * (1 - error)
+    trust = torch.exp(-difference.clamp(max=CONFIDENCE_LEFT_RIGHT_SCALE)
+                      / CONFIDENCE_LEFT_RIGHT_SCALE)
+    trust = trust * (1 - photometric_error(left, right, left_disparity).clamp(0, 1))
+    trust = trust * (texture_deviation(left) / CONFIDENCE_TEXTURE).clamp(max=1)
+    if proxy is not None and proxy_known is not None:
+        disagreement = torch.where(proxy_known, (left_disparity - proxy).abs(),
+                                   torch.zeros_like(left_disparity))
+        trust = trust * torch.exp(-disagreement / CONFIDENCE_PROXY_SCALE)
+    return torch.where(in_view(left_disparity), trust, torch.zeros_like(trust))

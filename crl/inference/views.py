@@ -3,26 +3,21 @@ no-ground-truth figures (crl.inference.self_supervision), brought to the image's
 SGBM's confident pixels as a proxy map for test-time adaptation."""
 
 import torch
-import torch.nn.functional as F
 
-from crl.inference.self_supervision import confidence, pair_figures
+from crl.inference.self_supervision import confidence, pair_figures, texture_deviation
 
 
 # SGBM's smoothness terms make it sure of itself on textureless walls too, where it is often
 # wrong: on the training scenes of middlebury0506 its kept pixels where the grey level varies
 # by less than 2 (of 255, standard deviation over 9 x 9) were the worst of them, so the proxy
 # leaves those out (Monopoly's kept pixels: 11.8% over 3 px, 4.6% without them).
-TEXTURE_WINDOW, TEXTURE_MIN_STD = 9, 2.0 / 255
+TEXTURE_MIN_STD = 2.0 / 255
 
 
 def textured(image):
     """Pixels of a 3 x H x W image in [0, 1] whose grey level's standard deviation over a
     TEXTURE_WINDOW square reaches TEXTURE_MIN_STD (1 x H x W bool)."""
-    grey = image.float().mean(0, keepdim=True)[None]
-    pad = TEXTURE_WINDOW // 2
-    pool = lambda x: F.avg_pool2d(F.pad(x, (pad,) * 4, mode="reflect"), TEXTURE_WINDOW, 1)  # noqa: E731
-    variance = (pool(grey * grey) - pool(grey) ** 2).clamp_min(0)
-    return (variance.sqrt() >= TEXTURE_MIN_STD)[0]
+    return texture_deviation(image[None])[0] >= TEXTURE_MIN_STD
 
 
 def sgbm_proxy(left, right, fit):
@@ -40,9 +35,10 @@ def sgbm_proxy(left, right, fit):
 def describe_views(prediction, net_left, net_right, left_map, right_map, fit, batched,
                    proxy=None, proxy_known=None):
     """Fill `prediction`'s right_disparity, confidence and report from the two views' final
-    maps at the net's input (N x 1 x h x w)."""
+    maps at the net's input (N x 1 x h x w); the proxy (SGBM's confident pixels) joins the
+    confidence and the figures when given."""
     figures = pair_figures(net_left, net_right, left_map, right_map, proxy, proxy_known)
-    trust = confidence(net_left, net_right, left_map, right_map)
+    trust = confidence(net_left, net_right, left_map, right_map, proxy, proxy_known)
     right_disparity = fit.from_net(right_map).clamp_min(0).cpu().contiguous()
     trust = fit.values_from_net(trust).clamp(0, 1).cpu().contiguous()
     prediction.right_disparity = right_disparity if batched else right_disparity[0]
