@@ -297,3 +297,18 @@ def test_split_proxy_holds_out_a_fifth_in_blocks_repeatably():
     again, _ = split_proxy(known, seed=0)
     other, _ = split_proxy(known, seed=1)
     assert torch.equal(again, fitted) and not torch.equal(other, fitted)
+
+
+def test_guard_reasons_name_the_figure_that_got_worse():
+    from crl.inference.adapt import guard_reason
+    from crl.inference.self_supervision import PairFigures
+
+    start = PairFigures(photometric=0.04, inconsistent=0.5, out_of_view=0.08, proxy_disagreement=3.0)
+    better = PairFigures(0.03, 0.49, 0.075, 2.0)
+    assert guard_reason(start, better) == ""
+    assert "warp error" in guard_reason(start, PairFigures(0.05, 0.49, 0.08, 2.0))
+    assert "left-right" in guard_reason(start, PairFigures(0.03, 0.53, 0.08, 2.0))
+    assert guard_reason(start, PairFigures(0.03, 0.51, 0.08, 2.0)) == ""  # within the slack
+    assert "held-out" in guard_reason(start, PairFigures(0.03, 0.49, 0.08, 3.5))
+    # Reading the left edge's strip nearer than it is shrinks what is out of view.
+    assert "outside the right view" in guard_reason(start, PairFigures(0.03, 0.49, 0.02, 2.0))

@@ -265,8 +265,7 @@ def adapt_line(name, report):
     figures = (f"warp error {before['photometric']:.4f} -> {after['photometric']:.4f}, "
                f"left-right inconsistent {100 * before['left_right_inconsistent']:.1f}% -> "
                f"{100 * after['left_right_inconsistent']:.1f}%")
-    verdict = "kept the starting map: adapting made its figures worse" if adapt["kept_start"] \
-        else "adapted"
+    verdict = f"kept the starting map: {adapt['guard']}" if adapt["kept_start"] else "adapted"
     return f"{name}: {steps} steps in {seconds:.1f} s ({seconds / steps:.2f} s/step), {figures}; {verdict}"
 
 

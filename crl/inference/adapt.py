@@ -40,6 +40,9 @@ HELD_OUT_SHARE, HELD_OUT_BLOCK = 0.2, 16
 # The share of left-right inconsistent pixels moves by a point or two between runs that
 # change the map little; a rise beyond that is a sign the map got worse.
 INCONSISTENCY_SLACK = 0.02
+# On the validation families, adaptations that made the map worse (photometric loss alone)
+# cut the out-of-view share by 40 to 98%; those that made it better, by at most 11%.
+OUT_OF_VIEW_FLOOR = 0.75
 
 
 @dataclass(frozen=True)
@@ -100,6 +103,7 @@ class AdaptResult:
     start_stages: dict = field(default_factory=dict)
     adapted_stages: dict = field(default_factory=dict)
     network: object = None  # the adapted copy
+    guard_reason: str = ""  # why the figures say the adapted map is worse ("" if they do not)
 
     @property
     def stages(self) -> dict:
@@ -246,7 +250,8 @@ def adapt_pair(network, left, right, options: AdaptOptions, proxy=None, proxy_kn
     result.adapted_stages = stages
     adapted = pair_figures(left, right, end_left, end_right, proxy, held_out, consistent)
     result.adapted_left, result.adapted_right, result.adapted = end_left, end_right, adapted
-    result.kept_start = options.guard and _got_worse(start, adapted)
+    result.guard_reason = guard_reason(start, adapted)
+    result.kept_start = options.guard and bool(result.guard_reason)
     result.network = runner.network
     return result
 
@@ -264,14 +269,21 @@ def split_proxy(known, seed):
     return known & ~held, known & held
 
 
-def _got_worse(start: PairFigures, adapted: PairFigures) -> bool:
-    """Whether the adapted map's figures say it is worse than the start: a larger warp error
-    on the pixels the start's views agreed on, INCONSISTENCY_SLACK more left-right
-    inconsistent pixels, or a larger disagreement with the held-out proxy pixels."""
+def guard_reason(start: PairFigures, adapted: PairFigures) -> str:
+    """Why the adapted map's figures say it is worse than the start ("" when they do not):
+    a larger warp error on the pixels the start's views agreed on, INCONSISTENCY_SLACK more
+    left-right inconsistent pixels, a larger disagreement with the held-out proxy pixels, or
+    a share of pixels matched outside the right view fallen below OUT_OF_VIEW_FLOOR of the
+    start's. That share is set by the cameras and the scene (the strip at the left edge the
+    right view does not see); a map that shrinks it has escaped the photometric term by
+    reading those pixels nearer than they are."""
     if adapted.photometric > start.photometric:
-        return True
+        return "the warp error rose"
     if adapted.inconsistent > start.inconsistent + INCONSISTENCY_SLACK:
-        return True
-    if start.proxy_disagreement is not None and adapted.proxy_disagreement is not None:
-        return adapted.proxy_disagreement > start.proxy_disagreement
-    return False
+        return "more pixels failed the left-right check"
+    if start.proxy_disagreement is not None and adapted.proxy_disagreement is not None \
+            and adapted.proxy_disagreement > start.proxy_disagreement:
+        return "it agreed less with SGBM's held-out pixels"
+    if adapted.out_of_view < OUT_OF_VIEW_FLOOR * start.out_of_view:
+        return "the share of pixels matched outside the right view shrank"
+    return ""

@@ -246,7 +246,8 @@ class Predictor:
                            result.right_disparity, fit, batched, proxy, known)
         prediction.report["adapt"] = {
             "steps": options.steps, "seconds": round(sum(result.step_seconds), 3),
-            "kept_start": result.kept_start, "before": result.start.as_dict(),
+            "kept_start": result.kept_start, "guard": result.guard_reason or None,
+            "before": result.start.as_dict(),
             "after": result.adapted.as_dict()}
         return prediction
 

@@ -122,7 +122,8 @@ def pair_figures(left, right, left_disparity, right_disparity, proxy=None, proxy
 TEXTURE_WINDOW = 9
 # The confidence's scales, chosen on the validation families of middlebury0506 (of the
 # variants measured there, this one's 20% least trusted pixels held the most of the errors
-# over 3 px: 52%, against 46% for the left-right check and the warp error alone).
+# over 3 px: 52%, against 46% for the left-right check and the warp error alone, and 49% with
+# the pixels whose match leaves the right view set to 0).
 CONFIDENCE_LEFT_RIGHT_SCALE = 10.0  # px: the check's difference saturates there
 CONFIDENCE_TEXTURE = 4.0 / 255  # a deviation this large or larger is fully textured
 CONFIDENCE_PROXY_SCALE = 3.0  # px of disagreement with the proxy's pixels
@@ -139,9 +140,9 @@ def texture_deviation(image: torch.Tensor) -> torch.Tensor:
 
 def confidence(left, right, left_disparity, right_disparity, proxy=None,
                proxy_known=None) -> torch.Tensor:
-    """Per-pixel confidence in [0, 1] (N x 1 x H x W), 0 where the match leaves the right
-    view. The product of what can vouch for a pixel: the views agree on its disparity
-    (exp(-difference / 10 px)), the warp reproduces it (1 - photometric error), it has
+    """Per-pixel confidence in [0, 1] (N x 1 x H x W). The product of what can vouch for a
+    pixel: the views agree on its disparity (exp(-difference / 10 px); a match outside the
+    right view counts as a 10 px difference), the warp reproduces it (1 - photometric error), it has
     texture to match (deviation / (4/255), at most 1), and it agrees with the proxy where
     the proxy holds (exp(-|d - proxy| / 3 px)). A blank wall whose views agree still reads
     low: nothing there could have told a wrong disparity from a right one."""
@@ -154,4 +155,4 @@ def confidence(left, right, left_disparity, right_disparity, proxy=None,
         disagreement = torch.where(proxy_known, (left_disparity - proxy).abs(),
                                    torch.zeros_like(left_disparity))
         trust = trust * torch.exp(-disagreement / CONFIDENCE_PROXY_SCALE)
-    return torch.where(in_view(left_disparity), trust, torch.zeros_like(trust))
+    return trust
