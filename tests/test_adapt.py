@@ -312,3 +312,13 @@ def test_guard_reasons_name_the_figure_that_got_worse():
     assert "held-out" in guard_reason(start, PairFigures(0.03, 0.49, 0.08, 3.5))
     # Reading the left edge's strip nearer than it is shrinks what is out of view.
     assert "outside the right view" in guard_reason(start, PairFigures(0.03, 0.49, 0.02, 2.0))
+
+
+def test_bench_adapt_times_a_step_against_a_forward_pass(small_model, capsys):
+    assert main(["bench", "adapt", "--checkpoint", str(small_model), "--steps", "1", "--repeats", "1",
+                 "--weights", "stage2"]) == 0
+    printed = capsys.readouterr().out
+    assert printed.startswith("CPU: ") and "threads" in printed.splitlines()[0]
+    assert "weights=stage2" in printed and "x one forward pass" in printed
+    assert main(["bench", "adapt", "--checkpoint", str(small_model), "--steps", "0"]) == 2
+    assert "--steps and --repeats: expected >= 1" in capsys.readouterr().err

@@ -192,6 +192,29 @@ def add_train_arguments(parser):
 
 
 # name: (the module whose run(args) it is, --help line, description, epilog, its flags)
+ADAPT_DOC = """The cost of test-time adaptation (crl infer --adapt) on the bundled Motorcycle pair.
+
+Times one forward pass of the model (median) and then one adaptation step (the median of
+--steps steps after a first that warms up: the forward pass with gradients, the loss, the
+backward pass and Adam's update), for each --weights choice, and prints each step as a
+multiple of the forward pass, with the CPU and its instruction sets.
+"""
+ADAPT_EPILOG = """examples:
+  crl bench adapt
+  crl bench adapt --bf16 --weights all,stage2 --steps 5
+"""
+
+
+def add_adapt_arguments(parser):
+    parser.add_argument("--checkpoint", help="model file (default: the shipped model)")
+    parser.add_argument("--steps", type=int, default=5, help="timed steps (default 5)")
+    parser.add_argument("--repeats", type=int, default=5, help="timed forward passes (default 5)")
+    parser.add_argument("--weights", type=name_list(("all", "stage2"), "--weights"),
+                        default=["all", "stage2"], help="all, stage2 or both, comma-separated")
+    parser.add_argument("--bf16", action="store_true", help="bfloat16 autocast, as crl infer's flag")
+    parser.add_argument("--threads", type=int, help="torch threads (default: torch's)")
+
+
 BENCHMARKS = {
     "ops": ("crl.bench.ops", "crl's custom ops against pure-PyTorch baselines", OPS_DOC,
             OPS_EPILOG, add_ops_arguments),
@@ -200,6 +223,8 @@ BENCHMARKS = {
     "inference": ("crl.bench.network.inference", "inference modes side by side, or time and "
                   "memory against image size", INFERENCE_DOC, INFERENCE_EPILOG,
                   add_inference_arguments),
+    "adapt": ("crl.bench.adapt", "one adaptation step against one forward pass", ADAPT_DOC,
+              ADAPT_EPILOG, add_adapt_arguments),
     "train": ("crl.bench.train", "training iterations per second per segment kind", TRAIN_DOC,
               TRAIN_EPILOG, add_train_arguments),
 }
