@@ -2,7 +2,7 @@
 
 The held-out split is the one the model's last segment validated on while training (its
 options.json: dataset, folder, dataset options, crop). Each pair goes through
-crl.inference's Predictor, the way `crl infer` and tools/evaluate.py run a model: the
+crl.inference's Predictor, the way `crl infer` and crl evaluate run a model: the
 TEST-phase net, the DispNet fit (resize to multiples of 64, disparity rescaled by the width
 ratio), disparities clamped to >= 0. EPE and 3PE are pooled over all valid pixels of a set
 (crl.train.validation.pooled_errors), as training's validation pools them.

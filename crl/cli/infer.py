@@ -2,9 +2,11 @@
 
 Images are resized to the next multiple of 64 and the disparity rescaled by the width ratio
 (the DispNet protocol), or padded with --pad. Without --checkpoint the shipped model is used.
-Outputs are named so that tools/evaluate.py --method OUTPUT_FOLDER finds them: after the left
+Outputs are named so that crl evaluate --method OUTPUT_FOLDER finds them: after the left
 image, or after its folder when every left image has the same name (Middlebury's
-Scene/im0.png -> Scene.pfm).
+Scene/im0.png -> Scene.pfm). --adapt adapts a copy of the model on each pair first
+(crl.inference.adapt); --confidence, --right-disparity and --report say where the map is
+unsure (crl.inference.views).
 """
 
 from crl.cli.pairs import find_pairs

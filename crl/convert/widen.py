@@ -1,6 +1,6 @@
 """Widen a trained model to a wider spec of the same net, keeping what it computes.
 
-A narrow net (`tools/narrow_spec.py --divide 4`) and a wider one (`--divide 2`) have the
+A narrow net (`crl spec narrow --divide 4`) and a wider one (`--divide 2`) have the
 same layers and blobs; only channel counts differ. Each channel of a wide blob is a copy of
 one channel of the narrow blob (Net2Net's function-preserving widening, Chen et al., ICLR
 2016): wide channel j copies narrow channel j mod C (C the narrow count), so a doubled

@@ -1,7 +1,7 @@
 """Inference in horizontal bands, for pairs whose whole-image pass would not fit in memory.
 
 A pass holds the widest cut of the net's blob graph, which grows with the pixel count
-(`tools/bench_inference.py --scaling` measures how fast), so past some size a pair does not
+(`crl bench inference --scaling` measures how fast), so past some size a pair does not
 fit in memory in one pass. The net then runs on windows of `window` rows at the full width,
 and each window supplies the rows of the output that lie at least `halo` rows inside it (or
 at the image's own top and bottom edge).

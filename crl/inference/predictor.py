@@ -283,7 +283,7 @@ class Predictor:
 
 def load_predictor(path, device="cpu", fit_mode="resize", autocast_dtype=None, compile=False,
                    max_megapixels=None, winograd=False, fuse=False, scale=1.0):
-    """A checkpoint file -> Predictor (used by tools/evaluate.py and the crl command)."""
+    """A checkpoint file -> Predictor (used by crl evaluate, crl infer and crl demo)."""
     return Predictor.from_checkpoint(path, device=device, fit_mode=fit_mode,
                                      autocast_dtype=autocast_dtype, compile=compile,
                                      max_megapixels=max_megapixels, winograd=winograd, fuse=fuse,
