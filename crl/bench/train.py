@@ -8,6 +8,7 @@ from pathlib import Path
 
 import torch
 
+from crl.bench.machine import describe_cpu
 from crl.data import RandomCrop, make_dataset
 from crl.ops.winograd import use_winograd
 from crl.train.batches import training_batches
@@ -58,7 +59,7 @@ def run(args) -> int:
     if unknown:
         raise ValueError(f"--stages: expected a comma list of 1, 2 and 0, found {args.stages!r}")
     layout = "NCHW" if args.no_channels_last else "channels_last"
-    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, crop "
+    print(f"torch {torch.__version__}, {describe_cpu()}, crop "
           f"{args.crop[0]}x{args.crop[1]}, {args.iters} timed iterations, {layout}"
           f"{', bfloat16 autocast' if args.bf16 else ''}{', Winograd' if args.winograd else ''}")
     header = f"{'segment':<28}{'batch':>6}{'it/s':>8}" + "".join(f"{p + ' s':>12}" for p in PHASES)

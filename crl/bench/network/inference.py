@@ -9,6 +9,7 @@ from pathlib import Path
 
 import torch
 
+from crl.bench.machine import describe_cpu
 from crl.bench.network.modes import MODES, NetCopies, parse_modes
 from crl.bench.network.scaling import build_network, mem_available_mib, sweep
 from crl.bench.network.side_by_side import (compare_modes, format_table, motorcycle_accuracy,
@@ -57,6 +58,7 @@ def run(args) -> int:
     """`crl bench inference`: the flags of crl.cli.bench.add_inference_arguments."""
     check_arguments(args)
     torch.set_num_threads(args.threads)
+    print(f"torch {torch.__version__}, {describe_cpu()}")
     if args.scaling:
         budget = (args.memory_gib * 1024 if args.memory_gib else 0.9 * mem_available_mib())
         print(f"scaling: nets {args.nets}, modes {[mode.name for mode in args.modes]}, "

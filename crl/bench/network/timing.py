@@ -12,6 +12,7 @@ from pathlib import Path
 import torch
 
 from crl.bench.common import measure_roofline
+from crl.bench.machine import describe_cpu
 from crl.bench.network.breakdown import (format_shares, macs_by_category, profile_pass,
                                          shares_to_json)
 from crl.bench.network.handcoded_crl import HandCRL, load_caffenet_weights
@@ -118,7 +119,7 @@ def run(args) -> int:
     print(f"{name}{width}, TEST phase, input {' x '.join(map(str, shape))} (image "
           f"{fit.height} x {fit.width} resized by the DispNet protocol)")
     layout = "channels_last" if args.channels_last else "NCHW"
-    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, {layout}"
+    print(f"torch {torch.__version__}, {describe_cpu()}, {layout}"
           f"{', bfloat16 autocast' if args.bf16 else ''}{', compiled' if args.compile else ''}")
     roofline = measure_roofline()
     print(f"machine: fp32 sgemm {roofline.gflops:.1f} GFLOP/s ({roofline.gflops / 2:.1f} GMAC/s), "

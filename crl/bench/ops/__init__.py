@@ -12,6 +12,7 @@ import pkgutil
 import torch
 
 from crl.bench.common import Report, measure_roofline
+from crl.bench.machine import describe_cpu
 
 
 def bench_modules() -> list[str]:
@@ -25,7 +26,7 @@ def run(args) -> int:
         torch.set_num_threads(args.threads)
     torch.manual_seed(0)
 
-    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads")
+    print(f"torch {torch.__version__}, {describe_cpu()}")
     roofline = measure_roofline()
     print(f"roofline: fp32 sgemm {roofline.gflops:.1f} GFLOP/s, copy {roofline.gbps:.1f} GB/s")
     report = Report(roofline)
