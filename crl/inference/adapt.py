@@ -28,12 +28,12 @@ from dataclasses import dataclass, field
 import torch
 import torch.nn.functional as F
 
-from crl.net.cascade import STAGE1_DISPARITY
-from crl.ops.warp import warp
 from crl.inference.self_supervision import (LEFT_RIGHT_TOLERANCE, PairFigures,
                                             edge_aware_smoothness, in_view,
                                             left_right_difference, pair_figures,
                                             photometric_error, right_view_disparity)
+from crl.net.cascade import STAGE1_DISPARITY
+from crl.ops.warp import warp
 
 WEIGHT_CHOICES = ("stage2", "all")
 HELD_OUT_SHARE, HELD_OUT_BLOCK = 0.2, 16
@@ -41,7 +41,7 @@ HELD_OUT_SHARE, HELD_OUT_BLOCK = 0.2, 16
 # change the map little; a rise beyond that is a sign the map got worse.
 INCONSISTENCY_SLACK = 0.02
 # On the validation families, adaptations that made the map worse (photometric loss alone)
-# cut the out-of-view share by 40 to 98%; those that made it better, by at most 11%.
+# cut the out-of-view share by 49 to 98%; those that made it better, by at most 11%.
 OUT_OF_VIEW_FLOOR = 0.75
 
 
@@ -55,7 +55,7 @@ class AdaptOptions:
 
     The defaults were chosen on the validation families of middlebury0506 (docs/inference.md
     has the measurements): adapting every weight beat adapting stage 2 alone (4.13 against
-    4.53 px mean EPE without a proxy), the proxy took the mean from 4.13 to 3.59 px, a
+    4.46 px mean EPE without a proxy), the proxy took the mean from 4.13 to 3.59 px, a
     learning rate of 1e-4 broke the textureless scenes, and a left-right term or three times
     the smoothness were worse."""
 
