@@ -239,10 +239,16 @@ def test_infer_adapt_writes_maps_report_and_adapted_weights(small_model, tmp_pat
     report = json.loads((tmp_path / "report.json").read_text())["left"]
     assert {"photometric", "left_right_inconsistent", "out_of_view", "adapt"} <= set(report)
     assert set(report["adapt"]["before"]) == set(report["adapt"]["after"])
-    assert "2 steps in" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "2 steps in" in err
     assert small_model.read_bytes() == before
-    if not report["adapt"]["kept_start"]:
-        assert load_predictor(tmp_path / "adapted.pt").network is not None
+    if report["adapt"]["kept_start"]:  # the guard's call on random weights: either is a pass
+        assert "not written" in err and not (tmp_path / "adapted.pt").exists()
+    else:
+        adapted = load_predictor(tmp_path / "adapted.pt")
+        original = load_predictor(small_model)
+        assert any(not torch.equal(a, b) for a, b in zip(adapted.network.state_dict().values(),
+                                                          original.network.state_dict().values()))
 
 
 @pytest.mark.parametrize("flags, message", [
