@@ -1,5 +1,5 @@
 """A view warp for data tests that does not depend on crl.ops (so the data tests check the
-data alone): grid_sample with zeros padding and align_corners=True is SPEC §2's Warp."""
+data alone): grid_sample with zeros padding and align_corners=True is docs/conventions.md §2's Warp."""
 
 import torch
 import torch.nn.functional as F

@@ -1,4 +1,4 @@
-"""Cascades composed from the stage specs by blob names (SPEC §3): CRL and the other pairs."""
+"""Cascades composed from the stage specs by blob names (docs/conventions.md §3): CRL and the other pairs."""
 
 from pathlib import Path
 

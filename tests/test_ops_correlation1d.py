@@ -1,4 +1,4 @@
-"""crl.ops.correlation1d (SPEC §2 Correlation1D): reference equality, gradients, errors."""
+"""crl.ops.correlation1d (docs/conventions.md §2 Correlation1D): reference equality, gradients, errors."""
 
 import itertools
 
@@ -126,7 +126,7 @@ def test_output_shape_and_zero_offset_channel_at_crl_settings():
 
 
 def test_channel_r_minus_d_matches_disparity_d():
-    # left(x) = right(x - d): the best-matching channel at every interior x is r - d (SPEC §1).
+    # left(x) = right(x - d): the best-matching channel at every interior x is r - d (docs/conventions.md §1).
     d, radius = 3, 6
     right = torch.randn(1, 32, 2, 40)
     left = torch.zeros_like(right)

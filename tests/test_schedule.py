@@ -1,4 +1,4 @@
-"""Schedule strings: the paper's notation (SPEC §4) and errors that point at the bad segment."""
+"""Schedule strings: the paper's notation (docs/conventions.md §4) and errors that point at the bad segment."""
 
 import pytest
 

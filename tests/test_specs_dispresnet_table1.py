@@ -1,11 +1,11 @@
 """prototxt/dispresnet.prototxt against Table 1 of Pang et al. (ICCV 2017 workshops).
 
 TABLE_1 is the paper's table, row by row: name, kernel, stride, channels in/out, input and
-output downsampling factor, input. Two corrections from SPEC §3: conv3's input is conv2_1
+output downsampling factor, input. Two corrections from docs/conventions.md §3: conv3's input is conv2_1
 (the paper prints conv_3_1), and where Table 1 feeds a coarser pr_s2_N into a finer concat
 the net first upsamples it with a learned deconvolution whose top is pr_s2_N_up.
 Table 1 names what each layer reads, not the order of a concat's channels: the spec follows
-the CRL release there (SPEC §3), which RELEASE_ORDER pins.
+the CRL release there (docs/conventions.md §3), which RELEASE_ORDER pins.
 """
 
 from pathlib import Path

@@ -1,4 +1,4 @@
-"""Every network spec builds in both phases and predicts at the scales SPEC §3 gives."""
+"""Every network spec builds in both phases and predicts at the scales docs/conventions.md §3 gives."""
 
 import copy
 import re

@@ -2,7 +2,7 @@
 
 ONNX has no Correlation1D, and its GridSample / Resize do not implement Caffe's Warp and
 Downsample rules exactly, so an ONNX graph cannot call `crl::*`. These functions state the
-same formulas (SPEC §2; csrc/<op>.h) with operators every ONNX runtime has: Slice, Mul,
+same formulas (docs/conventions.md §2; csrc/<op>.h) with operators every ONNX runtime has: Slice, Mul,
 ReduceMean, Concat (Correlation1D); Floor, GatherElements, Where (Warp); MatMul with two
 constant tent matrices (Downsample). `export_onnx` swaps them in for the C++ ops with
 `ExportedProgram.run_decompositions`, then hands the graph to torch.onnx.

@@ -4,7 +4,7 @@ images' size: how much each refinement level adds.
 The crl specs name a stage's predictions pr_s<stage> (full resolution) and
 pr_s<stage>_<k> (1/k of it). Stage 2 of a cascade also holds stage 1's (`pr_s1`, and
 `pr_s1_16` ... resampled from it to add its residuals to), so a stage's levels are only
-those with its own number. Every level carries full-resolution pixels (SPEC Sec. 1), so a
+those with its own number. Every level carries full-resolution pixels (docs/conventions.md §1), so a
 coarse one is only upsampled, bilinearly, as `InputFit.from_net` brings the answer back.
 """
 

@@ -46,7 +46,7 @@ def build_data_augmentation(layer: LayerSpec, bottom_shapes: list) -> Built:
     """DataAugmentation(image[, augmentation params]) -> image minus the stored mean.
 
     augmentation_param: recompute_mean (batches), mean (starting values, one per channel),
-    mean_per_pixel (must be false: the mean is per channel, SPEC §1).
+    mean_per_pixel (must be false: the mean is per channel, docs/conventions.md §1).
     """
     if not 1 <= len(bottom_shapes) <= 2:
         raise layer.error(f"expected 1 or 2 bottoms, found {len(bottom_shapes)}", "bottom")

@@ -1,4 +1,4 @@
-"""Correlation1D, DispNetC's cost volume (SPEC §2): the adapter building crl.ops.Correlation1D."""
+"""Correlation1D, DispNetC's cost volume (docs/conventions.md §2): the adapter building crl.ops.Correlation1D."""
 
 from crl.layers.checks import (expect_at_least, expect_block_value, expect_bottoms,
                                expect_same_shapes, expect_tops)

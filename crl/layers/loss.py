@@ -4,7 +4,7 @@ diff = bottom0 - bottom1 (or bottom0 alone); entries where diff is NaN (invalid 
 are dropped. loss = sum |diff| / normalizer, or with `l2_per_location` the sum over
 locations of sqrt(sum_c diff^2 + epsilon). The normalizer is the batch size N, or with
 `normalize_by_num_entries` the number of non-NaN entries divided by C (so, for a one-channel
-disparity, the mean over valid pixels: SPEC §4). `plateau` zeroes errors below it.
+disparity, the mean over valid pixels: docs/conventions.md §4). `plateau` zeroes errors below it.
 One deviation: with no valid entry Caffe divides 0 by 0; we hold the normalizer at 1
 (loss 0, not NaN), so a batch without ground truth at some scale does not poison training.
 

@@ -1,4 +1,4 @@
-"""Disparity error metrics on tensors (SPEC Sec. 5).
+"""Disparity error metrics on tensors (docs/conventions.md §5).
 
 All functions take `pred` and `gt` of the same shape (e.g. 1 x H x W or N x 1 x H x W);
 NaN (or inf) ground truth is invalid. `mask` (bool, same shape) restricts the pixels

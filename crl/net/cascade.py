@@ -1,11 +1,11 @@
-"""The CRL cascade, composed from two stage specs by blob names (SPEC §3).
+"""The CRL cascade, composed from two stage specs by blob names (docs/conventions.md §3).
 
 Stage 1 (DispNetC or DispFulNet) sees the cascade inputs it declares (`left`, `right`, and
 `disp_gt` in TRAIN); stage 2 (DispResNet or DispNetS) sees the same plus `pr_s1`, stage 1's
 disparity at full resolution. When stage 1 predicts at a coarser scale (DispNetC: 1/2), the
 composition upsamples its disparity blob to the size of `left` with a Resample layer
 (LINEAR: bilinear, half-pixel centres); the values are not rescaled, since every scale
-carries full-resolution pixels (SPEC §1). Each stage keeps its own blob namespace and
+carries full-resolution pixels (docs/conventions.md §1). Each stage keeps its own blob namespace and
 modules (`cascade.stages[0]`, `cascade.stages[1]`); their output and loss names must differ,
 which our specs guarantee (`loss_s1_*` / `loss_s2_*`).
 """

@@ -1,6 +1,6 @@
 """CRL's three custom layers as torch ops (`torch.ops.crl.*`) with Python wrappers.
 
-Importing this package loads the C++ extension. Semantics: SPEC §2; docs: docs/ops.md.
+Importing this package loads the C++ extension. Semantics: docs/conventions.md §2; docs: docs/ops.md.
 """
 
 from crl.ops import _extension  # noqa: F401  (registers torch.ops.crl.*)

@@ -4,7 +4,7 @@
         left[n, c, y s1 + j, X + i] * right[n, c, y s1 + j, X + i + o_d],   X = x s1 + md - pad
 
 with o_d = (d + shift) * stride_2 and reads outside the image zero (Caffe pads along x only).
-SPEC §2 and docs/ops.md give the sizes; csrc/correlation1d.h the C++ side. The backward
+docs/conventions.md §2 and docs/ops.md give the sizes; csrc/correlation1d.h the C++ side. The backward
 (`crl::correlation1d_backward`, which Caffe ships for CUDA only) is wired in with
 `torch.library.register_autograd`; `register_fake` gives torch.compile / torch.export shapes.
 """

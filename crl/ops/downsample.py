@@ -5,7 +5,7 @@ max(0, 1 - |i - c| / s), s = (Sb - 1) / (St - 1), over the taps round(c) +- ceil
 the image; top = weighted mean over the non-NaN taps, NaN when the NaN taps' weight exceeds half
 the valid taps' (exact ties are not NaN). Values are not rescaled; equal sizes are the identity.
 Where Caffe is undefined: St == 1 uses one tent over the whole axis, and upsampling (s < 1)
-holds s at 1, i.e. bilinear interpolation with corners aligned. SPEC §2; csrc/downsample.h;
+holds s at 1, i.e. bilinear interpolation with corners aligned. docs/conventions.md §2; csrc/downsample.h;
 docs/ops_warp_downsample.md.
 
 The backward (`crl::downsample_backward`; Caffe has none) is d top / d input for NaN-free

@@ -1,5 +1,5 @@
 """The geometry of the custom ops, written once for the library: Correlation1D's output size and
-offsets, Downsample's per-axis tent weights (SPEC §2). The C++ side has its own copy in
+offsets, Downsample's per-axis tent weights (docs/conventions.md §2). The C++ side has its own copy in
 csrc/<op>.h, which the kernels share; this one serves the fake kernels, the layer adapters
 (crl/layers) and the ONNX decompositions (crl/export/portable_ops.py). The slow references in
 crl/ops/reference share nothing with either, on purpose.

@@ -9,7 +9,7 @@ With g the gradient plus coupled weight decay, t = iteration + 1 and lr = base r
 The difference from torch.optim.Adam is where delta goes: Caffe adds it to the
 *uncorrected* sqrt(v) and folds both bias corrections into the step size, while torch adds
 eps to the corrected sqrt(v_hat). With DispNet's delta = 1e-4 the two differ noticeably
-early in training (SPEC §4).
+early in training (docs/conventions.md §4).
 """
 
 import torch

@@ -99,7 +99,7 @@ def restore_rng_state(state):
 
 
 def input_mean_buffers(state_dict):
-    """The per-channel input-mean buffers (SPEC §1) out of a model state_dict."""
+    """The per-channel input-mean buffers (docs/conventions.md §1) out of a model state_dict."""
     return {name: tensor.clone() for name, tensor in state_dict.items() if "mean" in name.split(".")[-1]}
 
 

@@ -1,4 +1,4 @@
-"""Schedule strings such as `1F-2F-0F` (SPEC §4, the paper's Table 2 notation).
+"""Schedule strings such as `1F-2F-0F` (docs/conventions.md §4, the paper's Table 2 notation).
 
 Each segment is `ND`: N = 1 trains stage 1, 2 trains stage 2 with stage 1 frozen, 0 trains
 the whole cascade; D names the dataset. A segment starts from the previous one's final
@@ -52,7 +52,7 @@ class Segment:
 
     @property
     def default_batch_size(self):
-        """Batch 4 for a single trained stage, 2 for the whole cascade (SPEC §4)."""
+        """Batch 4 for a single trained stage, 2 for the whole cascade (docs/conventions.md §4)."""
         return 2 if self.stage == 0 else 4
 
     def describe(self):

@@ -28,7 +28,7 @@ from crl.train.truth_mix import mix_truth_into_stage2
 from crl.train.validation import Validator, ValidatorSet
 
 # The held-out split each dataset validates on (FlyingThings3D has no val split; the
-# paper reports on its test split. KITTI 2015: the 15% of SPEC §4).
+# paper reports on its test split. KITTI 2015: the 15% of docs/conventions.md §4).
 VALIDATION_SPLITS = {"flyingthings3d": "test", "kitti2015": "val", "middlebury0506": "val",
                      "synthetic": "val"}
 
@@ -48,7 +48,7 @@ class SegmentOptions:
     mix: str = ""                      # "L=DIR" (or "L"): a dataset mixed into the training samples
     mix_share: float = 0.5             # the share of training samples drawn from `mix`
     iters: int = 0                     # 0: max_iter of the solver
-    batch: int = 0                     # 0: 4 for one stage, 2 for the cascade (SPEC §4)
+    batch: int = 0                     # 0: 4 for one stage, 2 for the cascade (docs/conventions.md §4)
     crop: tuple = (320, 768)           # training crop H, W (multiples of 64)
     augment: str = "dispnet"           # "dispnet": DispNet augmentation; "crop": random crop only
     augment_ramp: int = 0              # DispNet augmentation reaches full strength after N its

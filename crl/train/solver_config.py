@@ -33,7 +33,7 @@ class SolverConfig:
 
     `type` is "SGD" or "ADAM" (Caffe's `type: "Adam"` or the older `solver_type: ADAM`).
     For Adam, Caffe reuses `momentum` as beta1 and `momentum2` as beta2; `delta` is the
-    epsilon added to the uncorrected sqrt(v) (SPEC §4).
+    epsilon added to the uncorrected sqrt(v) (docs/conventions.md §4).
     """
 
     base_lr: float

@@ -1,4 +1,4 @@
-"""Periodic validation on a held-out split: EPE and 3PE (SPEC §5).
+"""Periodic validation on a held-out split: EPE and 3PE (docs/conventions.md §5).
 
 Each pair is brought to the net's input size by the DispNet protocol (resize to the next
 multiple of 64, disparity rescaled by the width ratio, crl.inference.fit), predicted, and

@@ -14,7 +14,7 @@ import torch.nn.functional as F
 
 import crl.ops
 
-# Leaky ReLU slope after encoder convolutions and deconvolutions (DispNet, SPEC §3).
+# Leaky ReLU slope after encoder convolutions and deconvolutions (DispNet, docs/conventions.md §3).
 SLOPE = 0.1
 
 

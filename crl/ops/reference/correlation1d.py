@@ -1,4 +1,4 @@
-"""Slow, obviously-correct Correlation1D (SPEC §2) in pure torch: tests and benchmarks only.
+"""Slow, obviously-correct Correlation1D (docs/conventions.md §2) in pure torch: tests and benchmarks only.
 
 A direct transcription of the formula: zero-pad along x, then for every offset and every
 window position add the channel sum of left * shifted right, and divide by k^2 C.

@@ -1,4 +1,4 @@
-"""Slow, obviously correct Warp: the formula of SPEC §2 written with torch ops.
+"""Slow, obviously correct Warp: the formula of docs/conventions.md §2 written with torch ops.
 
 Tests and benchmarks only; the library uses `crl.ops.warp` (the C++ op).
 """
