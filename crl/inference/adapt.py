@@ -122,17 +122,29 @@ def _pool(tensor, octave):
     return tensor if octave == 0 else F.avg_pool2d(tensor, 2 ** octave)
 
 
+class PhotometricTerm:
+    """The photometric loss of one pair: the views and the mask pooled to each octave once,
+    so that each step pools only the map."""
+
+    def __init__(self, left, right, mask, scales):
+        self.levels = [(_pool(left, octave), _pool(right, octave),
+                        _pool(mask.float(), octave) > 0.5) for octave in range(scales)]
+
+    def __call__(self, disparity):
+        """Mean photometric error over the mask at each octave (the map halved with the
+        views: disparities are in pixels of the level they belong to), averaged."""
+        total = 0.0
+        for octave, (left, right, mask) in enumerate(self.levels):
+            level_disparity = _pool(disparity, octave) / 2 ** octave
+            seen = mask & in_view(level_disparity.detach())
+            error = photometric_error(left, right, level_disparity)
+            total = total + (error * seen).sum() / seen.sum().clamp_min(1)
+        return total / len(self.levels)
+
+
 def photometric_loss(left, right, disparity, mask, scales):
-    """Mean photometric error over `mask` at `scales` octaves (the map halved with the
-    images: disparities are in pixels of the level they belong to)."""
-    total = 0.0
-    for octave in range(scales):
-        level_mask = _pool(mask.float(), octave) > 0.5
-        level_mask = level_mask & in_view(_pool(disparity, octave).detach() / 2 ** octave)
-        error = photometric_error(_pool(left, octave), _pool(right, octave),
-                                  _pool(disparity, octave) / 2 ** octave)
-        total = total + (error * level_mask).sum() / level_mask.sum().clamp_min(1)
-    return total / scales
+    """Mean photometric error over `mask` at `scales` octaves (PhotometricTerm, once)."""
+    return PhotometricTerm(left, right, mask, scales)(disparity)
 
 
 class _Runner:
@@ -215,6 +227,10 @@ def adapt_pair(network, left, right, options: AdaptOptions, proxy=None, proxy_kn
         fitted, held_out = split_proxy(proxy_known, options.seed)
     start = pair_figures(left, right, start_left, start_right, proxy, held_out, consistent)
     use_proxy = options.proxy > 0 and fitted is not None
+    photometric = PhotometricTerm(left, right, mask, options.scales)
+    if use_proxy:
+        fitted_weight = fitted.float() / fitted.sum().clamp_min(1)
+    mask_weight = mask.float() / mask.sum().clamp_min(1)
 
     optimizer = torch.optim.Adam(runner.parameters, lr=options.learning_rate)
     result = AdaptResult(start_left, start_right, start_left, start_right, start, start, True,
@@ -226,16 +242,14 @@ def adapt_pair(network, left, right, options: AdaptOptions, proxy=None, proxy_kn
             left_map, right_map = runner.both_views(left, right)
         else:
             left_map, right_map = runner.disparity(left, right), None
-        loss = photometric_loss(left, right, left_map, mask, options.scales)
+        loss = photometric(left_map)
         if options.smoothness > 0:
             loss = loss + options.smoothness * edge_aware_smoothness(left_map, left)
         if use_proxy:
-            known = fitted.float()
-            loss = loss + options.proxy * ((left_map - proxy).abs() * known).sum() / \
-                known.sum().clamp_min(1)
+            loss = loss + options.proxy * ((left_map - proxy).abs() * fitted_weight).sum()
         if right_map is not None:
             difference = (left_map - warp(right_map, left_map)).abs()
-            loss = loss + options.left_right * (difference * mask).sum() / mask.sum().clamp_min(1)
+            loss = loss + options.left_right * (difference * mask_weight).sum()
         loss.backward()
         optimizer.step()
         result.losses.append(float(loss.detach()))
