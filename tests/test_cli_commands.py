@@ -92,10 +92,14 @@ def test_bench_train_times_each_segment_kind(capsys):
                  "--net2", str(narrow / "dispresnet_w8.prototxt"), "--crop", "64x128", "--batch", "1",
                  "--iters", "1"]) == 0
     lines = capsys.readouterr().out.splitlines()
-    assert lines[0].endswith("crop 64x128, 1 timed iterations, channels_last")
-    assert lines[1].split()[:3] == ["segment", "batch", "it/s"]
-    assert [line.split(":")[0] for line in lines[2:]] == ["1", "0"]
-    assert all(float(line.split()[-5]) > 0 for line in lines[2:])   # iterations per second
+    assert lines[0].endswith("crop 64x128, 1 timed iterations, channels_last, data in a thread")
+    assert lines[1].startswith("peak: fp32 sgemm ")
+    assert lines[2].split()[:6] == ["segment", "batch", "it/s", "GMAC", "GMAC/s", "%"]
+    rows = lines[3:]
+    assert [line.split(":")[0] for line in rows] == ["1", "0"]
+    assert all(float(line.split()[-8]) > 0 for line in rows)   # iterations per second
+    # The cascade learns both stages: its step counts more MACs than stage 1's alone.
+    assert float(rows[1].split()[-7]) > float(rows[0].split()[-7]) > 0   # GMAC per step
 
 
 def test_bench_errors_name_the_benchmark(capsys):

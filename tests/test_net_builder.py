@@ -1,5 +1,7 @@
 """CaffeNet semantics: blob graph, in place, sharing, multipliers, loss weights, phases."""
 
+from pathlib import Path
+
 import pytest
 import torch
 
@@ -184,3 +186,49 @@ def test_setup_log_and_silence():
     lines = net.format_setup_log().splitlines()
     assert lines[0] == "conv1 (Convolution) -> conv1a 1x4x4x4; 112 params"
     assert lines[-1] == "quiet (Silence) -> (no tops); 0 params"
+
+
+def test_concats_that_feed_only_convolutions_join_in_the_autocast_type():
+    """Under bf16 autocast, a concat read only by convolutions joins in bf16 (no float32
+    round trip); the loss and every gradient stay the same bits."""
+    from crl.layers.structure import Concat
+
+    spec = Path(__file__).resolve().parents[1] / "prototxt" / "narrow" / "dispfulnet_w8.prototxt"
+    net = build_net(spec, "TRAIN", {"left": (1, 3, 64, 128), "right": (1, 3, 64, 128),
+                                    "disp_gt": (1, 1, 64, 128)})
+    concats = [module for module in net.modules() if isinstance(module, Concat)]
+    assert concats and all(concat.feeds_convolutions_only for concat in concats)
+    generator = torch.Generator().manual_seed(0)
+    left, right = (torch.rand(1, 3, 64, 128, generator=generator) for _ in range(2))
+    truth = torch.rand(1, 1, 64, 128, generator=generator) * 10
+
+    def loss_and_grads(cast_first):
+        for concat in concats:
+            concat.feeds_convolutions_only = cast_first
+        net.zero_grad()
+        with torch.autocast("cpu", dtype=torch.bfloat16):
+            outputs = net(left=left, right=right, disp_gt=truth)
+        loss = net.total_loss(outputs).float()
+        loss.backward()
+        return loss.item(), [p.grad.clone() for p in net.parameters()]
+
+    cast_loss, cast_grads = loss_and_grads(True)
+    promoted_loss, promoted_grads = loss_and_grads(False)
+    assert cast_loss == promoted_loss
+    assert all(torch.equal(a, b) for a, b in zip(cast_grads, promoted_grads))
+
+
+def test_a_concat_read_by_another_kind_of_layer_keeps_autocast_promotion():
+    from crl.layers.structure import Concat
+
+    text = """
+    input: "a" input_shape { dim: 1 dim: 2 dim: 4 dim: 4 }
+    input: "b" input_shape { dim: 1 dim: 2 dim: 4 dim: 4 }
+    layer { name: "join" type: "Concat" bottom: "a" bottom: "b" top: "ab" }
+    layer { name: "conv" type: "Convolution" bottom: "ab" top: "c"
+            convolution_param { num_output: 2 kernel_size: 1 } }
+    layer { name: "sum" type: "Eltwise" bottom: "ab" bottom: "ab" top: "s" }
+    """
+    net = build_net(text, "TEST")
+    (concat,) = [module for module in net.modules() if isinstance(module, Concat)]
+    assert not concat.feeds_convolutions_only

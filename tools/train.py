@@ -142,6 +142,8 @@ def build_parser():
     start.add_argument("--resume", default="", help="continue the run in this folder exactly")
     p.add_argument("--seed", type=int, default=1, help="used when the solver's random_seed is -1")
     p.add_argument("--workers", type=int, default=0, help="data loader worker processes")
+    p.add_argument("--prefetch", type=int, default=2,
+                   help="with --workers 0: batches made ahead in a thread (0: between steps)")
     p.add_argument("--val-every", type=int, default=0, help="validate every N iterations (0: at end)")
     p.add_argument("--val-samples", type=int, default=0, help="cap on validation samples (0: all)")
     p.add_argument("--val-split", default="", help="held-out split (default per dataset)")
@@ -193,7 +195,7 @@ def options_from_args(args):
         augment_noise=args.augment_noise, augment_zoom=tuple(args.augment_zoom),
         augment_vflip=args.augment_vflip,
         weights=tuple(args.weights), resume=args.resume, seed=args.seed,
-        workers=args.workers, val_every=args.val_every, val_samples=args.val_samples,
+        workers=args.workers, prefetch=args.prefetch, val_every=args.val_every, val_samples=args.val_samples,
         val_split=args.val_split, val_real=tuple(args.val_real), no_validation=args.no_validation,
         tensorboard=not args.no_tensorboard, progress=not args.no_progress,
         image_every=args.image_every, snapshot=args.snapshot,

@@ -164,3 +164,16 @@ class Report:
 
     def to_json(self) -> dict:
         return {"roofline": asdict(self.roofline), "rows": [asdict(r) for r in self.rows]}
+
+
+def stage_macs(network, batch: int, height: int, width: int) -> list:
+    """Forward multiply-accumulates of each stage of `network` (a CaffeNet: one stage; a
+    Cascade: two) on batch x 3 x height x width views. A stage's setup log holds its MACs at
+    the shape it was built at; every layer's MACs grow with the batch and the pixels (the
+    sides being multiples of 64), so they are scaled to the shape asked for."""
+    totals = []
+    for stage in getattr(network, "stages", [network]):
+        n, _, h, w = stage.blob_shapes[stage.input_names[0]]
+        scale = batch * height * width / (n * h * w)
+        totals.append(scale * sum(entry.macs for entry in stage.setup_log))
+    return totals

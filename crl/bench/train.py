@@ -8,7 +8,8 @@ from pathlib import Path
 
 import torch
 
-from crl.bench.machine import describe_cpu
+from crl.bench.common import stage_macs
+from crl.bench.machine import describe_cpu, measure_peaks
 from crl.data import RandomCrop, make_dataset
 from crl.ops.winograd import use_winograd
 from crl.train.batches import training_batches
@@ -19,6 +20,14 @@ from crl.train.solver_config import load_solver
 from crl.train.trainer import PHASES, LoopSettings, Trainer
 
 STAGE_LABELS = {"1": "1: stage 1", "2": "2: stage 2 (1 frozen)", "0": "0: whole cascade"}
+
+
+def step_macs(model, batch: int, height: int, width: int) -> float:
+    """Multiply-accumulates of one training step, counted as the targets count them: 3 x the
+    forward's for a stage that learns (the forward, and the backward's products for the
+    inputs' and the weights' gradients), 1 x for a frozen stage (forward only)."""
+    per_stage = stage_macs(model.network, batch, height, width)
+    return sum((1 if index in model.frozen else 3) * macs for index, macs in enumerate(per_stage))
 
 
 def bench_stage(stage, args, out_dir):
@@ -37,7 +46,8 @@ def bench_stage(stage, args, out_dir):
 
     def batches(start):
         return training_batches(data, batch, transform=RandomCrop((height, width)), seed=1,
-                                start_iteration=start)
+                                start_iteration=start, workers=args.workers,
+                                prefetch=args.prefetch)
 
     trainer = Trainer(model, solver, batches, run_log=NullRunLog(), run_info={"segment": segment.code},
                       settings=LoopSettings(out_dir=out_dir, stop_after=args.warmup),
@@ -49,7 +59,7 @@ def bench_stage(stage, args, out_dir):
     started = time.perf_counter()
     trainer.train()
     elapsed = time.perf_counter() - started
-    return batch, trainer.times.per_iteration(), args.iters / elapsed
+    return batch, trainer.times.per_iteration(), args.iters / elapsed, step_macs(model, batch, height, width)
 
 
 def run(args) -> int:
@@ -61,12 +71,21 @@ def run(args) -> int:
     layout = "NCHW" if args.no_channels_last else "channels_last"
     print(f"torch {torch.__version__}, {describe_cpu()}, crop "
           f"{args.crop[0]}x{args.crop[1]}, {args.iters} timed iterations, {layout}"
-          f"{', bfloat16 autocast' if args.bf16 else ''}{', Winograd' if args.winograd else ''}")
-    header = f"{'segment':<28}{'batch':>6}{'it/s':>8}" + "".join(f"{p + ' s':>12}" for p in PHASES)
+          f"{', bfloat16 autocast' if args.bf16 else ''}{', Winograd' if args.winograd else ''}"
+          f"{', data in a thread' if args.prefetch and not args.workers else ''}")
+    peaks = measure_peaks()
+    print(f"{peaks.describe()}; a step counts 3 x the forward's MACs of a stage that learns, "
+          f"1 x of a frozen one")
+    header = (f"{'segment':<28}{'batch':>6}{'it/s':>8}{'GMAC':>8}{'GMAC/s':>8}{'% peak':>8}"
+              + "".join(f"{p + ' s':>12}" for p in PHASES))
     print(header)
     with tempfile.TemporaryDirectory() as out_dir:
         for stage in stages:
-            batch, per_iteration, rate = bench_stage(int(stage), args, Path(out_dir))
-            print(f"{STAGE_LABELS[stage]:<28}{batch:>6}{rate:>8.3f}" +
+            batch, per_iteration, rate, macs = bench_stage(int(stage), args, Path(out_dir))
+            gmac_per_s = macs / 1e9 * rate
+            peak = peaks.of(args.bf16)
+            share = f"{100 * gmac_per_s / peak:>7.0f}%" if peak else f"{'-':>8}"
+            print(f"{STAGE_LABELS[stage]:<28}{batch:>6}{rate:>8.3f}{macs / 1e9:>8.2f}"
+                  f"{gmac_per_s:>8.1f}{share}" +
                   "".join(f"{per_iteration[p]:>12.4f}" for p in PHASES))
     return 0

@@ -186,6 +186,8 @@ def add_train_arguments(parser):
     parser.add_argument("--batch", type=int, default=0, help="default 4 (stage 1, 2) / 2 (cascade)")
     parser.add_argument("--iters", type=int, default=5)
     parser.add_argument("--warmup", type=int, default=1)
+    parser.add_argument("--workers", type=int, default=0, help="data loader processes, as tools/train.py's flag")
+    parser.add_argument("--prefetch", type=int, default=2, help="batches made ahead in a thread, as tools/train.py's flag")
     parser.add_argument("--no-channels-last", action="store_true", help="NCHW, as tools/train.py's flag")
     parser.add_argument("--bf16", action="store_true", help="bfloat16 autocast, as tools/train.py's flag")
     parser.add_argument("--winograd", action="store_true", help="Winograd 3 x 3 layers, as tools/train.py's flag")

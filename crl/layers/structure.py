@@ -9,13 +9,26 @@ from crl.proto import LayerSpec
 
 
 class Concat(nn.Module):
-    """Caffe Concat: bottoms joined along `axis` (1 = channels)."""
+    """Caffe Concat: bottoms joined along `axis` (1 = channels).
+
+    `feeds_convolutions_only` (set by the builder when every reader of the top is a
+    convolution) makes it join in the autocast type inside an autocast region. Autocast
+    promotes a join of bfloat16 and float32 blobs (a deconvolution's output beside the
+    images or a correlation) to float32, and the next convolution casts it straight back:
+    two full copies of the widest blobs per pass. Cast first, the values are the same bits
+    (the convolution would round them alike) and the gradients too.
+    """
 
     def __init__(self, axis: int):
         super().__init__()
         self.axis = axis
+        self.feeds_convolutions_only = False
 
     def forward(self, *bottoms: torch.Tensor) -> torch.Tensor:
+        device = bottoms[0].device.type
+        if self.feeds_convolutions_only and torch.is_autocast_enabled(device):
+            dtype = torch.get_autocast_dtype(device)
+            bottoms = [b.to(dtype) if b.is_floating_point() else b for b in bottoms]
         return torch.cat(bottoms, self.axis)
 
     def extra_repr(self) -> str:

@@ -9,8 +9,26 @@
 """
 
 from crl.layers import LAYERS, build_layer, checks
+from crl.layers.convolution import Convolution
+from crl.layers.structure import Concat
 from crl.net.caffe_net import CaffeNet, ParamEntry, SetupEntry
 from crl.proto import NetSpec, ParamSpec, parse_net
+
+
+def _mark_concats_feeding_convolutions(steps, outputs: set) -> None:
+    """Sets Concat.feeds_convolutions_only where every step that reads the concat's top,
+    until a later step binds that name again, is a convolution, and the top is no output."""
+    for index, step in enumerate(steps):
+        if not isinstance(step.module, Concat) or step.tops[0] in outputs:
+            continue
+        top, readers = step.tops[0], []
+        for later in steps[index + 1:]:
+            if top in later.bottoms:
+                readers.append(later.module)
+            if top in later.tops:
+                break
+        step.module.feeds_convolutions_only = bool(readers) and all(
+            isinstance(reader, Convolution) for reader in readers)
 
 
 def _module_name(net: CaffeNet, layer, index: int) -> str:
@@ -73,6 +91,7 @@ class _Builder:
             name for name in net.loss_weights if name not in self.available]
         net.blob_shapes = dict(self.shapes)
         net.disparity_blob = _disparity_blob(self.spec, self.shapes)
+        _mark_concats_feeding_convolutions(net._steps, set(net.output_names))
         return net
 
     def add_layer(self, index: int, layer) -> None:

@@ -7,6 +7,9 @@ Shuffling per epoch comes from torch's DistributedSampler (seeded, set_epoch), w
 splits each epoch between DDP ranks.
 """
 
+import queue
+import threading
+
 import torch
 from torch.utils.data import DataLoader, Dataset, DistributedSampler
 
@@ -89,12 +92,85 @@ def collate_stereo(samples):
     return batch
 
 
+class PrefetchingBatches:
+    """Draws the batches of `batches` (an iterator) in a background thread, up to `depth`
+    ahead, and yields them in the same order: the same batches, made during the step.
+
+    On 2 cores a loader *process* costs the step more than it saves (docs/benchmarks.md:
+    it takes a core from the convolutions), but a thread pays: the renderer's numpy and
+    OpenCV calls release the GIL and fill the gaps of the step's Python and single-threaded
+    ops. The thread's own torch calls run on one thread so that they do not start a second
+    pool beside the step's. An error in the thread is raised by the next `next()`;
+    `close()`, or dropping the iterator, stops the thread.
+    """
+
+    def __init__(self, batches, depth=2):
+        if depth < 1:
+            raise ValueError(f"prefetch depth must be >= 1, got {depth}")
+        self._queue = queue.Queue(maxsize=depth)
+        self._stop = threading.Event()
+        # The thread holds the queue and the event, not self, so that dropping the last
+        # reference to self reaches __del__ and stops it.
+        self._thread = threading.Thread(target=_fill_queue, args=(batches, self._queue, self._stop),
+                                        name="crl-batches", daemon=True)
+        self._thread.start()
+
+    def __iter__(self):
+        return self
+
+    def __next__(self):
+        kind, item = self._queue.get()
+        if kind == "error":
+            raise item
+        if kind == "end":
+            raise StopIteration
+        return item
+
+    def close(self):
+        self._stop.set()
+        self._thread.join(timeout=5)
+
+    def __del__(self):
+        stop = getattr(self, "_stop", None)  # absent when __init__ refused its arguments
+        if stop is not None:
+            stop.set()
+
+
+def _fill_queue(batches, out, stop):
+    """PrefetchingBatches' thread: ("batch", b) per batch, then ("end", None) or ("error", e)."""
+    torch.set_num_threads(1)  # per thread under OpenMP: the step keeps its threads
+
+    def put(item):
+        while not stop.is_set():
+            try:
+                out.put(item, timeout=0.1)
+                return True
+            except queue.Full:
+                continue
+        return False
+
+    try:
+        for batch in batches:
+            if not put(("batch", batch)):
+                return
+    except Exception as error:  # handed to the consumer, raised there
+        put(("error", error))
+        return
+    put(("end", None))
+
+
 def training_batches(dataset, batch_size, *, transform=None, seed=0, start_iteration=0,
-                     num_replicas=1, rank=0, workers=0):
+                     num_replicas=1, rank=0, workers=0, prefetch=2):
     """An endless iterator over training batches from `start_iteration` on; `transform`
-    (e.g. crl.data.RandomCrop) brings every sample to the training crop."""
+    (e.g. crl.data.RandomCrop) brings every sample to the training crop.
+
+    With `workers` 0 the batches are made `prefetch` ahead in a thread (PrefetchingBatches;
+    0: in the caller, between steps); with workers > 0 the DataLoader's processes do it.
+    """
     sampler = ResumableBatchSampler(dataset, batch_size, seed=seed, start_iteration=start_iteration,
                                     num_replicas=num_replicas, rank=rank)
     loader = DataLoader(SeededSamples(dataset, transform), batch_sampler=sampler, num_workers=workers,
                         collate_fn=collate_stereo, persistent_workers=workers > 0)
+    if workers == 0 and prefetch > 0:
+        return PrefetchingBatches(iter(loader), prefetch)
     return iter(loader)

@@ -59,6 +59,7 @@ class SegmentOptions:
     resume: str = ""                   # continue the run in this folder exactly
     seed: int = 1
     workers: int = 0
+    prefetch: int = 2                  # batches made ahead in a thread when workers is 0 (0: off)
     val_every: int = 0                 # 0: validate only after the last iteration
     val_samples: int = 0               # 0: the whole held-out split
     val_split: str = ""                # "": VALIDATION_SPLITS of the dataset
@@ -257,7 +258,8 @@ def _train(options, segment, context):
     def make_batches(start):
         return training_batches(train_data, batch_size, transform=transform, seed=seed,
                                 start_iteration=start, num_replicas=context.world_size,
-                                rank=context.rank, workers=options.workers)
+                                rank=context.rank, workers=options.workers,
+                                prefetch=options.prefetch)
 
     run_info = {"segment": segment.code, "schedule": options.schedule, "dataset": segment.dataset,
                 "batch": batch_size, "crop": list(options.crop), "world_size": context.world_size}

@@ -174,6 +174,17 @@ class Trainer:
         if self.iteration >= self.solver.max_iter:
             return self._finish()
         batches = self.make_batches(self.iteration)
+        try:
+            if not self._run_steps(batches):
+                return None
+        finally:
+            close = getattr(batches, "close", None)
+            if close is not None:
+                close()  # a prefetching thread stops drawing batches nobody will take
+        return self._finish()
+
+    def _run_steps(self, batches):
+        """Updates until max_iter (True) or until `stop_after` of this call (False)."""
         self.model.train()
         done_here = 0
         while self.iteration < self.solver.max_iter:
@@ -186,8 +197,8 @@ class Trainer:
                     self.iteration % self.settings.val_every == 0:
                 self.validate()
             if self.settings.stop_after and done_here >= self.settings.stop_after:
-                return None
-        return self._finish()
+                return False
+        return True
 
     def _snapshot_due(self):
         """Whether `snapshot_seconds` of wall time have passed since the last checkpoint."""

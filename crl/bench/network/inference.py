@@ -9,11 +9,12 @@ from pathlib import Path
 
 import torch
 
-from crl.bench.machine import describe_cpu
+from crl.bench.common import stage_macs
+from crl.bench.machine import describe_cpu, measure_peaks
 from crl.bench.network.modes import MODES, NetCopies, parse_modes
 from crl.bench.network.scaling import build_network, mem_available_mib, sweep
 from crl.bench.network.side_by_side import (compare_modes, format_table, motorcycle_accuracy,
-                                            rows_to_json)
+                                            rows_to_json, set_shares_of_peak)
 from crl.bench.network.timing import input_pair
 from crl.cli.bench import SCALING_MODES
 
@@ -34,6 +35,8 @@ def side_by_side(args) -> dict:
     shape = tuple(left.shape)
     print(f"torch {torch.__version__}, {args.threads} threads; input {' x '.join(map(str, shape))} "
           f"(image {fit.height} x {fit.width}, DispNet resize); {args.repeats} timed rounds")
+    peaks = measure_peaks()
+    print(peaks.describe())
     results = {}
     with tempfile.TemporaryDirectory() as folder:
         for net in args.nets:
@@ -41,10 +44,12 @@ def side_by_side(args) -> dict:
             copies = NetCopies(network)
             label = "full width" if args.divide == 1 else f"1/{args.divide} width"
             name = f"{net} ({label}, random weights)" if net == "full" else f"{net} model"
-            print(f"\n{name}: {sum(p.numel() for p in network.parameters()) / 1e6:.2f} M weights",
-                  flush=True)
+            gmacs = sum(stage_macs(network, *shape[:1], *shape[2:])) / 1e9
+            print(f"\n{name}: {sum(p.numel() for p in network.parameters()) / 1e6:.2f} M weights, "
+                  f"{gmacs:.1f} GMAC per pass", flush=True)
             rows, runners = compare_modes(net, copies, network.disparity_blob, args.modes, left,
                                           right, args.repeats, args.warmup, args.threads, folder)
+            set_shares_of_peak(rows, gmacs, peaks)
             if net == "shipped":
                 motorcycle_accuracy(rows, runners, copies, network.disparity_blob, args.threads,
                                     folder)

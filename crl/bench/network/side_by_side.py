@@ -24,6 +24,7 @@ import resource
 import statistics
 import time
 from dataclasses import asdict, dataclass, field
+from typing import Optional
 
 import torch
 
@@ -45,6 +46,10 @@ class ModeRow:
     first_call_s: float
     faults_per_pass: int
     motorcycle: dict = field(default_factory=dict)  # epe, mean_abs_diff_px (image pixels)
+    # The layers' multiply-accumulates per pass over the median, against the peak of the
+    # mode's precision (crl.bench.machine.Peaks); None where bf16 has no native peak.
+    # Winograd modes do fewer multiplies than they are credited with, so theirs can pass 100.
+    percent_of_peak: Optional[float] = None
 
 
 def final(outputs: dict, blob: str) -> torch.Tensor:
@@ -114,15 +119,23 @@ def motorcycle_accuracy(rows: list, runners: dict, copies: NetCopies, blob: str,
         row.motorcycle["mean_abs_diff_px"] = mean_abs(maps[row.mode], maps[REFERENCE])
 
 
+def set_shares_of_peak(rows: list, gmacs_per_pass: float, peaks) -> None:
+    """Fills each row's percent_of_peak (peaks: crl.bench.machine.Peaks)."""
+    for row in rows:
+        peak = peaks.of(MODES[row.mode].autocast_dtype == torch.bfloat16)
+        row.percent_of_peak = 100 * gmacs_per_pass / row.median_s / peak if peak else None
+
+
 def format_table(rows: list) -> str:
     has_real = any(row.motorcycle for row in rows)
-    header = (f"  {'mode':<18}{'median s':>10}{'speedup':>9}{'mean d px':>11}{'mean |d| px':>13}"
-              f"{'first call s':>14}{'faults':>9}")
+    header = (f"  {'mode':<18}{'median s':>10}{'speedup':>9}{'% peak':>8}{'mean d px':>11}"
+              f"{'mean |d| px':>13}{'first call s':>14}{'faults':>9}")
     if has_real:
         header += f"{'Moto EPE':>10}{'Moto |d| px':>13}"
     lines = [header]
     for row in rows:
-        line = (f"  {row.mode:<18}{row.median_s:>10.3f}{row.speedup:>8.2f}x"
+        share = f"{row.percent_of_peak:>7.0f}%" if row.percent_of_peak is not None else f"{'-':>8}"
+        line = (f"  {row.mode:<18}{row.median_s:>10.3f}{row.speedup:>8.2f}x{share}"
                 f"{row.mean_disparity_px:>11.2f}{row.mean_abs_diff_px:>13.4f}"
                 f"{row.first_call_s:>14.1f}{row.faults_per_pass:>9}")
         if has_real:

@@ -12,7 +12,7 @@ from pathlib import Path
 import torch
 
 from crl.bench.common import measure_roofline
-from crl.bench.machine import describe_cpu
+from crl.bench.machine import describe_cpu, measure_peaks
 from crl.bench.network.breakdown import (format_shares, macs_by_category, profile_pass,
                                          shares_to_json)
 from crl.bench.network.handcoded_crl import HandCRL, load_caffenet_weights
@@ -122,8 +122,8 @@ def run(args) -> int:
     print(f"torch {torch.__version__}, {describe_cpu()}, {layout}"
           f"{', bfloat16 autocast' if args.bf16 else ''}{', compiled' if args.compile else ''}")
     roofline = measure_roofline()
-    print(f"machine: fp32 sgemm {roofline.gflops:.1f} GFLOP/s ({roofline.gflops / 2:.1f} GMAC/s), "
-          f"copy {roofline.gbps:.1f} GB/s")
+    peaks = measure_peaks()
+    print(f"machine: {peaks.describe()}, copy {roofline.gbps:.1f} GB/s")
     print(f"MACs per pass: {total_gmacs:.2f} G (" + ", ".join(
         f"{category} {value / 1e9:.2f} G" for category, value in macs.items()) + ")")
 
@@ -143,7 +143,8 @@ def run(args) -> int:
     print(f"\nforward pass, median of {args.repeats} (alternating):")
     for impl, label in (("graph", "prototxt graph (CaffeNet)"), ("hand", "hand-coded nn.Module")):
         rate = total_gmacs / (medians[impl] * 1e-3)
-        print(f"  {label:<28}{medians[impl]:>10.1f} ms{rate:>9.1f} GMAC/s   samples "
+        print(f"  {label:<28}{medians[impl]:>10.1f} ms{rate:>9.1f} GMAC/s "
+              f"({peaks.share(rate, args.bf16)})   samples "
               + " ".join(f"{t * 1e3:.0f}" for t in samples[impl]))
     ratio = medians["graph"] / medians["hand"]
     # Each round's two passes ran next to each other, so their ratio sees the same machine
@@ -168,6 +169,7 @@ def run(args) -> int:
         result = {"net": name, "divide": args.divide, "compiled": args.compile, "input_shape": shape,
                   "image_size": [fit.height, fit.width], "torch": torch.__version__,
                   "threads": torch.get_num_threads(), "roofline": vars(roofline),
+                  "peaks": vars(peaks),
                   "macs": macs, "total_gmacs": total_gmacs, "max_abs_diff": diff,
                   "samples_ms": {impl: [t * 1e3 for t in times] for impl, times in samples.items()},
                   "median_ms": medians, "graph_over_hand": ratio,
