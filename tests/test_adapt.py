@@ -321,10 +321,11 @@ def test_guard_reasons_name_the_figure_that_got_worse():
 
 
 def test_bench_adapt_times_a_step_against_a_forward_pass(small_model, capsys):
-    assert main(["bench", "adapt", "--checkpoint", str(small_model), "--steps", "1", "--repeats", "1",
+    assert main(["bench", "adapt", "--checkpoint", str(small_model), "--steps", "2",
                  "--weights", "stage2"]) == 0
     printed = capsys.readouterr().out
     assert printed.startswith("CPU: ") and "threads" in printed.splitlines()[0]
     assert "weights=stage2" in printed and "x one forward pass" in printed
+    assert "the median of 2 step / next pass ratios" in printed
     assert main(["bench", "adapt", "--checkpoint", str(small_model), "--steps", "0"]) == 2
-    assert "--steps and --repeats: expected >= 1" in capsys.readouterr().err
+    assert "--steps: expected >= 1, found 0" in capsys.readouterr().err

@@ -18,8 +18,8 @@ def run(args) -> int:
     from crl.inference.fit import fit_pair
     from crl.models import default_model_path
 
-    if args.steps < 1 or args.repeats < 1:
-        raise ValueError(f"--steps and --repeats: expected >= 1, found {args.steps} and {args.repeats}")
+    if args.steps < 1:
+        raise ValueError(f"--steps: expected >= 1, found {args.steps}")
     if args.threads:
         torch.set_num_threads(args.threads)
     checkpoint = args.checkpoint or default_model_path()
@@ -35,15 +35,26 @@ def run(args) -> int:
         with torch.no_grad():
             predictor._run(left, right)
 
-    forward_ms = median_ms(forward, warmup=1, repeats=args.repeats)
+    forward()  # warm-up
     for weights in args.weights:
         options = AdaptOptions(steps=args.steps + 1, weights=weights, guard=False)
+        forward_seconds = []
+
+        def time_a_forward_pass(step, loss, seconds):
+            # One forward pass after each step: the machine's speed drifts by tens of
+            # percent within seconds here, so each step is set against its neighbour.
+            began = time.perf_counter()
+            forward()
+            forward_seconds.append(time.perf_counter() - began)
+
         began = time.perf_counter()
         result = adapt_pair(predictor.network, left, right, options,
-                            autocast_dtype=predictor.autocast_dtype)
-        total = time.perf_counter() - began
-        step_ms = 1e3 * statistics.median(result.step_seconds[1:])  # the first step warms up
-        print(f"weights={weights:<7} one step {step_ms:8.1f} ms = {step_ms / forward_ms:4.2f} x one "
-              f"forward pass ({forward_ms:.1f} ms); {options.steps} steps with the start's and "
-              f"the end's passes {total:.1f} s")
+                            autocast_dtype=predictor.autocast_dtype, report=time_a_forward_pass)
+        total = time.perf_counter() - began - sum(forward_seconds)
+        steps, passes = result.step_seconds[1:], forward_seconds[1:]  # the first step warms up
+        ratio = statistics.median(step / forward_pass for step, forward_pass in zip(steps, passes))
+        print(f"weights={weights:<7} one step {1e3 * statistics.median(steps):8.1f} ms = "
+              f"{ratio:4.2f} x one forward pass ({1e3 * statistics.median(passes):.1f} ms; the "
+              f"median of {len(steps)} step / next pass ratios); {options.steps} steps with the "
+              f"start's and the end's passes {total:.1f} s")
     return 0

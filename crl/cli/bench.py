@@ -196,10 +196,11 @@ def add_train_arguments(parser):
 # name: (the module whose run(args) it is, --help line, description, epilog, its flags)
 ADAPT_DOC = """The cost of test-time adaptation (crl infer --adapt) on the bundled Motorcycle pair.
 
-Times one forward pass of the model (median) and then one adaptation step (the median of
---steps steps after a first that warms up: the forward pass with gradients, the loss, the
-backward pass and Adam's update), for each --weights choice, and prints each step as a
-multiple of the forward pass, with the CPU and its instruction sets.
+Runs --steps adaptation steps after a first that warms up (each: the forward pass with
+gradients, the loss, the backward pass and Adam's update) for each --weights choice, with one
+forward pass of the model timed after each step, and prints the median step as a multiple of
+the forward pass (the median of each step's ratio to the pass beside it: the machine's speed
+drifts), with the CPU and its instruction sets.
 """
 ADAPT_EPILOG = """examples:
   crl bench adapt
@@ -210,7 +211,6 @@ ADAPT_EPILOG = """examples:
 def add_adapt_arguments(parser):
     parser.add_argument("--checkpoint", help="model file (default: the shipped model)")
     parser.add_argument("--steps", type=int, default=5, help="timed steps (default 5)")
-    parser.add_argument("--repeats", type=int, default=5, help="timed forward passes (default 5)")
     parser.add_argument("--weights", type=name_list(("all", "stage2"), "--weights"),
                         default=["all", "stage2"], help="all, stage2 or both, comma-separated")
     parser.add_argument("--bf16", action="store_true", help="bfloat16 autocast, as crl infer's flag")

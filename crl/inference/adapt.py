@@ -232,7 +232,8 @@ def adapt_pair(network, left, right, options: AdaptOptions, proxy=None, proxy_kn
         fitted_weight = fitted.float() / fitted.sum().clamp_min(1)
     mask_weight = mask.float() / mask.sum().clamp_min(1)
 
-    optimizer = torch.optim.Adam(runner.parameters, lr=options.learning_rate)
+    # One kernel per tensor for Adam's update instead of a handful: the same update.
+    optimizer = torch.optim.Adam(runner.parameters, lr=options.learning_rate, fused=True)
     result = AdaptResult(start_left, start_right, start_left, start_right, start, start, True,
                          start_stages=start_stages, adapted_stages=start_stages)
     for step in range(options.steps):
