@@ -15,9 +15,12 @@ import signal
 import sys
 from pathlib import Path
 
+import torch
+
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from crl.cli.size_text import size_type  # noqa: E402
+from crl.inference.device import cpu_has_native_bf16  # noqa: E402
 from crl.inference.fit import NET_MULTIPLE  # noqa: E402
 from crl.io.safe_load import ModelFileError  # noqa: E402
 from crl.train.checkpoint import LayoutError  # noqa: E402
@@ -166,10 +169,15 @@ def build_parser():
     p.add_argument("--device", default="", help="cpu or cuda (default: cuda when available)")
     p.add_argument("--no-channels-last", action="store_true",
                    help="keep weights and batches NCHW (default: channels_last, faster here)")
-    p.add_argument("--bf16", action="store_true",
-                   help="run the forward's convolutions in bfloat16 (torch.autocast; weights and "
-                        "optimizer stay float32): a full-width stage-1 step 2.8x faster on CPUs with "
-                        "bfloat16 instructions (AVX-512 BF16, AMX), slower where they are emulated")
+    precision = p.add_mutually_exclusive_group()
+    precision.add_argument("--bf16", action="store_true",
+                           help="run the forward's convolutions in bfloat16 (torch.autocast; "
+                                "weights and optimizer stay float32). Default where the CPU has "
+                                "bfloat16 instructions (AVX-512 BF16, AMX): there a stage-1 step "
+                                "at 1/2 width is 1.2x and at full width 2.1x faster; elsewhere "
+                                "it is emulated and slower than float32")
+    precision.add_argument("--fp32", action="store_true",
+                           help="float32 throughout, also where --bf16 is the default")
     p.add_argument("--winograd", action="store_true",
                    help="the forward's wide 3 x 3 convolutions by Winograd F(4x4, 3x3) on the CPU "
                         "(float32; the backward stays direct; docs/inference.md)")
@@ -181,6 +189,23 @@ def build_parser():
                         "uniform share of the way to the truth before stage 2 sees it (default 0: "
                         "stage 1's own, the paper's way; docs/training.md)")
     return p
+
+
+def use_bf16(args) -> bool:
+    """--bf16, --fp32, or by the CPU: bfloat16 where the training device is a CPU with
+    native bfloat16 (where CUDA trains, float32 unless --bf16)."""
+    if args.bf16 or args.fp32:
+        return args.bf16
+    device = args.device or ("cuda" if torch.cuda.is_available() else "cpu")
+    return device.startswith("cpu") and cpu_has_native_bf16()
+
+
+def describe_precision(args, bf16: bool) -> str:
+    chosen = "bfloat16 autocast" if bf16 else "float32"
+    if args.bf16 or args.fp32:
+        return f"precision: {chosen} (--{'bf16' if args.bf16 else 'fp32'})"
+    why = "this CPU has native bfloat16" if bf16 else "no native bfloat16 here"
+    return f"precision: {chosen} (the default: {why}; --bf16 / --fp32 choose)"
 
 
 def options_from_args(args):
@@ -201,13 +226,15 @@ def options_from_args(args):
         image_every=args.image_every, snapshot=args.snapshot,
         keep_checkpoints=args.keep_checkpoints, snapshot_minutes=args.snapshot_minutes,
         display=args.display,
-        device=args.device, channels_last=not args.no_channels_last, bf16=args.bf16,
+        device=args.device, channels_last=not args.no_channels_last, bf16=use_bf16(args),
         winograd=args.winograd, edge_weight=args.edge_weight,
         stage2_truth_mix=args.stage2_truth_mix)
 
 
 def main(argv=None):
-    options = options_from_args(build_parser().parse_args(argv))
+    args = build_parser().parse_args(argv)
+    options = options_from_args(args)
+    print(describe_precision(args, options.bf16), flush=True)
     signal.signal(signal.SIGTERM, stop_like_ctrl_c)
     signal.signal(signal.SIGINT, signal.default_int_handler)  # even when started with it ignored
     die_with_parent()

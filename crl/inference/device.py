@@ -56,12 +56,17 @@ def resolve_device(name, argument: str = "device") -> torch.device:
     return device
 
 
+def cpu_has_native_bf16() -> bool:
+    """Whether oneDNN runs bfloat16 natively on this CPU (AVX-512 BF16 or AMX)."""
+    return bool(torch.ops.mkldnn._is_mkldnn_bf16_supported())
+
+
 def bf16_emulation_warning(device) -> str:
     """A one-line warning when bfloat16 autocast would run on a CPU without bfloat16
     instructions (AVX-512 BF16 or AMX), where oneDNN emulates it: several times slower than
     float32 there, not faster. Empty where bfloat16 is native or the device is not a CPU."""
     device = device if isinstance(device, torch.device) else torch.device(device)
-    if device.type != "cpu" or torch.ops.mkldnn._is_mkldnn_bf16_supported():
+    if device.type != "cpu" or cpu_has_native_bf16():
         return ""
     return (f"warning: --bf16 on a CPU without bfloat16 instructions "
             f"({torch.backends.cpu.get_cpu_capability()}): it is emulated here and slower than "
