@@ -107,6 +107,43 @@ def test_caffe_adam_equals_hand_computed_steps():
     assert param.item() == pytest.approx(expected, rel=1e-12, abs=1e-15)
 
 
+def test_caffe_adam_fused_float32_update_follows_the_op_by_op_one(monkeypatch):
+    """float32 groups run torch's fused kernel with eps = delta / sqrt(1 - beta2^t): the
+    same steps as Caffe's formula, to float32 rounding, over two groups with decay."""
+    generator = torch.Generator().manual_seed(0)
+    start = [torch.randn(16, 8, 3, 3, generator=generator), torch.randn(16, generator=generator)]
+    grads = [[torch.randn(t.shape, generator=generator) for t in start] for _ in range(20)]
+
+    def run(fused):
+        monkeypatch.setattr(CaffeAdam, "_fuses", lambda self, group, params: fused)
+        params = [torch.nn.Parameter(t.clone()) for t in start]
+        opt = CaffeAdam([{"params": [params[0]], "lr": 1e-3, "weight_decay": 4e-4},
+                         {"params": [params[1]], "lr": 2e-3, "weight_decay": 0.0}], delta=1e-4)
+        for step in grads:
+            for param, grad in zip(params, step):
+                param.grad = grad.clone()
+            opt.step()
+        return params, opt
+
+    (fused_params, fused_opt), (plain_params, _) = run(True), run(False)
+    for fused, plain, first in zip(fused_params, plain_params, start):
+        moved = (plain - first).abs().max()
+        assert (fused - plain).abs().max() <= 1e-4 * moved
+    assert fused_opt.state[fused_params[0]]["step"] == 20
+
+
+def test_caffe_adam_fuses_only_what_the_kernel_computes_alike():
+    param32 = torch.nn.Parameter(torch.ones(3))
+    param32.grad = torch.ones(3)
+    opt = CaffeAdam([param32], lr=0.1, weight_decay=1e-3)
+    opt.step()
+    assert opt._fuses(opt.param_groups[0], [param32])
+    l1 = CaffeAdam([param32], lr=0.1, weight_decay=1e-3, regularization_type="L1")
+    assert not l1._fuses(l1.param_groups[0], [param32])
+    param64 = torch.nn.Parameter(torch.ones(3, dtype=torch.float64))
+    assert not opt._fuses(opt.param_groups[0], [param64])
+
+
 def test_caffe_adam_differs_from_torch_adam_by_delta_placement():
     # With a small gradient, eps inside vs outside the bias correction matters.
     results = []
