@@ -1,18 +1,15 @@
-"""crl.metrics.regions and tools/error_regions.py: the four regions of a disparity map's
-errors, on a hand-made scene whose regions are known, and the tool on the bundled pair."""
+"""crl.metrics.regions and `crl evaluate --regions`: the four regions of a disparity map's
+errors and the border bands, on a hand-made scene whose regions are known, and the regions
+pooled over a dataset by the command."""
+
+import json
 
 import numpy as np
 import pytest
+import skimage.data
 
-from crl.metrics.regions import (
-    REGIONS,
-    border_bands,
-    disparity_bands,
-    edge_distance_bands,
-    errors_by_region,
-    region_masks,
-)
-from tool_scripts import load_tool
+from crl.cli import main
+from crl.metrics.regions import REGIONS, border_bands, edge_distance, errors_by_region, region_masks
 
 
 def _scene():
@@ -24,7 +21,7 @@ def _scene():
     truth = np.full((64, 96), 10.0, np.float32)
     truth[:32, 48:] = 20.0
     truth[32:, 56:] = 20.0 + 0.5 * np.arange(32, dtype=np.float32)[:, None]
-    truth[0, 0] = 0.0  # no ground truth
+    truth[0, 0] = np.nan  # no ground truth
     return view, truth
 
 
@@ -33,7 +30,7 @@ def test_regions_are_disjoint_cover_the_ground_truth_and_find_what_was_drawn():
     masks = region_masks(view, truth)
     assert list(masks) == list(REGIONS)
     stacked = np.stack(list(masks.values())).sum(axis=0)
-    assert np.array_equal(stacked, (truth > 0).astype(stacked.dtype))
+    assert np.array_equal(stacked, np.isfinite(truth).astype(stacked.dtype))
     assert masks["depth edges"][10, 46:50].all() and not masks["depth edges"][10, 40:44].any()
     assert masks["steep in y"][40:60, 62:90].all()
     assert masks["weak texture"][40:60, 5:35].all()
@@ -46,69 +43,9 @@ def test_errors_by_region_reports_each_region_on_its_own():
     predicted = truth.copy()
     predicted[masks["steep in y"]] += 4.0
     figures = errors_by_region(predicted, truth, masks)
-    assert figures["steep in y"]["epe"] == pytest.approx(4.0) and figures["steep in y"]["three_pe"] == 100.0
-    assert figures["rest"]["epe"] == 0.0 and figures["weak texture"]["three_pe"] == 0.0
+    assert figures["steep in y"]["epe"] == pytest.approx(4.0) and figures["steep in y"]["bad3"] == 100.0
+    assert figures["rest"]["epe"] == 0.0 and figures["weak texture"]["bad3"] == 0.0
     assert sum(f["share"] for f in figures.values()) == pytest.approx(1.0)
-
-
-def test_disparity_bands_split_the_ground_truth_far_to_near():
-    _, truth = _scene()
-    bands = disparity_bands(truth, [15, 25])
-    assert list(bands) == ["< 15", "15-25", ">= 25"]
-    stacked = np.stack(list(bands.values())).sum(axis=0)
-    assert np.array_equal(stacked, (truth > 0).astype(stacked.dtype))
-    assert bands["< 15"][40, 10] and bands["15-25"][10, 60] and bands[">= 25"][63, 80]
-    assert not bands["< 15"][0, 0]  # no ground truth there
-
-
-def test_bias_is_the_signed_mean_error_of_each_band():
-    _, truth = _scene()
-    bands = disparity_bands(truth, [15])
-    predicted = np.where(truth < 15, truth + 2.0, truth - 1.0)
-    figures = errors_by_region(predicted, truth, bands)
-    assert figures["< 15"]["bias"] == pytest.approx(2.0) and figures["< 15"]["epe"] == pytest.approx(2.0)
-    assert figures[">= 15"]["bias"] == pytest.approx(-1.0) and figures[">= 15"]["epe"] == pytest.approx(1.0)
-
-
-@pytest.mark.parametrize("edges", [[], [20, 10], [0, 10], [10, 10]])
-def test_disparity_bands_refuse_edges_that_do_not_increase(edges):
-    _, truth = _scene()
-    with pytest.raises(ValueError, match="increasing positive edges"):
-        disparity_bands(truth, edges)
-
-
-def test_edge_distance_bands_measure_from_the_nearest_depth_edge():
-    _, truth = _scene()
-    bands = edge_distance_bands(truth, [2, 5, 10])
-    assert list(bands) == ["< 2", "2-5", "5-10", ">= 10"]
-    stacked = np.stack(list(bands.values())).sum(axis=0)
-    assert np.array_equal(stacked, (truth > 0).astype(stacked.dtype))
-    assert bands["< 2"][10, 47] and bands["< 2"][10, 48]  # the two sides of the step at column 48
-    assert bands["2-5"][10, 44] and bands["5-10"][10, 40] and bands[">= 10"][10, 20]
-
-
-def test_a_map_smoothed_across_its_edges_is_off_only_near_them():
-    import cv2
-
-    truth = np.full((32, 96), 10.0, np.float32)
-    truth[:, 48:] = 30.0
-    truth[20:, 70:80] = 50.0
-    smoothed = cv2.blur(truth, (7, 7), borderType=cv2.BORDER_REPLICATE)  # reaches 3 px
-    figures = errors_by_region(smoothed, truth, edge_distance_bands(truth, [2, 4]))
-    assert figures["< 2"]["epe"] > 1.0
-    assert figures[">= 4"]["epe"] < 1e-4
-
-
-def test_an_edgeless_map_is_all_far_from_edges():
-    truth = np.full((16, 24), 12.0, np.float32)
-    bands = edge_distance_bands(truth, [2, 5])
-    assert bands[">= 5"].all() and not bands["< 2"].any()
-
-
-@pytest.mark.parametrize("edges", [[], [0, 4], [5, 5]])
-def test_edge_distance_bands_refuse_edges_that_do_not_increase(edges):
-    with pytest.raises(ValueError, match="edge_distance_bands: expected increasing positive edges"):
-        edge_distance_bands(np.ones((4, 4), np.float32), edges)
 
 
 def test_border_bands_split_by_the_nearest_side_and_the_distance_from_it():
@@ -117,7 +54,7 @@ def test_border_bands_split_by_the_nearest_side_and_the_distance_from_it():
     assert list(bands) == [f"{side} {band}" for side in ("top", "bottom", "left", "right")
                            for band in ("< 4", "4-8")] + ["inner"]
     stacked = np.stack(list(bands.values())).sum(axis=0)
-    assert np.array_equal(stacked, (truth > 0).astype(stacked.dtype))
+    assert np.array_equal(stacked, np.isfinite(truth).astype(stacked.dtype))
     assert bands["top < 4"][0, 40] and bands["top 4-8"][7, 40] and bands["inner"][8, 40]
     assert bands["bottom < 4"][63, 40] and bands["bottom 4-8"][56, 40] and bands["inner"][55, 40]
     assert bands["left < 4"][30, 3] and bands["right 4-8"][30, 88] and bands["inner"][30, 87]
@@ -148,54 +85,63 @@ def test_region_masks_refuse_views_of_another_size():
         region_masks(view[:, :90], truth)
 
 
-def _tool():
-    return load_tool("error_regions")
+def test_edge_distance_measures_from_the_nearest_depth_edge():
+    _, truth = _scene()
+    distance = edge_distance(truth)
+    assert distance[10, 47] < 2 and distance[10, 48] < 2  # the two sides of the step at column 48
+    assert 2 <= distance[10, 44] < 5 and 5 <= distance[10, 40] < 10 and distance[10, 20] >= 10
+    assert (edge_distance(np.full((16, 24), 12.0, np.float32)) == 24).all()  # no edge at all
 
 
-def test_the_tool_scores_the_shipped_model_on_motorcycle(capsys):
-    assert _tool().main(["--no-sgbm"]) == 0
-    output = capsys.readouterr().out.splitlines()
-    tables = "\n".join(output).split("\n\n")
-    lines, bands, distances, away, sides = (table.splitlines() for table in tables)
-    assert lines[0].startswith("| EPE / 3PE | depth edges (")
-    assert [line.split("|")[1].strip() for line in lines[2:]] == ["default.pt pr_s1", "default.pt pr_s2"]
-    epes = [float(cell.split("/")[0]) for cell in lines[3].split("|")[2:6]]
-    assert all(0.0 < epe < 20.0 for epe in epes)
-    assert bands[0].startswith("| EPE / bias, true disparity (px) | < 20 (")
-    assert distances[0].startswith("| EPE / 3PE, px from a depth edge | < 2 (")
-    assert away[0].startswith("| EPE / bias, true disparity (px), >= 20 px from edges | < 20 (")
-    assert sides[0].startswith("| EPE / bias, px from the nearest side | top < 16 (")
-    assert "| inner (" in sides[0]
-    for table in (bands, distances, away, sides):
-        assert [line.split("|")[1].strip() for line in table[2:]] == ["default.pt pr_s1", "default.pt pr_s2"]
-    # The first three tables pool the same pixels: their "all" columns agree.
-    def overall(table):
-        return table[3].split("|")[-2].split("/")[0]
-    assert overall(lines) == overall(bands) == overall(distances) == overall(sides)
-    # The pixels far from edges are a subset, and the easier part of the pair.
-    assert float(overall(away)) < float(overall(lines))
+def test_bias_is_the_signed_mean_error_of_each_region():
+    view, truth = _scene()
+    masks = region_masks(view, truth)
+    predicted = np.where(masks["rest"], truth + 2.0, truth - 1.0)
+    figures = errors_by_region(predicted, truth, masks)
+    assert figures["rest"]["bias"] == pytest.approx(2.0) and figures["rest"]["epe"] == pytest.approx(2.0)
+    assert figures["weak texture"]["bias"] == pytest.approx(-1.0)
 
 
-def test_the_tool_refuses_bands_that_do_not_increase(capsys):
-    with pytest.raises(SystemExit):
-        _tool().main(["--bands", "40,20"])
-    assert "increasing positive disparities" in capsys.readouterr().err
+def _evaluate(argv, tmp_path):
+    report = tmp_path / "report.json"
+    assert main(["evaluate", *argv, "--no-progress", "--json", str(report)]) == 0
+    return json.loads(report.read_text())
 
 
-@pytest.mark.parametrize("argv, words", [
-    (["--edge-distances", "10,5"], "increasing positive distances"),
-    (["--edge-distances", "near"], "comma-separated distances"),
-    (["--away", "0"], "a positive distance"),
-    (["--away", "far"], "a positive distance"),
-    (["--border-distances", "32,16"], "increasing positive distances"),
-])
-def test_the_tool_refuses_bad_distances(argv, words, capsys):
-    with pytest.raises(SystemExit):
-        _tool().main(argv)
-    assert words in capsys.readouterr().err
+def test_the_command_pools_every_region_group_over_the_dataset(tmp_path, capsys):
+    report = _evaluate(["--dataset", "synthetic", "--length", "2", "--method", "sgbm", "--regions"],
+                       tmp_path)
+    regions, overall = report["regions"], report["summary"]["all"]
+    assert list(regions) == ["structure", "border", "occlusion"]  # synthetic scenes mark occlusions
+    assert list(regions["structure"]) == list(REGIONS)
+    assert list(regions["occlusion"]) == ["occluded", "non-occluded"]
+    for group in regions.values():
+        # Each group splits the pixels the table scores; pooled back, it gives the table's EPE.
+        assert sum(row["pixels"] for row in group.values()) == overall["pixels"]
+        assert sum(row["share"] for row in group.values()) == pytest.approx(1.0)
+        pooled = sum(row["epe"] * row["pixels"] for row in group.values() if row["pixels"]) / overall["pixels"]
+        assert pooled == pytest.approx(overall["epe"], rel=1e-9)
+    assert regions["occlusion"]["non-occluded"]["epe"] == pytest.approx(report["summary"]["noc"]["epe"])
+    printed = capsys.readouterr().out
+    assert "errors by region | method sgbm" in printed and "\ndepth edges " in printed
+    assert "\nbottom < 16 " in printed and "\noccluded " in printed
 
 
-def test_the_tool_refuses_a_missing_checkpoint(tmp_path, capsys):
-    with pytest.raises(SystemExit):
-        _tool().main(["--checkpoint", str(tmp_path / "nothing.pt")])
-    assert "no such file" in capsys.readouterr().err
+def test_a_dataset_without_occlusion_masks_has_no_occlusion_rows(tmp_path):
+    from crl.data import write_pfm
+
+    predictions = tmp_path / "preds"
+    predictions.mkdir()
+    truth = skimage.data.stereo_motorcycle()[2]
+    write_pfm(predictions / "Motorcycle.pfm", np.where(np.isfinite(truth), truth, 0).astype(np.float32))
+    report = _evaluate(["--dataset", "motorcycle", "--method", str(predictions), "--regions"], tmp_path)
+    assert list(report["regions"]) == ["structure", "border"]
+    assert all(row["epe"] == 0.0 for group in report["regions"].values() for row in group.values())
+
+
+def test_the_command_refuses_regions_of_the_synthetic_splits(tmp_path, capsys):
+    assert main(["evaluate", "--dataset", "synthetic-splits", "--root", str(tmp_path), "--method",
+                 "sgbm", "--regions"]) == 2
+    error = capsys.readouterr().err
+    assert error.count("\n") == 1
+    assert "--regions: not with --dataset synthetic-splits" in error

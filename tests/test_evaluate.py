@@ -92,9 +92,16 @@ def test_checkpoint_method_goes_through_crl_inference(tmp_path, monkeypatch):
         main(["evaluate", "--dataset", "motorcycle", "--method", str(checkpoint), "--no-progress"])
     calls = []
 
+    class Predictor:  # what crl evaluate reads of crl.inference's: its stages
+        stage_blobs = ["pr_s1", "pr_s2"]
+
+        def predict(self, left, right):
+            return types.SimpleNamespace(stages={blob: torch.full((1, *left.shape[-2:]), 30.0)
+                                                 for blob in self.stage_blobs})
+
     def load_predictor(path, device="cpu"):
         calls.append((path, device))
-        return lambda left, right: torch.full((1, *left.shape[-2:]), 30.0)
+        return Predictor()
 
     fake = types.ModuleType("crl.inference")
     fake.load_predictor = load_predictor

@@ -7,13 +7,26 @@ sample's name or any trailing part of it: FOLDER/NAME.png, .pfm, FOLDER/disp_0/N
 (KITTI submission layout) or FOLDER/NAME/disp0.pfm (Middlebury SDK layout). Figures are
 pooled over all pixels of all images as the KITTI devkit does; --per-image averages per
 image instead. Middlebury 2014 is scored at quarter scale unless --downscale says otherwise.
+
+`default` names the shipped model and `stage1:MODEL` stage 1's map of a cascade (MODEL a
+file or `default`). --compare A B scores two methods on the same pairs and prints B minus A
+(EPE, 3PE) with a 95% interval from a paired bootstrap over square tiles of the pairs
+(crl.metrics.paired): the same tiles for both, so the interval speaks of which parts of
+these pictures were scored, not of another training run. --regions adds the error by region:
+depth edges, surfaces steep in y, weak texture and the rest (crl.metrics.regions), the image
+borders by side, and the occluded pixels where the dataset marks them. --dataset sanity
+scores pairs whose disparity is known by construction (identical views, a view beside its
+copy shifted 8, 24, 40 px; crl.data.sanity). --dataset synthetic-splits scores the nine
+held-out synthetic test splits (crl.data.held_out), rendered into --root on first use.
 """
 
+import dataclasses
 import json
 import math
 from pathlib import Path
 
-DATASETS = ("flyingthings3d", "kitti2015", "middlebury0506", "middlebury2014", "motorcycle", "synthetic")
+DATASETS = ("flyingthings3d", "kitti2015", "middlebury0506", "middlebury2014", "motorcycle", "sanity",
+            "synthetic", "synthetic-splits")
 # The split each dataset is evaluated on unless --split says otherwise.
 DEFAULT_SPLITS = {
     "flyingthings3d": "test",
@@ -21,8 +34,12 @@ DEFAULT_SPLITS = {
     "middlebury0506": "val",
     "middlebury2014": "all",
     "motorcycle": "all",
+    "sanity": "all",
     "synthetic": "test",
+    "synthetic-splits": "all nine",
 }
+SPLITS_ROOT = "runs/test_splits"  # synthetic-splits: where they are rendered unless --root says
+TILE, RESAMPLES = 32, 2000
 NEEDS_ROOT = ("flyingthings3d", "kitti2015", "middlebury0506", "middlebury2014")
 
 HELP = "score a method (sgbm, a model, a folder of maps) on a dataset"
@@ -32,17 +49,44 @@ EPILOG = """examples:
   crl evaluate --dataset kitti2015 --root /data/kitti2015 --method runs/crl/5_0K/model_final.pt
   crl infer --left 'MiddEval3/trainingQ/*/im0.png' --right 'MiddEval3/trainingQ/*/im1.png' --output preds/
   crl evaluate --dataset middlebury2014 --root MiddEval3/trainingQ --method preds/
+  crl evaluate --dataset motorcycle --method default --regions
+  crl evaluate --dataset motorcycle --compare stage1:default default
+  crl evaluate --dataset middlebury0506 --root ../shared/data/middlebury0506 --compare sgbm default --tile 64
+  crl evaluate --dataset sanity --method default
+  crl evaluate --dataset synthetic-splits --method default --split first,curved
 """
+
+
+def scene_size(text):
+    """--size HxW, parsed as every command parses a size (imported late: --help stays quick)."""
+    from crl.util.size_text import parse_size_text
+
+    return parse_size_text(text, None, example="320x640")
+
+
+scene_size.__name__ = "size"  # how argparse names the type in its own messages
 
 
 def add_arguments(parser):
     parser.add_argument("--dataset", required=True, choices=DATASETS)
-    parser.add_argument("--root", help="dataset directory (not needed for motorcycle and synthetic)")
+    parser.add_argument("--root", help="dataset directory (not needed for motorcycle, sanity and "
+                                       f"synthetic; synthetic-splits: where the splits are rendered, "
+                                       f"default {SPLITS_ROOT})")
     parser.add_argument(
         "--split",
-        help="dataset split (default: " + ", ".join(f"{k} {v}" for k, v in DEFAULT_SPLITS.items()) + ")",
+        help="dataset split (default: " + ", ".join(f"{k} {v}" for k, v in DEFAULT_SPLITS.items())
+        + "); synthetic-splits: comma-separated split names, e.g. first,curved",
     )
-    parser.add_argument("--method", required=True, help="sgbm | CHECKPOINT | PREDICTIONS_DIR")
+    parser.add_argument("--method", help="sgbm | CHECKPOINT | default | stage1:MODEL | PREDICTIONS_DIR")
+    parser.add_argument("--compare", nargs=2, metavar=("A", "B"),
+                        help="instead of --method: score two methods on the same pairs and print B "
+                             "minus A with its paired bootstrap interval")
+    parser.add_argument("--tile", type=int, help=f"--compare: tile side in px (default {TILE})")
+    parser.add_argument("--resamples", type=int,
+                        help=f"--compare: bootstrap draws of the tiles (default {RESAMPLES})")
+    parser.add_argument("--regions", action="store_true",
+                        help="also the error by region: depth edges, steep in y, weak texture, the "
+                             "rest; the image borders; occlusions where the dataset has them")
     parser.add_argument("--json", help="write the figures (pooled and per image) to this JSON file")
     parser.add_argument(
         "--save-maps", metavar="DIR", help="write colourised disparity, gt and error maps here"
@@ -61,7 +105,11 @@ def add_arguments(parser):
     parser.add_argument(
         "--render-pass", default="cleanpass", choices=("cleanpass", "finalpass"), help="flyingthings3d pass"
     )
-    parser.add_argument("--length", type=int, default=100, help="synthetic: number of samples")
+    parser.add_argument("--length", type=int,
+                        help="synthetic: number of samples (default 100); synthetic-splits: scenes a "
+                             "split (default 16)")
+    parser.add_argument("--size", type=scene_size,
+                        help="synthetic-splits: HEIGHTxWIDTH of the scenes (default 320x640)")
     parser.add_argument("--seed", type=int, default=0, help="synthetic: seed")
     parser.add_argument("--limit", type=int, help="score only the first N samples")
     parser.add_argument("--confidence", action="store_true",
@@ -76,18 +124,48 @@ def check_arguments(args):
     """ValueError for what the flags cannot mean together, before any data are read."""
     from crl.cli.outputs import check_output_file, check_output_folder
 
+    if (args.method is None) == (args.compare is None):
+        raise ValueError("give --method M or --compare A B, one of the two")
     if args.dataset in NEEDS_ROOT and not args.root:
         raise ValueError(f"--dataset {args.dataset} needs --root")
     if args.root and not Path(args.root).is_dir():
         what = "is a file, not a folder" if Path(args.root).exists() else "no such folder"
-        raise ValueError(f"--root {args.root}: {what}")
+        if args.dataset != "synthetic-splits" or Path(args.root).exists():  # splits: made on first use
+            raise ValueError(f"--root {args.root}: {what}")
+    for flag, value in (("--tile", args.tile), ("--resamples", args.resamples)):
+        if value is not None and args.compare is None:
+            raise ValueError(f"{flag}: only with --compare A B")
+        if value is not None and value < 1:
+            raise ValueError(f"{flag} {value}: expected a positive whole number")
+    for flag, value in (("--length", args.length), ("--limit", args.limit)):
+        if value is not None and value < 1:
+            raise ValueError(f"{flag} {value}: expected at least 1")
+    if args.size is not None and args.dataset != "synthetic-splits":
+        raise ValueError(f"--size: only with --dataset synthetic-splits, not {args.dataset}")
+    check_mode(args)
     if args.json:
         check_output_file(args.json, "--json")
     if args.save_maps:
         check_output_folder(args.save_maps, "--save-maps")
-    if args.confidence and not Path(args.method).is_dir():
+    if args.confidence and not (args.method and Path(args.method).is_dir()):
         raise ValueError(f"--confidence: needs --method PREDICTIONS_DIR written by crl infer "
-                         f"--confidence, found {args.method}")
+                         f"--confidence, found {args.method or '--compare'}")
+
+
+def check_mode(args):
+    """What --compare and --dataset synthetic-splits cannot be combined with."""
+    if args.compare is not None and args.save_maps:
+        raise ValueError("--save-maps: one method's maps at a time, not with --compare")
+    if args.dataset != "synthetic-splits":
+        return
+    from crl.data.held_out import split_names
+
+    split_names(args.split)  # names a bad split before anything is rendered
+    for flag, given in (("--compare", args.compare), ("--regions", args.regions),
+                        ("--save-maps", args.save_maps), ("--confidence", args.confidence)):
+        if given:
+            raise ValueError(f"{flag}: not with --dataset synthetic-splits; score one split's folder "
+                             f"with --dataset flyingthings3d --root SPLITS/NAME --split test")
 
 
 def build_dataset(args):
@@ -97,7 +175,7 @@ def build_dataset(args):
     options = {
         "flyingthings3d": {"render_pass": args.render_pass, "progress": not args.no_progress},
         "middlebury2014": {"downscale": args.downscale},
-        "synthetic": {"length": args.length, "seed": args.seed},
+        "synthetic": {"length": 100 if args.length is None else args.length, "seed": args.seed},
     }.get(args.dataset, {})
     dataset = make_dataset(args.dataset, args.root, split, **options)
     # Middlebury says which scale it is scored at (and whether the files were already so).
@@ -133,14 +211,53 @@ def _json_safe(value):
 
 
 def score(args) -> dict:
-    """Score args.method on the dataset, print the table (and write --json); the report."""
+    """Score args.method (or both --compare methods) on the dataset, print the tables (and
+    write --json); the report."""
     check_arguments(args)
+    if args.dataset == "synthetic-splits":
+        report = score_splits(args)
+    elif args.compare is not None:
+        report = compare_methods(args)
+    else:
+        report = score_method(args)
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        with open(args.json, "w", encoding="utf-8") as handle:
+            json.dump(_json_safe(report), handle, indent=2)
+    return report
+
+
+def _num_disparities(args):
+    return None if args.max_disp is None else int(math.ceil(args.max_disp))
+
+
+def _reduction(args):
+    return "mean over images" if args.per_image else "pooled over pixels"
+
+
+def _heading(args, dataset, split, scale):
+    at = f", {scale}" if scale else ""
+    return f"{args.dataset} ({split}, {len(dataset)} images{at})"
+
+
+def _report(args, dataset, split, scale):
+    return {"dataset": args.dataset, "split": split, "images": len(dataset),
+            "max_disparity": args.max_disp, "scale": scale,
+            "reduction": "per_image" if args.per_image else "pooled"}
+
+
+def score_method(args) -> dict:
+    """The table of one --method (with --regions, --confidence and the sanity readings)."""
     from crl.baselines import resolve_method
     from crl.metrics import evaluate, format_table
+    from crl.metrics.readings import Readings, format_readings
+    from crl.metrics.regions import RegionErrors
+    from crl.metrics.report import format_regions
 
     dataset, split, scale = build_dataset(args)
-    num_disparities = None if args.max_disp is None else int(math.ceil(args.max_disp))
-    method = resolve_method(args.method, num_disparities=num_disparities, device=args.device)
+    method = resolve_method(args.method, num_disparities=_num_disparities(args), device=args.device)
+    regions = RegionErrors(args.max_disp) if args.regions else None
+    readings = Readings() if args.dataset == "sanity" else None
     accumulator = evaluate(
         dataset,
         method,
@@ -148,33 +265,91 @@ def score(args) -> dict:
         maps_dir=args.save_maps,
         progress=not args.no_progress,
         description=f"{args.dataset}/{split}",
+        observers=[observer for observer in (regions, readings) if observer is not None],
     )
     summary = accumulator.summary(per_image=args.per_image)
-    reduction = "mean over images" if args.per_image else "pooled over pixels"
-    at = f", {scale}" if scale else ""
-    title = f"{args.dataset} ({split}, {len(dataset)} images{at}) | method {args.method} | {reduction}"
-    print(format_table(summary, title))
-    report = {
-        "dataset": args.dataset,
-        "split": split,
-        "method": args.method,
-        "images": len(dataset),
-        "max_disparity": args.max_disp,
-        "scale": scale,
-        "reduction": "per_image" if args.per_image else "pooled",
-        "summary": summary,
-        "per_image": accumulator.per_image(),
-    }
+    heading = _heading(args, dataset, split, scale)
+    print(format_table(summary, f"{heading} | method {args.method} | {_reduction(args)}"))
+    report = {**_report(args, dataset, split, scale), "method": args.method, "summary": summary,
+              "per_image": accumulator.per_image()}
+    if readings is not None:
+        report["readings"] = readings.rows
+        print(format_readings(readings.rows))
+    if regions is not None:
+        report["regions"] = regions.summary()
+        print(format_regions(report["regions"], f"errors by region | method {args.method}"))
     if args.confidence:
         from crl.metrics.sparsification import format_curve
 
         report["confidence"] = confidence_curve(dataset, method, args.max_disp)
         print(format_curve(report["confidence"]))
-    if args.json:
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        with open(args.json, "w", encoding="utf-8") as handle:
-            json.dump(_json_safe(report), handle, indent=2)
     return report
+
+
+def compare_methods(args) -> dict:
+    """Both --compare methods' tables, and B minus A with its bootstrap interval."""
+    from crl.baselines import resolve_method
+    from crl.metrics import format_table
+    from crl.metrics.evaluation import compare
+    from crl.metrics.report import format_difference, format_regions
+
+    dataset, split, scale = build_dataset(args)
+    models = {}  # a model named twice (stage1:M and M) is loaded and run once
+    names = tuple(args.compare)
+    if names[0] == names[1]:
+        raise ValueError(f"--compare {names[0]} {names[1]}: the same method twice")
+    methods = {name: resolve_method(name, num_disparities=_num_disparities(args), device=args.device,
+                                    models=models) for name in names}
+    tile = args.tile or TILE
+    resamples = args.resamples or RESAMPLES
+    comparison = compare(dataset, methods, max_disparity=args.max_disp, tile=tile, resamples=resamples,
+                         progress=not args.no_progress, description=f"{args.dataset}/{split}",
+                         regions=args.regions)
+    heading = _heading(args, dataset, split, scale)
+    report = {**_report(args, dataset, split, scale), "methods": list(names), "summary": {},
+              "per_image": {}, "tile": tile, "resamples": resamples}
+    for name, accumulator in comparison.accumulators.items():
+        report["summary"][name] = accumulator.summary(per_image=args.per_image)
+        report["per_image"][name] = accumulator.per_image()
+        print(format_table(report["summary"][name], f"{heading} | method {name} | {_reduction(args)}"))
+    if comparison.regions is not None:
+        report["regions"] = {name: regions.summary() for name, regions in comparison.regions.items()}
+        for name, regions in report["regions"].items():
+            print(format_regions(regions, f"errors by region | method {name}"))
+    report["difference"] = dataclasses.asdict(comparison.difference)
+    print(format_difference(comparison.difference, *names, tile))
+    return report
+
+
+def score_splits(args) -> dict:
+    """One row a held-out synthetic test split (crl.data.held_out), rendered on first use."""
+    from crl.baselines import resolve_method
+    from crl.data import make_dataset
+    from crl.data.held_out import COUNT, SIZE, render_split, split_names
+    from crl.metrics import evaluate, format_table
+
+    root = Path(args.root or SPLITS_ROOT)
+    names = split_names(args.split)
+    count = args.length or COUNT
+    size = args.size or SIZE
+    method = resolve_method(args.method, num_disparities=_num_disparities(args), device=args.device)
+    summaries, per_image = {}, {}
+    for name in names:
+        folder = render_split(root, name, count, size)
+        dataset = make_dataset("flyingthings3d", str(folder), "test", progress=False)
+        if args.limit is not None:
+            dataset = _Prefix(dataset, args.limit)
+        accumulator = evaluate(dataset, method, max_disparity=args.max_disp,
+                               progress=not args.no_progress, description=f"{args.dataset}/{name}")
+        summaries[name] = accumulator.summary(per_image=args.per_image)["all"]
+        per_image[name] = accumulator.per_image()
+    title = (f"synthetic test splits ({count} scenes each, {size[0]} x {size[1]}, {root}) | "
+             f"method {args.method} | {_reduction(args)}")
+    print(format_table(summaries, title, order=names, label="split"))
+    return {"dataset": args.dataset, "splits": names, "root": str(root), "count": count,
+            "size": list(size), "method": args.method, "max_disparity": args.max_disp,
+            "reduction": "per_image" if args.per_image else "pooled", "summary": summaries,
+            "per_image": per_image}
 
 
 def confidence_curve(dataset, predictions, max_disparity=None) -> dict:

@@ -5,7 +5,8 @@ dicts with `left`, `right` (float32 3 x H x W RGB in [0, 1]), `disparity` (float
 1 x H x W, positive, NaN = invalid), optional masks and `name`. See docs/data.md.
 """
 
-from crl.data import flyingthings3d, kitti2015, middlebury0506, middlebury2014, motorcycle, synthetic  # noqa: F401 -- register
+from crl.data import (  # noqa: F401 -- register
+    flyingthings3d, kitti2015, middlebury0506, middlebury2014, motorcycle, sanity, synthetic)
 from crl.data.augment import Compose, DispNetAugment, RandomCrop, VerticalFlip
 from crl.data.calibration import StereoCalibration
 from crl.data.errors import StereoDataError

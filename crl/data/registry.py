@@ -36,7 +36,7 @@ def make_dataset(name: str, root=None, split: str = "train", **kwargs) -> Datase
     Args:
         name: one of `dataset_names()`: flyingthings3d, kitti2015, middlebury0506,
             middlebury2014,
-            motorcycle, synthetic.
+            motorcycle, sanity, synthetic.
         root: the dataset's directory on disk (ignored by motorcycle and synthetic).
         split: "train", "val", "test" or "all" (what each dataset accepts is in
             docs/data.md).

@@ -2,7 +2,7 @@
 
 Each set is a list of `python -m crl.data.write_synthetic` flags, named by the training
 mode of tools/train_default_model.sh that renders it (`--scenes NAME` there and in
-write_synthetic). tools/score_splits.py renders its held-out test splits from the same
+write_synthetic). crl.data.held_out renders the held-out test splits from the same
 sets, so a split tests the scenes its mode trained on. Each later set adds to one before it.
 """
 

@@ -4,7 +4,7 @@ from crl.metrics.accumulator import ErrorCounts, MetricAccumulator, count_errors
 from crl.metrics.errors import bad_pixel_rate, d1_error, d1_outliers, end_point_error, valid_mask
 from crl.metrics.evaluation import evaluate
 from crl.metrics.report import format_table
-from crl.metrics.visualize import colourise_disparity, colourise_error, colourise_error_change
+from crl.metrics.visualize import colourise_disparity, colourise_error
 
 __all__ = [
     "ErrorCounts",
@@ -12,7 +12,6 @@ __all__ = [
     "bad_pixel_rate",
     "colourise_disparity",
     "colourise_error",
-    "colourise_error_change",
     "count_errors",
     "d1_error",
     "d1_outliers",

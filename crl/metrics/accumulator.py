@@ -2,6 +2,10 @@
 
 The devkit sums outlier and pixel counts over all images before dividing, so large
 images weigh more; `per_image=True` in `summary` averages per-image figures instead.
+Every EPE and bad-tau rate of crl (the evaluation table, errors by region, the paired
+bootstrap) is counted by `count_errors` and divided by `pooled_epe` / `pooled_rate`, so the
+figures agree wherever they are printed.
+
 Regions: "all" (every pixel with gt) and "noc" (non-occluded, when a `noc_mask` is
 given); each is split into background / foreground when an object mask is given
 (KITTI obj_map > 0 = foreground), giving D1-bg, D1-fg and D1-all.
@@ -12,44 +16,64 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import numpy as np
 import torch
 
-from crl.metrics.errors import d1_outliers, scored_errors
+from crl.metrics.errors import d1_outliers, signed_errors
 
 PARTS = ("bg", "fg")
 
 
 @dataclasses.dataclass
 class ErrorCounts:
-    """Sums over pixels: count, sum of |error|, bad-tau counts, D1 outlier count."""
+    """Sums over pixels: count, sum of |error|, of the signed error (pred - gt), bad-tau
+    counts, D1 outlier count."""
 
     pixels: int = 0
     abs_error: float = 0.0
     bad: dict = dataclasses.field(default_factory=dict)
     d1: int = 0
+    signed_error: float = 0.0
 
     def add(self, other: "ErrorCounts") -> None:
         self.pixels += other.pixels
         self.abs_error += other.abs_error
+        self.signed_error += other.signed_error
         for threshold, count in other.bad.items():
             self.bad[threshold] = self.bad.get(threshold, 0) + count
         self.d1 += other.d1
 
 
-def count_errors(pred: torch.Tensor, gt: torch.Tensor, mask: torch.Tensor,
+def count_errors(pred: torch.Tensor, gt: torch.Tensor, mask: torch.Tensor | None,
                  thresholds: tuple[float, ...], max_disparity: float | None = None) -> ErrorCounts:
-    """Error counts of one image over `mask` (bool, like gt)."""
-    error, scored_gt = scored_errors(pred, gt, mask, max_disparity)
+    """Error counts of one image over `mask` (bool, like gt; None: every pixel with gt)."""
+    signed, scored_gt = signed_errors(pred, gt, mask, max_disparity)
+    error = signed.abs()
     return ErrorCounts(
         pixels=int(error.numel()),
         abs_error=float(error.sum()),
         bad={t: int((error > t).sum()) for t in thresholds},
         d1=int(d1_outliers(error, scored_gt).sum()),
+        signed_error=float(signed.sum()),
     )
 
 
-def _rate(count: int, pixels: int) -> float:
-    return 100.0 * count / pixels if pixels else math.nan
+def _pooled(total, pixels, scale):
+    pixels = np.asarray(pixels, np.float64)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        result = np.where(pixels > 0, scale * np.asarray(total, np.float64) / pixels, np.nan)
+    return float(result) if result.ndim == 0 else result
+
+
+def pooled_epe(abs_error, pixels):
+    """EPE (px) of pooled sums: the summed |error| over the pixel count; NaN without pixels.
+    Numbers or arrays (the bootstrap divides many resampled sums at once)."""
+    return _pooled(abs_error, pixels, 1.0)
+
+
+def pooled_rate(count, pixels):
+    """A bad-tau or D1 rate (%) of pooled counts; NaN without pixels. Numbers or arrays."""
+    return _pooled(count, pixels, 100.0)
 
 
 def figures(counts: dict[str, ErrorCounts], thresholds: tuple[float, ...]) -> dict:
@@ -57,13 +81,13 @@ def figures(counts: dict[str, ErrorCounts], thresholds: tuple[float, ...]) -> di
     total = ErrorCounts()
     for part in counts.values():
         total.add(part)
-    result = {"epe": total.abs_error / total.pixels if total.pixels else math.nan}
+    result = {"epe": pooled_epe(total.abs_error, total.pixels)}
     for threshold in thresholds:
-        result[f"bad{threshold:g}"] = _rate(total.bad.get(threshold, 0), total.pixels)
-    result["d1"] = _rate(total.d1, total.pixels)
+        result[f"bad{threshold:g}"] = pooled_rate(total.bad.get(threshold, 0), total.pixels)
+    result["d1"] = pooled_rate(total.d1, total.pixels)
     for part in PARTS:
         if part in counts:
-            result[f"d1_{part}"] = _rate(counts[part].d1, counts[part].pixels)
+            result[f"d1_{part}"] = pooled_rate(counts[part].d1, counts[part].pixels)
     result["pixels"] = total.pixels
     return result
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import torch
 
+THREE_PE = 3.0  # px: CRL's 3PE is bad-3, the share of pixels off by more (Pang et al. 2017, Sec. 4)
 D1_ABSOLUTE = 3.0  # KITTI 2015 outlier: |error| > 3 px ...
 D1_RELATIVE = 0.05  # ... and > 5% of |gt| (devkit evaluate_scene_flow)
 
@@ -39,9 +40,9 @@ def valid_mask(
     return valid
 
 
-def scored_errors(pred: torch.Tensor, gt: torch.Tensor, mask: torch.Tensor | None = None,
+def signed_errors(pred: torch.Tensor, gt: torch.Tensor, mask: torch.Tensor | None = None,
                   max_disparity: float | None = None) -> tuple[torch.Tensor, torch.Tensor]:
-    """(|pred - gt|, gt) at the scored pixels, as flat float64 tensors."""
+    """(pred - gt, gt) at the scored pixels, as flat float64 tensors."""
     _check_shapes(pred, gt, mask)
     valid = valid_mask(gt, mask, max_disparity)
     scored_pred = pred[valid].double()
@@ -51,7 +52,14 @@ def scored_errors(pred: torch.Tensor, gt: torch.Tensor, mask: torch.Tensor | Non
             f"pred is NaN or inf at {bad} scored pixel(s); fill invalid predictions before scoring"
         )
     scored_gt = gt[valid].double()
-    return (scored_pred - scored_gt).abs(), scored_gt
+    return scored_pred - scored_gt, scored_gt
+
+
+def scored_errors(pred: torch.Tensor, gt: torch.Tensor, mask: torch.Tensor | None = None,
+                  max_disparity: float | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+    """(|pred - gt|, gt) at the scored pixels, as flat float64 tensors."""
+    error, scored_gt = signed_errors(pred, gt, mask, max_disparity)
+    return error.abs(), scored_gt
 
 
 def end_point_error(pred: torch.Tensor, gt: torch.Tensor, mask: torch.Tensor | None = None,
@@ -61,7 +69,7 @@ def end_point_error(pred: torch.Tensor, gt: torch.Tensor, mask: torch.Tensor | N
     return error.mean() if error.numel() else torch.tensor(float("nan"), dtype=torch.float64)
 
 
-def bad_pixel_rate(pred: torch.Tensor, gt: torch.Tensor, threshold: float = 3.0,
+def bad_pixel_rate(pred: torch.Tensor, gt: torch.Tensor, threshold: float = THREE_PE,
                    mask: torch.Tensor | None = None,
                    max_disparity: float | None = None) -> torch.Tensor:
     """bad-tau: percent of scored pixels with |pred - gt| > threshold (tau = 3 is CRL's 3PE)."""

@@ -5,23 +5,24 @@
 - weak texture: off both, a grey-level gradient under 2/255 (nothing to match);
 - the rest: textured, fronto-parallel or mildly slanted surfaces.
 
-tools/scene_statistics.py uses the same thresholds, so a region's share here and the
-statistics of the training scenes speak of the same pixels.
+`border_bands` splits them by the image side they are nearest and their distance from it: a
+net's convolutions see their zero padding there, and what it has learned of scenes' borders
+(the bottom rows are mostly floor, the nearest surface) shows as a bias (the mean signed
+error) at one side. `edge_distance` gives each pixel's distance from the nearest depth edge.
 
-`disparity_bands` splits the same pixels by their true disparity instead (far to near), and
-each region's `bias` (the mean signed error) tells a net that reads far surfaces too near and
-near ones too far (a squeeze toward the middle of the range) from one that is only noisy.
-`edge_distance_bands` splits them by their distance from the nearest depth edge: a map
-smoothed across its edges is off near them and right far from them. `border_bands` splits
-them by the image side they are nearest and their distance from it: a net's convolutions see
-their zero padding there, and what it has learned of scenes' borders (the bottom rows are
-mostly floor, the nearest surface) shows as a bias at one side.
+`RegionErrors` pools the regions, the border bands and (where the dataset marks them) the
+occluded pixels over a dataset: `crl evaluate --regions`. Every figure is counted by
+crl.metrics.accumulator.count_errors, as the evaluation table's are.
 """
 
 from __future__ import annotations
 
 import cv2
 import numpy as np
+import torch
+
+from crl.metrics.accumulator import ErrorCounts, count_errors, pooled_epe, pooled_rate
+from crl.metrics.errors import THREE_PE
 
 EDGE_STEP = 1.0  # px between neighbours: a depth edge
 STEEP_RISE = 0.1  # px a row: a surface that comes nearer row by row
@@ -32,7 +33,7 @@ REGIONS = ("depth edges", "steep in y", "weak texture", "rest")
 def _steps(disparity: np.ndarray):
     """|d(x+1) - d(x)| and |d(y+1) - d(y)| at each pixel (0 at the last column / row and
     wherever either side has no ground truth)."""
-    values = np.where(np.isfinite(disparity) & (disparity > 0), disparity, np.nan)
+    values = np.where(np.isfinite(disparity), disparity, np.nan)
     across, down = np.zeros(values.shape, np.float32), np.zeros(values.shape, np.float32)
     across[:, :-1] = np.nan_to_num(np.abs(np.diff(values, axis=1)))
     down[:-1, :] = np.nan_to_num(np.abs(np.diff(values, axis=0)))
@@ -48,12 +49,12 @@ def grey_gradient(view: np.ndarray) -> np.ndarray:
 
 
 def region_masks(view: np.ndarray, disparity: np.ndarray, radius: int = 2) -> dict[str, np.ndarray]:
-    """{region: H x W bool} for an H x W x 3 view in [0, 1] and its H x W ground truth (0 or
-    non-finite where there is none). The regions are disjoint and cover every pixel with
+    """{region: H x W bool} for an H x W x 3 view in [0, 1] and its H x W ground truth (NaN or
+    inf where there is none). The regions are disjoint and cover every pixel with
     ground truth."""
     if view.shape[:2] != disparity.shape:
         raise ValueError(f"region_masks: view {view.shape[:2]} and disparity {disparity.shape} differ in size")
-    valid = np.isfinite(disparity) & (disparity > 0)
+    valid = np.isfinite(disparity)
     across, down = _steps(disparity)
     edge = (across > EDGE_STEP) | (down > EDGE_STEP)
     size = 2 * radius + 1
@@ -69,25 +70,6 @@ def valid_band_edges(edges) -> bool:
     return bool(edges) and edges[0] > 0 and all(b > a for a, b in zip(edges, edges[1:]))
 
 
-def _bands(values: np.ndarray, valid: np.ndarray, edges, caller: str) -> dict[str, np.ndarray]:
-    """{band: H x W bool} of the `valid` pixels split at the increasing `edges` of `values`."""
-    edges = [float(edge) for edge in edges]
-    if not valid_band_edges(edges):
-        raise ValueError(f"{caller}: expected increasing positive edges, got {edges}")
-    values = np.where(valid, values, 0.0)
-    bounds = [0.0, *edges, np.inf]
-    names = [f"< {edges[0]:g}", *(f"{a:g}-{b:g}" for a, b in zip(edges, edges[1:])), f">= {edges[-1]:g}"]
-    return {name: valid & (values >= low) & (values < high)
-            for name, low, high in zip(names, bounds, bounds[1:])}
-
-
-def disparity_bands(truth: np.ndarray, edges) -> dict[str, np.ndarray]:
-    """{band: H x W bool} of the pixels with ground truth, split at the increasing disparities
-    `edges` (px): "< e1", "e1-e2", ..., ">= en". The bands are disjoint and cover them all."""
-    valid = np.isfinite(truth) & (truth > 0)
-    return _bands(truth, valid, edges, "disparity_bands")
-
-
 def edge_distance(truth: np.ndarray) -> np.ndarray:
     """H x W float32: each pixel's distance (px) from the nearest depth edge of the ground
     truth (a neighbour pair more than EDGE_STEP apart; as large as the image where there is none)."""
@@ -96,13 +78,6 @@ def edge_distance(truth: np.ndarray) -> np.ndarray:
     if not edge.any():
         return np.full(truth.shape, float(max(truth.shape)), np.float32)
     return cv2.distanceTransform((~edge).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
-
-
-def edge_distance_bands(truth: np.ndarray, edges) -> dict[str, np.ndarray]:
-    """{band: H x W bool} of the pixels with ground truth, split at the increasing distances
-    `edges` (px) from the nearest depth edge: "< e1", ..., ">= en"; disjoint, covering them all."""
-    valid = np.isfinite(truth) & (truth > 0)
-    return _bands(edge_distance(truth), valid, edges, "edge_distance_bands")
 
 
 BORDER_SIDES = ("top", "bottom", "left", "right")
@@ -122,7 +97,7 @@ def border_bands(truth: np.ndarray, edges) -> dict[str, np.ndarray]:
     distances = np.stack([rows, height - 1 - rows, columns, width - 1 - columns])
     nearest = distances.argmin(axis=0)
     distance = distances.min(axis=0)
-    valid = np.isfinite(truth) & (truth > 0)
+    valid = np.isfinite(truth)
     bounds = [0.0, *edges]
     names = [f"< {edges[0]:g}", *(f"{a:g}-{b:g}" for a, b in zip(edges, edges[1:]))]
     bands = {}
@@ -133,20 +108,64 @@ def border_bands(truth: np.ndarray, edges) -> dict[str, np.ndarray]:
     return bands
 
 
-def errors_by_region(disparity: np.ndarray, truth: np.ndarray, masks: dict[str, np.ndarray]) -> dict:
-    """{region: {"share", "epe", "three_pe", "bias"}} of a predicted H x W disparity; share is
-    the region's fraction of the pixels with ground truth, 3PE in percent, bias the mean of
+def region_figures(counts: dict[str, ErrorCounts]) -> dict:
+    """{region: {"share", "epe", "bad3", "bias", "pixels"}} of pooled counts; share is the
+    region's fraction of all the regions' pixels, bad3 (3PE) in percent, bias the mean of
     prediction - truth (px; positive: read nearer than it is)."""
-    signed = disparity.astype(np.float64) - np.nan_to_num(truth)
-    error = np.abs(signed)
-    total = sum(int(mask.sum()) for mask in masks.values())
-    result = {}
-    for name, mask in masks.items():
-        count = int(mask.sum())
-        result[name] = {
-            "share": count / max(total, 1),
-            "epe": float(error[mask].mean()) if count else float("nan"),
-            "three_pe": 100.0 * float((error[mask] > 3.0).mean()) if count else float("nan"),
-            "bias": float(signed[mask].mean()) if count else float("nan"),
-        }
-    return result
+    total = sum(part.pixels for part in counts.values())
+    return {name: {"share": part.pixels / max(total, 1),
+                   "epe": pooled_epe(part.abs_error, part.pixels),
+                   "bad3": pooled_rate(part.bad.get(THREE_PE, 0), part.pixels),
+                   "bias": pooled_epe(part.signed_error, part.pixels),
+                   "pixels": part.pixels}
+            for name, part in counts.items()}
+
+
+def region_counts(disparity, truth, masks: dict, max_disparity: float | None = None) -> dict:
+    """{region: ErrorCounts} of a predicted map over each of `masks` (bool, the truth's shape;
+    arrays or tensors)."""
+    disparity, truth = (torch.as_tensor(np.asarray(value)) for value in (disparity, truth))
+    return {name: count_errors(disparity, truth, torch.as_tensor(np.asarray(mask)), (THREE_PE,),
+                               max_disparity)
+            for name, mask in masks.items()}
+
+
+def errors_by_region(disparity: np.ndarray, truth: np.ndarray, masks: dict[str, np.ndarray]) -> dict:
+    """region_figures of a predicted H x W disparity over each of `masks` (H x W bool)."""
+    return region_figures(region_counts(disparity, truth, masks))
+
+
+BORDER = 16.0  # px: RegionErrors' border bands
+
+
+def sample_regions(sample: dict, border: float = BORDER) -> dict[str, dict[str, np.ndarray]]:
+    """{group: {region: H x W bool}} of a dataset sample: "structure" (REGIONS), "border"
+    (border_bands at `border` px) and, where the sample has a noc_mask, "occlusion"."""
+    view = sample["left"].permute(1, 2, 0).numpy()
+    truth = sample["disparity"][0].numpy()
+    groups = {"structure": region_masks(view, truth), "border": border_bands(truth, [border])}
+    if "noc_mask" in sample:
+        valid = np.isfinite(truth)
+        visible = sample["noc_mask"][0].numpy()
+        groups["occlusion"] = {"occluded": valid & ~visible, "non-occluded": valid & visible}
+    return groups
+
+
+class RegionErrors:
+    """Errors by region pooled over every image of a dataset (`update` once per image)."""
+
+    def __init__(self, max_disparity: float | None = None, border: float = BORDER):
+        self.max_disparity, self.border = max_disparity, border
+        self.counts: dict[str, dict[str, ErrorCounts]] = {}
+
+    def update(self, sample: dict, prediction: torch.Tensor) -> None:
+        """prediction: 1 x H x W, the shape of sample["disparity"]."""
+        truth = sample["disparity"][0]
+        for group, masks in sample_regions(sample, self.border).items():
+            pooled = self.counts.setdefault(group, {})
+            for name, part in region_counts(prediction[0], truth, masks, self.max_disparity).items():
+                pooled.setdefault(name, ErrorCounts()).add(part)
+
+    def summary(self) -> dict:
+        """{group: region_figures}."""
+        return {group: region_figures(counts) for group, counts in self.counts.items()}

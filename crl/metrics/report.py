@@ -22,15 +22,42 @@ def _cell(key: str, value) -> str:
     return f"{value:>9.3f}" if key == "epe" else f"{value:>8.2f}%"
 
 
-def format_table(summary: dict, title: str) -> str:
-    """Rows are regions ("all", "noc"); rates in %, EPE in px; '-' where a figure is absent."""
+def format_table(summary: dict, title: str, order=None, label: str = "region") -> str:
+    """Rows are regions ("all", "noc"; or those of `order`, in its order); rates in %, EPE in
+    px; '-' where a figure is absent."""
     columns = [(key, name) for key, name in COLUMNS if any(key in row for row in summary.values())]
-    header = f"{'region':<8}" + "".join(f"{name:>9}" for _, name in columns) + f"{'pixels':>12}"
+    rows = order or ("all", "noc", *sorted(set(summary) - {"all", "noc"}))
+    width = max(8, *(len(row) + 2 for row in rows))
+    header = f"{label:<{width}}" + "".join(f"{name:>9}" for _, name in columns) + f"{'pixels':>12}"
     lines = [title, header, "-" * len(header)]
-    for region in ("all", "noc", *sorted(set(summary) - {"all", "noc"})):
+    for region in rows:
         if region not in summary:
             continue
         row = summary[region]
         cells = [_cell(key, row.get(key)) for key, _ in columns]
-        lines.append(f"{region:<8}" + "".join(cells) + f"{row.get('pixels', 0):>12d}")
+        lines.append(f"{region:<{width}}" + "".join(cells) + f"{row.get('pixels', 0):>12d}")
     return "\n".join(lines)
+
+
+def format_regions(summary: dict, title: str) -> str:
+    """RegionErrors.summary() as lines: one row a region, each group's shares adding to 100%."""
+    header = f"{'region':<16}{'share':>8}{'EPE':>9}{'3PE':>9}{'bias':>9}{'pixels':>12}"
+    lines = [title, header]
+    for regions in summary.values():
+        lines.append("-" * len(header))
+        for name, row in regions.items():
+            bias = f"{'-':>9}" if math.isnan(row["bias"]) else f"{row['bias']:>+9.3f}"
+            lines.append(f"{name:<16}{100 * row['share']:>7.1f}%{_cell('epe', row['epe'])}"
+                         f"{_cell('bad3', row['bad3'])}{bias}{row['pixels']:>12d}")
+    return "\n".join(lines)
+
+
+def format_difference(difference, a: str, b: str, tile: int, confidence: float = 0.95) -> str:
+    """A PairedDifference (b minus a) as two lines of text."""
+    low, high = difference.epe_interval
+    low3, high3 = difference.bad3_interval
+    level = f"{100 * confidence:g}%"
+    return (f"{b} minus {a}: EPE {difference.epe:+.3f} px ({level}: {low:+.3f} to {high:+.3f}), "
+            f"3PE {difference.bad3:+.2f} points ({level}: {low3:+.2f} to {high3:+.2f})\n"
+            f"paired bootstrap over {difference.tiles} tiles of {tile} x {tile} px: {b}'s EPE is "
+            f"lower in {100 * difference.share_b_better:.1f}% of the resamples")

@@ -51,19 +51,3 @@ def colourise_error(pred: torch.Tensor, gt: torch.Tensor) -> np.ndarray:
     rgb = ERROR_COLOURS[bins]
     rgb[~valid] = 0
     return rgb
-
-
-def colourise_error_change(error_before: np.ndarray, error_after: np.ndarray, saturate: float = 4.0) -> np.ndarray:
-    """Two H x W absolute-error maps of one pair -> H x W x 3 uint8 RGB: red where the second
-    is worse, green where it is better, brighter up to `saturate` px of change; black where
-    they agree or either is NaN (no ground truth)."""
-    if error_before.shape != error_after.shape:
-        raise ValueError(f"error maps differ in size: {error_before.shape} and {error_after.shape}")
-    if not saturate > 0:
-        raise ValueError(f"saturate must be > 0, got {saturate}")
-    change = np.nan_to_num(np.asarray(error_after, np.float64) - np.asarray(error_before, np.float64))
-    scaled = np.clip(change / saturate, -1.0, 1.0)
-    rgb = np.zeros(change.shape + (3,), np.uint8)
-    rgb[..., 0] = np.round(np.maximum(scaled, 0) * 255)
-    rgb[..., 1] = np.round(np.maximum(-scaled, 0) * 255)
-    return rgb
