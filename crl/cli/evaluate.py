@@ -57,16 +57,6 @@ EPILOG = """examples:
 """
 
 
-def scene_size(text):
-    """--size HxW, parsed as every command parses a size (imported late: --help stays quick)."""
-    from crl.util.size_text import parse_size_text
-
-    return parse_size_text(text, None, example="320x640")
-
-
-scene_size.__name__ = "size"  # how argparse names the type in its own messages
-
-
 def add_arguments(parser):
     parser.add_argument("--dataset", required=True, choices=DATASETS)
     parser.add_argument("--root", help="dataset directory (not needed for motorcycle, sanity and "
@@ -108,7 +98,7 @@ def add_arguments(parser):
     parser.add_argument("--length", type=int,
                         help="synthetic: number of samples (default 100); synthetic-splits: scenes a "
                              "split (default 16)")
-    parser.add_argument("--size", type=scene_size,
+    parser.add_argument("--size", metavar="HxW",
                         help="synthetic-splits: HEIGHTxWIDTH of the scenes (default 320x640)")
     parser.add_argument("--seed", type=int, default=0, help="synthetic: seed")
     parser.add_argument("--limit", type=int, help="score only the first N samples")
@@ -161,6 +151,7 @@ def check_mode(args):
     from crl.data.held_out import split_names
 
     split_names(args.split)  # names a bad split before anything is rendered
+    scene_size(args)
     for flag, given in (("--compare", args.compare), ("--regions", args.regions),
                         ("--save-maps", args.save_maps), ("--confidence", args.confidence)):
         if given:
@@ -208,6 +199,14 @@ def _json_safe(value):
     if isinstance(value, list):
         return [_json_safe(item) for item in value]
     return value
+
+
+def scene_size(args) -> tuple[int, int]:
+    """synthetic-splits: the scenes' (height, width), from --size HxW."""
+    from crl.data.held_out import SIZE
+    from crl.util.size_text import parse_size_text
+
+    return SIZE if args.size is None else parse_size_text(args.size, "--size", example="320x640")
 
 
 def score(args) -> dict:
@@ -325,13 +324,13 @@ def score_splits(args) -> dict:
     """One row a held-out synthetic test split (crl.data.held_out), rendered on first use."""
     from crl.baselines import resolve_method
     from crl.data import make_dataset
-    from crl.data.held_out import COUNT, SIZE, render_split, split_names
+    from crl.data.held_out import COUNT, render_split, split_names
     from crl.metrics import evaluate, format_table
 
     root = Path(args.root or SPLITS_ROOT)
     names = split_names(args.split)
     count = args.length or COUNT
-    size = args.size or SIZE
+    size = scene_size(args)
     method = resolve_method(args.method, num_disparities=_num_disparities(args), device=args.device)
     summaries, per_image = {}, {}
     for name in names:
@@ -343,7 +342,8 @@ def score_splits(args) -> dict:
                                progress=not args.no_progress, description=f"{args.dataset}/{name}")
         summaries[name] = accumulator.summary(per_image=args.per_image)["all"]
         per_image[name] = accumulator.per_image()
-    title = (f"synthetic test splits ({count} scenes each, {size[0]} x {size[1]}, {root}) | "
+    scenes = f"{count} scene{'s' if count > 1 else ''}"
+    title = (f"synthetic test splits ({scenes} each, {size[0]} x {size[1]}, {root}) | "
              f"method {args.method} | {_reduction(args)}")
     print(format_table(summaries, title, order=names, label="split"))
     return {"dataset": args.dataset, "splits": names, "root": str(root), "count": count,

@@ -1,7 +1,7 @@
 """The synthetic generator's scene knobs: their checks and their command-line flags, in one place.
 
-`SyntheticStereo`, `python -m crl.data.write_synthetic` and `tools/scene_statistics.py` take
-the same knobs; each refuses a bad value with the same words, naming the keyword or the flag.
+`SyntheticStereo` and `python -m crl.data.write_synthetic` take the same knobs; each refuses a
+bad value with the same words, naming the keyword or the flag.
 """
 
 from __future__ import annotations
