@@ -15,7 +15,7 @@ def files_of(root: Path) -> dict:
 
 def test_each_later_set_adds_to_the_one_before():
     # The recipe's progression: every set from ground on keeps the ground set's flags first.
-    for name in ("mixed", "tilted", "thin", "lens", "photos", "curved"):
+    for name in ("mixed", "thin", "lens", "photos", "curved"):
         assert scene_flags(name)[:4] == scene_flags("ground")
     assert scene_flags("curved")[:len(scene_flags("lens"))] == scene_flags("lens")
     assert scene_flags("photos")[:len(scene_flags("thin"))] == scene_flags("thin")

@@ -1,6 +1,5 @@
-"""The held-out synthetic test splits: one per kind of scene the default model's training
-modes render (crl.data.scene_sets, all but the tilted set, which no shipped pass trained on),
-from the plain scenes of the first runs to the curved, shaded ones of --curved and --long.
+"""The held-out synthetic test splits: one per named scene set (crl.data.scene_sets), from the
+plain scenes of the shipped model's first passes to the curved, shaded ones of its last.
 
 Each split is rendered (`python -m crl.data.write_synthetic`, FlyingThings3D layout, seed 0,
 disparities up to 96 px) into a folder of its own on first use and read back afterwards. The
@@ -15,7 +14,7 @@ from pathlib import Path
 
 from crl.data.scene_sets import SCENE_SETS, scene_flags
 
-SPLITS = {name: scene_flags(name) for name in SCENE_SETS if name != "tilted"}
+SPLITS = {name: scene_flags(name) for name in SCENE_SETS}
 MARKER = ".complete_test"  # holds the write_synthetic flags the split was written with
 COUNT, SIZE = 16, (320, 640)  # scenes a split; height, width
 MAX_DISPARITY = 96

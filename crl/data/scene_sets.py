@@ -1,9 +1,10 @@
-"""The named sets of synthetic scenes the shipped model's recipe trains and is tested on.
+"""The named sets of synthetic scenes the shipped model is trained and tested on.
 
-Each set is a list of `python -m crl.data.write_synthetic` flags, named by the training
-mode of tools/train_default_model.sh that renders it (`--scenes NAME` there and in
-write_synthetic). crl.data.held_out renders the held-out test splits from the same
-sets, so a split tests the scenes its mode trained on. Each later set adds to one before it.
+Each set is a list of `python -m crl.data.write_synthetic` flags (`--scenes NAME` there). The
+shipped recipe, tools/train_default_model.sh, trains on first, refined, ground, mixed, lens
+and curved, in that order; detail, thin and photos are further kinds of scene that only the
+held-out test splits measure (crl.data.held_out renders a split of every set). Each later
+set adds to one before it.
 """
 
 _GROUND = ["--far-background", "0.25", "--ground", "0.5"]
@@ -12,16 +13,15 @@ _THIN = _MIXED + ["--thin", "0.75"]
 _LENS = _THIN + ["--blur", "0.75"]
 
 SCENE_SETS: dict[str, list[str]] = {
-    "first": ["--far-background", "0"],  # the scratch, --continue and --widen modes
-    "refined": ["--far-background", "0.25"],
+    "first": ["--far-background", "0"],  # passes 1-3
+    "refined": ["--far-background", "0.25"],  # pass 4
     "detail": ["--far-background", "0.25", "--objects", "12", "30", "--grain", "0.6"],
-    "ground": _GROUND,
-    "mixed": _MIXED,
-    "tilted": _MIXED + ["--tilt", "0.75"],
+    "ground": _GROUND,  # pass 5
+    "mixed": _MIXED,  # pass 6
     "thin": _THIN,
-    "lens": _LENS,
+    "lens": _LENS,  # pass 7
     "photos": _THIN + ["--photos", "0.7"],
-    "curved": _LENS + ["--curved", "0.5"],  # also --long's
+    "curved": _LENS + ["--curved", "0.5"],  # passes 8-23, and up to 144 px pass 24's
 }
 
 
