@@ -4,8 +4,9 @@ The held-out split is the one the model's last segment validated on while traini
 options.json: dataset, folder, dataset options, crop). Each pair goes through
 crl.inference's Predictor, the way `crl infer` and crl evaluate run a model: the
 TEST-phase net, the DispNet fit (resize to multiples of 64, disparity rescaled by the width
-ratio), disparities clamped to >= 0. EPE and 3PE are pooled over all valid pixels of a set
-(crl.train.validation.pooled_errors), as training's validation pools them.
+ratio), disparities clamped to >= 0. EPE and 3PE are pooled over all valid pixels of a set by
+crl.metrics' MetricAccumulator, as crl evaluate pools them (stored as "epe" and "three_pe",
+the keys of the results already written).
 
 Results are kept in `evaluation.json` beside the checkpoint and reused while the checkpoint
 file is unchanged.
@@ -16,7 +17,6 @@ from pathlib import Path
 
 from crl.train.schedule import parse_schedule
 from crl.train.segment import VALIDATION_SPLITS
-from crl.train.validation import pooled_errors
 
 HELD_OUT = "val"
 CACHE = "evaluation.json"
@@ -44,16 +44,18 @@ def held_out_dataset(options):
 def pooled_metrics(predictor, dataset, max_samples=0):
     """{"epe", "three_pe", "pixels", "samples"} of `predictor` over the first `max_samples`
     samples of `dataset` (0: all)."""
+    from crl.metrics import MetricAccumulator
+    from crl.metrics.errors import THREE_PE
+
     count = min(len(dataset), max_samples) if max_samples else len(dataset)
-    abs_sum, bad, pixels = 0.0, 0, 0
+    accumulator = MetricAccumulator(thresholds=(THREE_PE,))
     for index in range(count):
         sample = dataset[index]
-        disparity = predictor(sample["left"], sample["right"])
-        a, b, c = pooled_errors(disparity, sample["disparity"])
-        abs_sum, bad, pixels = abs_sum + a, bad + b, pixels + c
-    if pixels == 0:
+        accumulator.update(predictor(sample["left"], sample["right"]), sample["disparity"])
+    figures = accumulator.summary()["all"]
+    if figures["pixels"] == 0:
         raise ValueError(f"{count} samples with no valid ground-truth pixel")
-    return {"epe": abs_sum / pixels, "three_pe": 100.0 * bad / pixels, "pixels": pixels,
+    return {"epe": figures["epe"], "three_pe": figures["bad3"], "pixels": figures["pixels"],
             "samples": count}
 
 
