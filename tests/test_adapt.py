@@ -17,7 +17,7 @@ from crl.inference.self_supervision import (confidence, edge_aware_smoothness, i
                                             left_right_difference, photometric_error,
                                             right_view_disparity)
 from crl.inference.views import sgbm_proxy, textured
-from crl.inference.fit import InputFit
+from crl.util.input_fit import InputFit
 
 from inference_fixtures import write_checkpoint
 

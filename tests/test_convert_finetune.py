@@ -8,6 +8,7 @@ from pathlib import Path
 import torch
 
 from crl.cli.convert import convert_release_files
+from crl.io.model_file import read_model_file
 from crl.train import checkpoint as ckpt
 
 from release_fixtures import crl_deploy, random_caffemodel
@@ -22,7 +23,7 @@ def test_a_converted_crl_release_fine_tunes_through_train_sh(tmp_path, capsys):
     caffemodel = random_caffemodel(tmp_path / "crl.caffemodel", text)
     converted = tmp_path / "crl_release.pt"
     convert_release_files(tmp_path / "deploy.prototxt", caffemodel, converted)
-    payload = ckpt.load_checkpoint(converted)
+    payload = read_model_file(converted)
     specs = []
     for name, spec in payload["spec_text"].items():   # the release's width: narrowed specs
         specs.append(tmp_path / f"{name.split(':')[1]}.prototxt")
@@ -35,7 +36,7 @@ def test_a_converted_crl_release_fine_tunes_through_train_sh(tmp_path, capsys):
     result = subprocess.run(command, capture_output=True, text=True, timeout=300,
                             env={"PYTHON": sys.executable, "PATH": "/usr/bin:/bin"})
     assert result.returncode == 0, result.stderr[-3000:]
-    final = ckpt.load_checkpoint(tmp_path / "run" / "1_0S" / ckpt.FINAL_NAME)
+    final = read_model_file(tmp_path / "run" / "1_0S" / ckpt.FINAL_NAME)
     assert final["iteration"] == 3
     start, end = payload["model"], final["model"]
     # The release's mean is kept, the weights moved from the release's.

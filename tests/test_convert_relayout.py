@@ -10,7 +10,8 @@ import torch
 from crl.cli import main as crl_main
 from crl.convert.relayout import changed_concats, relayout_file, relayout_payload
 from crl.inference import load_predictor
-from crl.inference.predictor import build_from_specs, read_model_file
+from crl.inference.predictor import build_from_specs
+from crl.io.model_file import LAYOUT, ModelFileError, read_model_file
 from crl.models import default_model_path
 from crl.proto.narrow import narrow
 from crl.proto.variants import concat_bottoms, reorder_concats
@@ -91,14 +92,14 @@ def random_cascade():
     network = build_cascade(texts, "TEST")
     return {"model": network.state_dict(), "stage_prefixes": ["stages.0.", "stages.1."],
             "spec_text": {"stage1:dispfulnet": texts[0], "stage2:dispresnet": texts[1]},
-            "layout": ckpt.LAYOUT}
+            "layout": LAYOUT}
 
 
 def test_layout1_weights_converted_give_the_same_outputs_at_every_scale(random_cascade):
     old = layout1(random_cascade)
     assert old["spec_text"] != random_cascade["spec_text"]
     new = relayout_payload(old, "old.pt")
-    assert new["layout"] == ckpt.LAYOUT and new["spec_text"] == random_cascade["spec_text"]
+    assert new["layout"] == LAYOUT and new["spec_text"] == random_cascade["spec_text"]
     blobs = ["0:pr_s1_64", "0:pr_s1_8", "0:pr_s1_2", "1:pr_s2_16", "1:pr_s2_4"]
     left, right = images()
     before, after = run(old, left, right, blobs), run(new, left, right, blobs)
@@ -123,7 +124,7 @@ def test_a_net_whose_weights_were_not_moved_differs():
 
 def test_the_shipped_model_is_in_layout_2_and_equals_its_layout_1_self():
     shipped = read_model_file(default_model_path())
-    assert shipped["layout"] == ckpt.LAYOUT
+    assert shipped["layout"] == LAYOUT
     for name, text in shipped["spec_text"].items():
         assert changed_concats(text, name) == {}, name    # its specs are in the releases' order
     old = layout1(shipped)
@@ -145,12 +146,10 @@ def old_file(tmp_path, random_cascade):
 
 def test_layout1_files_are_refused_with_the_command(old_file, capsys):
     command = f"crl convert --relayout {old_file} NEW.pt"
-    with pytest.raises(ckpt.LayoutError, match=rf"old.pt: weights in concat layout 1, the specs use "
+    with pytest.raises(ModelFileError, match=rf"old.pt: weights in concat layout 1, the specs use "
                                                 rf"layout 2 .* `{command}`"):
-        read_model_file(old_file)
-    with pytest.raises(ckpt.LayoutError, match="concat layout 1"):
-        ckpt.load_checkpoint(old_file)       # --weights and --resume go through it
-    with pytest.raises(ckpt.LayoutError, match="concat layout 1"):
+        read_model_file(old_file)       # the one reader: --weights and --resume too
+    with pytest.raises(ModelFileError, match="concat layout 1"):
         load_predictor(old_file)             # crl infer, tools/evaluate.py
     assert crl_main(["slim", str(old_file), str(old_file.with_name("slim.pt"))]) == 2
     assert command in capsys.readouterr().err
@@ -171,4 +170,4 @@ def test_crl_convert_relayout_writes_a_file_that_loads(old_file, capsys):
 def test_new_checkpoints_record_their_layout(tmp_path):
     path = ckpt.save_checkpoint(tmp_path / "c.pt", model_state={}, stage_prefixes=[""],
                                 optimizer_state={}, schedule={}, iteration=0, spec_text={})
-    assert ckpt.load_checkpoint(path)["layout"] == ckpt.LAYOUT
+    assert read_model_file(path)["layout"] == LAYOUT

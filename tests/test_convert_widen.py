@@ -11,8 +11,8 @@ import torch
 from crl.cli import main as crl_main
 from crl.convert.widen import ChannelMap, widen_file, widen_payload
 from crl.inference.predictor import build_from_specs
+from crl.io.model_file import LAYOUT
 from crl.proto.narrow import narrow
-from crl.train import checkpoint as ckpt
 
 SPECS = Path(__file__).resolve().parents[1] / "prototxt"
 HEIGHT, WIDTH = 64, 128
@@ -28,7 +28,7 @@ def payload_for(texts, seed=0):
     network = build_from_specs(texts)
     return {"model": network.state_dict(), "stage_prefixes": ["stages.0.", "stages.1."],
             "spec_text": {"stage1:dispfulnet": texts[0], "stage2:dispresnet": texts[1]},
-            "layout": ckpt.LAYOUT}
+            "layout": LAYOUT}
 
 
 def run(payload, blobs=()):

@@ -15,7 +15,7 @@ from crl.convert.release_net import ReleaseRunner, deploy_net
 from crl.data.images import read_rgb, rgb_to_tensor, write_rgb
 from crl.data.pfm import read_pfm
 from crl.inference import load_predictor
-from crl.inference.fit import next_multiple
+from crl.util.input_fit import next_multiple
 from crl.inference.predictor import Predictor, build_from_specs
 
 from release_fixtures import crl_deploy, dispnetc_release, random_caffemodel

@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 import torch
 
-from crl.inference.fit import InputFit, fit_pair, next_multiple
 from crl.inference.pointcloud import (StereoCalibration, depth_to_points, disparity_to_depth,
                                       write_ply)
+from crl.util.input_fit import InputFit, fit_pair, next_multiple
 
 
 def test_next_multiple():

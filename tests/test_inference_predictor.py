@@ -3,8 +3,8 @@
 import pytest
 import torch
 
-from crl.inference import ModelFileError, Predictor, load_predictor
-from crl.inference.model_file import slim_model_file
+from crl.inference import Predictor, load_predictor
+from crl.io.model_file import ModelFileError, slim_model_file
 from crl.net import build_cascade, build_net
 
 from inference_fixtures import narrow_spec, write_checkpoint

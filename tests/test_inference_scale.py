@@ -9,8 +9,8 @@ from crl.cli import main
 from crl.data.images import write_rgb
 from crl.inference import load_predictor
 from crl.inference import predictor as predictor_module
-from crl.inference.fit import InputFit
-from crl.inference.model_file import slim_model_file
+from crl.io.model_file import slim_model_file
+from crl.util.input_fit import InputFit
 
 from inference_fixtures import write_checkpoint
 

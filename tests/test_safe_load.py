@@ -13,7 +13,7 @@ import torch
 
 from crl.cli import main
 from crl.data.images import write_rgb
-from crl.io.safe_load import ModelFileError, safe_load
+from crl.io.model_file import ModelFileError, safe_load
 from crl.train import checkpoint as ckpt
 
 from inference_fixtures import write_checkpoint

@@ -4,7 +4,7 @@ import re
 
 import pytest
 
-from crl.cli.size_text import SizeTextError, parse_size_text, size_type
+from crl.util.size_text import SizeTextError, parse_size_text, size_type
 
 
 @pytest.mark.parametrize("text, size", [("384x1280", (384, 1280)), ("64X128", (64, 128)),

@@ -13,6 +13,7 @@ import pytest
 import torch
 
 from crl.data import RandomCrop
+from crl.io.model_file import read_model_file
 from crl.train import checkpoint as ckpt
 from crl.train.batches import training_batches
 from crl.train.run_lock import RunLock, RunLockedError
@@ -85,8 +86,8 @@ def test_ctrl_c_saves_the_iteration_it_stopped_at_and_the_rerun_resumes_it_to_th
     assert resumed.iteration == 6
     resumed.train()
     resumed.run_log.close()
-    final_a = ckpt.load_checkpoint(tmp_path / "whole" / ckpt.FINAL_NAME)["model"]
-    final_b = ckpt.load_checkpoint(tmp_path / "cut" / ckpt.FINAL_NAME)["model"]
+    final_a = read_model_file(tmp_path / "whole" / ckpt.FINAL_NAME)["model"]
+    final_b = read_model_file(tmp_path / "cut" / ckpt.FINAL_NAME)["model"]
     assert all(torch.equal(final_a[k], final_b[k]) for k in final_a)
 
     early = trainer_for(tmp_path / "early", dataset, solver, interrupt_at=0)
@@ -112,7 +113,7 @@ def test_a_signal_inside_the_update_waits_for_the_step_to_end(tmp_path, dataset)
     finally:
         signal.signal(signal.SIGINT, previous)
     trainer.run_log.close()
-    assert ckpt.load_checkpoint(tmp_path / ckpt.checkpoint_name(1))["iteration"] == 1
+    assert read_model_file(tmp_path / ckpt.checkpoint_name(1))["iteration"] == 1
 
 
 def test_a_segment_is_final_only_after_its_last_validation(tmp_path, dataset):  # noqa: F811

@@ -7,6 +7,7 @@ import sys
 import pytest
 import torch
 
+from crl.io.model_file import read_model_file
 from crl.layers.loss import L1Loss, depth_edge_mask
 from crl.train import checkpoint as ckpt
 from crl.train.schedule import parse_schedule
@@ -67,7 +68,7 @@ def test_weight_zero_trains_exactly_as_without_it(specs, tmp_path):  # noqa: F81
               for name in ("plain", "zero", "edges")}
     assert losses["zero"] == losses["plain"]
     assert losses["edges"] != losses["plain"]
-    final = ckpt.load_checkpoint(tmp_path / "edges" / ckpt.FINAL_NAME)
+    final = read_model_file(tmp_path / "edges" / ckpt.FINAL_NAME)
     assert final["iteration"] == 3
 
 

@@ -12,6 +12,7 @@ import torch
 from torch import nn
 
 from crl.data import RandomCrop, make_dataset
+from crl.io.model_file import read_model_file
 from crl.net.caffe_net import ParamEntry, group_params
 from crl.train import checkpoint as ckpt
 from crl.train.batches import training_batches
@@ -131,8 +132,8 @@ def test_resumed_run_reproduces_uninterrupted_losses(tmp_path, dataset):
     got = read_losses(tmp_path / "killed" / "train_log.csv")
     assert sorted(got) == list(range(8))
     assert got == expected  # bit-for-bit: same batches, same optimizer state
-    final_a = ckpt.load_checkpoint(tmp_path / "whole" / ckpt.FINAL_NAME)["model"]
-    final_b = ckpt.load_checkpoint(tmp_path / "killed" / ckpt.FINAL_NAME)["model"]
+    final_a = read_model_file(tmp_path / "whole" / ckpt.FINAL_NAME)["model"]
+    final_b = read_model_file(tmp_path / "killed" / ckpt.FINAL_NAME)["model"]
     assert all(torch.equal(final_a[k], final_b[k]) for k in final_a)
 
 
@@ -176,7 +177,7 @@ def test_bfloat16_autocast_training_follows_float32(tmp_path, dataset):
     expected = read_losses(tmp_path / "fp32" / "train_log.csv")
     for iteration in expected:
         assert got[iteration] == pytest.approx(expected[iteration], rel=0.05)
-    final = ckpt.load_checkpoint(tmp_path / "bf16" / ckpt.FINAL_NAME)["model"]
+    final = read_model_file(tmp_path / "bf16" / ckpt.FINAL_NAME)["model"]
     assert all(t.dtype == torch.float32 for t in final.values() if t.is_floating_point())
 
 
@@ -185,7 +186,7 @@ def test_checkpoint_contents_and_atomic_write(tmp_path, dataset):
                            SOLVER.with_overrides(max_iter=3, snapshot=3))
     trainer.train()
     trainer.run_log.close()
-    payload = ckpt.load_checkpoint(tmp_path / ckpt.checkpoint_name(3))
+    payload = read_model_file(tmp_path / ckpt.checkpoint_name(3))
     assert set(payload) >= {"model", "optimizer", "schedule", "iteration", "rng", "spec_text",
                             "input_mean", "stage_prefixes"}
     assert payload["iteration"] == 3 and payload["schedule"]["segment"] == "1S"

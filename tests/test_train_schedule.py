@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 import torch
 
+from crl.io.model_file import read_model_file
 from crl.train import checkpoint as ckpt
 from crl.train.schedule import parse_schedule
 from crl.train.segment import (SegmentOptions, build_segment_model, load_initial_weights,
@@ -84,7 +85,7 @@ def rows(path):
 
 
 def final_model(folder):
-    return ckpt.load_checkpoint(Path(folder) / ckpt.FINAL_NAME)["model"]
+    return read_model_file(Path(folder) / ckpt.FINAL_NAME)["model"]
 
 
 def run_schedule(schedule, specs, out, *extra, before_separator=False):
@@ -115,14 +116,14 @@ def test_short_schedule_end_to_end(specs, tmp_path):
         assert list((folder / "tensorboard").glob("events.out.tfevents.*"))
     # Segment 2 trained stage 2 only: its stage 1 is segment 1's, bit for bit.
     first, second, whole = (final_model(f) for f in folders)
-    prefix = ckpt.load_checkpoint(folders[1] / ckpt.FINAL_NAME)["stage_prefixes"][0]
+    prefix = read_model_file(folders[1] / ckpt.FINAL_NAME)["stage_prefixes"][0]
     for key, value in first.items():
         assert torch.equal(second[prefix + key], value), key
     # The whole-cascade segment moved stage 1 again.
     assert not all(torch.equal(whole[prefix + k], v) for k, v in first.items() if v.is_floating_point())
     # Segment 1 batches are 4 (one stage), segment 3 batches 2 (cascade).
-    assert ckpt.load_checkpoint(folders[0] / ckpt.FINAL_NAME)["schedule"]["batch"] == 4
-    assert ckpt.load_checkpoint(folders[2] / ckpt.FINAL_NAME)["schedule"]["batch"] == 2
+    assert read_model_file(folders[0] / ckpt.FINAL_NAME)["schedule"]["batch"] == 4
+    assert read_model_file(folders[2] / ckpt.FINAL_NAME)["schedule"]["batch"] == 2
 
     again = run_schedule("1S-2S-0S", specs, out)
     assert again.returncode == 0, again.stderr[-3000:]
@@ -167,13 +168,13 @@ def test_weights_initialise_but_resume_continues(specs, tmp_path):
     train_segment(options)
     log = rows(tmp_path / "a" / "train_log.csv")
     assert [int(r["iteration"]) for r in log] == [0, 1, 2, 3]
-    assert ckpt.load_checkpoint(tmp_path / "a" / ckpt.FINAL_NAME)["iteration"] == 4
+    assert read_model_file(tmp_path / "a" / ckpt.FINAL_NAME)["iteration"] == 4
     assert not all(torch.equal(trained[k], v) for k, v in final_model(tmp_path / "a").items()
                    if v.is_floating_point())
 
 
 def stage_states(path):
-    payload = ckpt.load_checkpoint(path)
+    payload = read_model_file(path)
     return ckpt.split_stages(payload["model"], payload["stage_prefixes"])
 
 
@@ -206,7 +207,7 @@ def test_each_stage_from_the_first_weights_file_that_holds_it(specs, tmp_path):
 
 def test_train_py_refuses_an_old_layout_weights_file_in_one_line(specs, tmp_path):
     train_segment(segment_options(specs, tmp_path / "a", iters=1))
-    payload = ckpt.load_checkpoint(tmp_path / "a" / ckpt.FINAL_NAME)
+    payload = read_model_file(tmp_path / "a" / ckpt.FINAL_NAME)
     payload.pop("layout")  # a file written before concats followed the releases
     old = tmp_path / "old.pt"
     torch.save(payload, old)

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 import torch
 
-from crl.train import checkpoint as ckpt
+from crl.io.model_file import read_model_file
 from crl.train.segment import SegmentOptions, train_segment
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -37,7 +37,7 @@ def test_table3_network_trains(segment, net1, net2, tmp_path):
         stop_after=0 if is_crl else 1)
     final = train_segment(options)
     if is_crl:
-        payload = ckpt.load_checkpoint(final)
+        payload = read_model_file(final)
         assert payload["iteration"] == 1
         assert payload["stage_prefixes"] == ["stages.0.", "stages.1."]
         assert len(payload["input_mean"]) >= 1  # the DataAugmentation mean is stored with the model

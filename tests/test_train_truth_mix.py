@@ -8,6 +8,7 @@ import sys
 import pytest
 import torch
 
+from crl.io.model_file import read_model_file
 from crl.train import checkpoint as ckpt
 from crl.train.schedule import parse_schedule
 from crl.train.segment import build_segment_model, train_segment
@@ -91,7 +92,7 @@ def test_zero_trains_as_without_it_and_a_resumed_run_draws_as_the_whole_one(spec
     train_segment(segment_options(specs, tmp_path / "killed", stage2_truth_mix=1.0,
                                   resume=str(tmp_path / "killed"), **common))
     assert losses("killed") == losses("mixed")
-    assert ckpt.load_checkpoint(tmp_path / "killed" / ckpt.FINAL_NAME)["iteration"] == 4
+    assert read_model_file(tmp_path / "killed" / ckpt.FINAL_NAME)["iteration"] == 4
 
 
 @pytest.mark.parametrize("value, message", [("2", "a probability in [0, 1]"), ("half", "expected a probability")])

@@ -19,14 +19,13 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from crl.cli.size_text import size_type  # noqa: E402
-from crl.inference.device import cpu_has_native_bf16  # noqa: E402
-from crl.inference.fit import NET_MULTIPLE  # noqa: E402
-from crl.io.safe_load import ModelFileError  # noqa: E402
-from crl.train.checkpoint import LayoutError  # noqa: E402
+from crl.io.model_file import ModelFileError  # noqa: E402
+from crl.ops.device import cpu_has_native_bf16  # noqa: E402
 from crl.train.segment import SegmentOptions, parse_dataset_root, train_segment  # noqa: E402
 from crl.train.run_lock import RunLockedError  # noqa: E402
 from crl.train.trainer import NonFiniteLossError, TrainingInterrupted  # noqa: E402
+from crl.util.input_fit import NET_MULTIPLE  # noqa: E402
+from crl.util.size_text import size_type  # noqa: E402
 
 
 def stop_like_ctrl_c(signum, frame):
@@ -240,7 +239,7 @@ def main(argv=None):
     die_with_parent()
     try:
         final = train_segment(options)
-    except (NonFiniteLossError, RunLockedError, LayoutError, ModelFileError) as error:
+    except (NonFiniteLossError, RunLockedError, ModelFileError) as error:
         print(f"tools/train.py: {error}", file=sys.stderr)
         return 2
     except TrainingInterrupted as error:

@@ -18,8 +18,8 @@ from crl.ablation.recipe import (DEFAULT_SOLVER1, DEFAULT_SOLVER2, AblationError
                                  check_recipe, prepare, recipe_record, spec_texts)
 from crl.ablation.table import csv_rows, markdown, set_heading, summarise, write_csv
 from crl.ablation.training import Terminated, stop_on_sigterm, train_model
-from crl.cli.size_text import parse_size_text
-from crl.inference.fit import NET_MULTIPLE
+from crl.util.input_fit import NET_MULTIPLE
+from crl.util.size_text import parse_size_text
 
 PROG = "tools/ablation.py"
 EPILOG = """examples:
@@ -98,7 +98,7 @@ def check_evaluation(args):
     import torch
 
     from crl.data import dataset_names
-    from crl.inference.device import resolve_device
+    from crl.ops.device import resolve_device
 
     if args.eval_samples < 0:
         raise AblationError(f"--eval-samples must be >= 0, got {args.eval_samples}")

@@ -15,7 +15,7 @@ def run(args) -> int:
     from crl.data.motorcycle import load_motorcycle
     from crl.inference import load_predictor
     from crl.inference.adapt import AdaptOptions, adapt_pair
-    from crl.inference.fit import fit_pair
+    from crl.util.input_fit import fit_pair
     from crl.models import default_model_path
 
     if args.steps < 1:

@@ -95,11 +95,11 @@ TRAIN_EPILOG = """examples:
 
 
 def size(example, net_multiple=False):
-    """crl.cli.size_text's `HxW` type for argparse, loaded when a size is parsed (it loads
+    """crl.util.size_text's `HxW` type for argparse, loaded when a size is parsed (it loads
     torch): sides of any size, or multiples of the net's 64 with `net_multiple`."""
     def parse(text):
-        from crl.cli.size_text import size_type
-        from crl.inference.fit import NET_MULTIPLE
+        from crl.util.input_fit import NET_MULTIPLE
+        from crl.util.size_text import size_type
 
         return size_type(NET_MULTIPLE if net_multiple else 1, example)(text)
     parse.__name__ = "size"  # how argparse names the type in its own messages

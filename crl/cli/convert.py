@@ -74,7 +74,7 @@ def widen(args, release_args):
 
 def convert_release_files(prototxt, caffemodel, output):
     from crl.convert.release import PROTOTXT, convert_release
-    from crl.train.checkpoint import atomic_torch_save
+    from crl.io.model_file import atomic_torch_save
 
     payload, report = convert_release(prototxt, caffemodel)
     print("\n".join(report.lines()))

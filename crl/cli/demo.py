@@ -98,7 +98,7 @@ def run(args):
     from crl.data.motorcycle import load_motorcycle
     from crl.inference import load_predictor
     from crl.inference.adapt import AdaptOptions
-    from crl.inference.device import resolve_device
+    from crl.ops.device import resolve_device
     from crl.models import default_model_path
 
     if args.adapt is not None and args.adapt != -1 and args.adapt < 1:

@@ -34,8 +34,8 @@ def add_arguments(parser):
 
 def parse_size(text):
     """`HxW` -> (H, W), positive multiples of 64."""
-    from crl.cli.size_text import parse_size_text
-    from crl.inference.fit import NET_MULTIPLE
+    from crl.util.input_fit import NET_MULTIPLE
+    from crl.util.size_text import parse_size_text
 
     return parse_size_text(text, "--size", NET_MULTIPLE)
 

@@ -130,7 +130,7 @@ def _warn(text):
 def read_views(left_path, right_path):
     """-> (left, right) H x W x 3 uint8 RGB: both readable, the same size, at least 64 x 64."""
     from crl.data.images import read_rgb
-    from crl.inference.fit import check_min_size
+    from crl.util.input_fit import check_min_size
 
     left, right = read_rgb(left_path), read_rgb(right_path)
     if left.shape != right.shape:
@@ -209,7 +209,7 @@ def check_adapt_flags(args):
 def check_band_budget(args, height, width, pair):
     """--max-megapixels leaves room for a band of the net input an H x W pair gets."""
     from crl.inference.bands import window_rows
-    from crl.inference.fit import InputFit
+    from crl.util.input_fit import InputFit
 
     fit = InputFit.for_size(height, width, "pad" if args.pad else "resize", scale=args.scale)
     max_pixels = args.max_megapixels * 1e6
@@ -294,10 +294,10 @@ def run(args):
     from crl.cli.outputs import check_output_file, check_output_folder, prepare_output_folder
     from crl.inference import load_predictor
     from crl.inference.adapt import AdaptOptions
-    from crl.inference.device import bf16_emulation_warning, resolve_device
     from crl.inference.writers import parse_formats, write_confidence, write_disparity
+    from crl.io.model_file import atomic_write_text
     from crl.models import default_model_path
-    from crl.train.checkpoint import atomic_write_text
+    from crl.ops.device import bf16_emulation_warning, resolve_device
 
     # Everything is checked before the output folder is made: the flags, the output's place,
     # every pair, then the model.

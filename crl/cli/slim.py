@@ -25,7 +25,7 @@ def run(args):
     import os
 
     from crl.cli.outputs import check_output_file
-    from crl.inference.model_file import slim_model_file
+    from crl.io.model_file import slim_model_file
 
     check_output_file(args.output)
     if args.disparity_range is not None and not args.disparity_range > 0:

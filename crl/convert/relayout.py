@@ -1,7 +1,7 @@
 """Layout-1 model files -> layout 2: the same nets with their concats in the releases' order.
 
 A Concat's channel order is a free choice the weights of the layer that reads it depend on
-(crl.train.checkpoint.LAYOUT). Moving a Concat's bottoms moves the input channels of its
+(crl.io.model_file.LAYOUT). Moving a Concat's bottoms moves the input channels of its
 readers: a Convolution's weight (C_out, C_in, kH, kW) is permuted along C_in, a
 Deconvolution's (C_in, C_out, kH, kW) along its first axis, and the outputs stay the same.
 
@@ -15,8 +15,8 @@ from pathlib import Path
 
 import torch
 
+from crl.io.model_file import LAYOUT, atomic_torch_save, layout_of, read_model_file
 from crl.proto.variants import concat_bottoms, reorder_concats
-from crl.train.checkpoint import LAYOUT, atomic_torch_save, layout_of
 
 PROTOTXT = Path(__file__).resolve().parents[2] / "prototxt"
 SOURCE_SPECS = ("dispnetc", "dispfulnet", "dispnets", "dispresnet")
@@ -122,8 +122,6 @@ def relayout_payload(payload, source="<payload>"):
 
 def relayout_file(source, destination):
     """`crl convert --relayout SOURCE DESTINATION`; returns the destination path."""
-    from crl.inference.predictor import read_model_file
-
     if Path(source).resolve() == Path(destination).resolve():
         raise ValueError(f"{destination}: write the converted model to another file than {source}")
     payload = read_model_file(source, any_layout=True)

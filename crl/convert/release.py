@@ -26,7 +26,7 @@ from crl.caffe.caffemodel import read_caffemodel
 from crl.convert.release_graph import ReleaseGraph
 from crl.convert.release_layouts import Recognition, detect_release, is_disparity_valued
 from crl.convert.release_values import Roots, Value, ValueTracer, concat_parts
-from crl.train.checkpoint import LAYOUT, input_mean_buffers
+from crl.io.model_file import LAYOUT, input_mean_buffers
 
 PROTOTXT = Path(__file__).resolve().parents[2] / "prototxt"
 TOLERANCE = 1e-4   # on input factors: the releases write 1/255 as 0.00392156...

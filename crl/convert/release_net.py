@@ -28,7 +28,7 @@ import torch.nn.functional as F
 from crl.caffe.caffemodel import read_caffemodel
 from crl.convert.release_graph import DATA_TYPES, TEMPLATE_VARIABLE, ReleaseGraph, substitute_template
 from crl.convert.release_layouts import detect_release
-from crl.inference.fit import InputFit, as_batch, check_min_size, next_multiple
+from crl.util.input_fit import InputFit, as_batch, check_min_size, next_multiple
 from crl.proto.message import Field, Message
 from crl.proto.text_format import parse_text
 

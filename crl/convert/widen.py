@@ -23,7 +23,7 @@ from pathlib import Path
 import torch
 
 from crl.convert.relayout import KEEP
-from crl.train.checkpoint import LAYOUT, atomic_torch_save
+from crl.io.model_file import LAYOUT, atomic_torch_save, read_model_file
 
 # The learnable layers, and which axis of their weight is the output channel axis.
 OUTPUT_AXIS = {"Convolution": 0, "Deconvolution": 1}
@@ -200,8 +200,6 @@ def widen_payload(payload, wide_specs, noise=0.2, seed=0, source="<payload>"):
 
 def widen_file(source, destination, wide_spec_paths, noise=0.2, seed=0):
     """`crl convert --widen SOURCE DESTINATION --net1 W1 [--net2 W2]`."""
-    from crl.inference.predictor import read_model_file
-
     payload = read_model_file(source)
     prefixes = [key.split(":", 1)[0] for key in payload["spec_text"]]
     wide_specs = []

@@ -3,7 +3,7 @@
 Every format wraps the net in `FinalDisparity`: left, right N x 3 x H x W (RGB in [0, 1],
 H and W multiples of 64; the stored input mean is subtracted inside) -> the final disparity
 N x 1 x H x W, in pixels of that input. Bringing a pair of another size to the net (the
-DispNet resize, crl.inference.fit) stays with the caller.
+DispNet resize, crl.util.input_fit) stays with the caller.
 
 Loading a TorchScript file or an ExportedProgram that calls torch.ops.crl.* needs those
 ops registered first: `import crl.ops` (or torch.ops.load_library on crl/_C*.so). `load`
@@ -19,7 +19,7 @@ from pathlib import Path
 import torch
 import torch.nn as nn
 
-from crl.inference.fit import NET_MULTIPLE
+from crl.util.input_fit import NET_MULTIPLE
 # The sides a dynamic-shape ExportedProgram accepts, in multiples of 64: 128 to 4096 pixels.
 # (A side of 64 makes the coarsest level 1 pixel, a size torch.export specialises; export
 # with dynamic=False for it.)

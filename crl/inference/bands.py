@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import torch
 
-from crl.inference.fit import NET_MULTIPLE
+from crl.util.input_fit import NET_MULTIPLE
 
 # Rows of context kept above and below each band's own rows: 128 net-input pixels are two
 # cells of the coarsest (1/64) level.

@@ -1,26 +1,24 @@
 """Trained models for inference: a checkpoint -> a TEST-phase net -> disparity for a pair.
 
-A checkpoint (written by crl.train, or the slim model files `crl.inference.model_file`
-writes) carries the prototxt text of every stage it trained, so the net is rebuilt from
-the spec it was trained with: no spec file has to travel beside the weights.
+A model file (crl.io.model_file: a training checkpoint, or a slim model file) carries the
+prototxt text of every stage it trained, so the net is rebuilt from the spec it was trained
+with: no spec file has to travel beside the weights.
 """
 
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import torch
 
 from crl.inference.bands import run_in_bands, window_rows
 from crl.inference.compiled import compile_forward, forward_blobs
-from crl.inference.device import resolve_device
-from crl.inference.fit import MIN_SIDE, InputFit, check_min_size, fit_pair
 from crl.inference.self_supervision import right_view_disparity
 from crl.inference.views import describe_views
-from crl.io.safe_load import ModelFileError, safe_load
+from crl.io.model_file import ModelFileError, read_model_file, write_model_file
 from crl.net.cascade import STAGE1_DISPARITY  # the blob that joins the stages
 from crl.net.fuse import fuse_activations
+from crl.ops.device import resolve_device
 from crl.ops.winograd import use_winograd
-from crl.train.checkpoint import check_layout
+from crl.util.input_fit import MIN_SIDE, InputFit, check_min_size, fit_pair
 
 
 @dataclass
@@ -61,20 +59,6 @@ def build_from_specs(spec_texts, phase="TEST"):
     raise ValueError(f"expected the specs of one or two stages, found {len(spec_texts)}")
 
 
-def read_model_file(path, any_layout=False):
-    """torch.load a checkpoint and check it carries what inference needs, in the specs'
-    concat layout (crl.train.checkpoint.LAYOUT) unless `any_layout`."""
-    path = Path(path)
-    payload = safe_load(path)
-    missing = [key for key in ("model", "spec_text") if key not in payload] \
-        if isinstance(payload, dict) else ["model", "spec_text"]
-    if missing:
-        raise ModelFileError(f"{path}: not a crl checkpoint (missing {missing})")
-    if not any_layout:
-        check_layout(payload, path)
-    return payload
-
-
 class Predictor:
     """A TEST-phase net wrapped for users: any image size in, disparity in its pixels out.
 
@@ -109,7 +93,7 @@ class Predictor:
         disparity_range: the largest disparity (net-input pixels) the model was trained on,
             from its model file; None when unknown.
 
-    Both views must be at least 64 pixels a side (crl.inference.fit.MIN_SIDE). Disparities
+    Both views must be at least 64 pixels a side (crl.util.input_fit.MIN_SIDE). Disparities
     come out clamped to >= 0, as the Caffe releases clamp their final outputs.
     """
 
@@ -264,9 +248,7 @@ class Predictor:
         return Prediction(disparity=stages[self.stage_blobs[-1]], stages=stages, near_range_limit=near)
 
     def save_adapted(self, path, note=""):
-        """Write the last adapted weights as a model file (crl.inference.model_file)."""
-        from crl.inference.model_file import write_model_file
-
+        """Write the last adapted weights as a model file (crl.io.model_file)."""
         if self.adapted_network is None:
             raise ValueError("save_adapted: no pair was adapted (or the guard kept the start for "
                              "every pair)")

@@ -1,24 +1,19 @@
-"""Training checkpoints: one torch.save'd dict per snapshot, written atomically.
+"""Training checkpoints: a model file (crl.io.model_file) plus what resuming needs, and the
+folder a run writes them to (checkpoint names, the last-checkpoint pointer, pruning).
 
 A checkpoint holds everything an exact continuation needs (`--resume`) and everything an
-initialisation needs (`--weights`):
+initialisation needs (`--weights`): the model-file keys (model, stage_prefixes, spec_text,
+input_mean, layout) and
 
-    model         plain state_dict of the trained module (the input-mean buffers included)
-    stage_prefixes  key prefix of each network stage inside `model` ("" for a single net)
     optimizer     optimizer.state_dict()
     schedule      {"segment": "1F", "schedule": "1F-2F", "solver": {...SolverConfig fields}}
     iteration     updates applied so far (Caffe's iter_)
     rng           torch / numpy / python RNG states
-    spec_text     {stage name: prototxt text} of the nets that were trained
-    input_mean    {buffer name: tensor}, the per-channel means stored with the model
     extra         loop state (e.g. the loss history for Caffe's average_loss)
-    layout        the concat layout of the specs the weights were trained with (LAYOUT)
 
-Files are written to a temporary name in the same folder, flushed to disk, then renamed,
-so a run killed mid-write never leaves a truncated checkpoint behind.
+Checkpoints are read back with crl.io.model_file.read_model_file.
 """
 
-import os
 import random
 import re
 from pathlib import Path
@@ -26,62 +21,15 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from crl.io.safe_load import ModelFileError, safe_load
+from crl.io.model_file import LAYOUT, atomic_torch_save, atomic_write_text, input_mean_buffers
 
 CHECKPOINT_PATTERN = re.compile(r"^checkpoint_iter_(\d+)\.pt$")
 LAST_POINTER = "last_checkpoint"
 FINAL_NAME = "model_final.pt"
 
-# The channel order of the specs' concats, which the weights of every layer reading one depend
-# on. 2: the releases' order (docs/prototxt.md); 1 (files without the key): conv_redir before
-# corr, decoder deconvolution + skip + prediction, DispFulNet's level 0 deconv0 + prediction +
-# left, the stage-2 stack left + right + left_s + err + pr_s1. `crl convert --relayout` turns a
-# layout-1 file into a layout-2 one.
-LAYOUT = 2
-
-
-class LayoutError(ValueError):
-    """A model file in another concat layout than the specs; the message names the file and
-    the command that converts it."""
-
-
-def layout_of(payload):
-    return payload.get("layout", 1) if isinstance(payload, dict) else None
-
-
-def check_layout(payload, path):
-    """Raise LayoutError unless `payload` (a checkpoint or model file) is in LAYOUT."""
-    found = layout_of(payload)
-    if found != LAYOUT:
-        raise LayoutError(f"{path}: weights in concat layout {found}, the specs use layout {LAYOUT} "
-                          f"(the releases' concat order); convert the file with "
-                          f"`crl convert --relayout {path} NEW.pt` and use NEW.pt")
-
 
 def checkpoint_name(iteration):
     return f"checkpoint_iter_{iteration:08d}.pt"
-
-
-def atomic_torch_save(obj, path):
-    """torch.save to `path` via a temp file + fsync + rename."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp.{os.getpid()}")
-    with open(tmp, "wb") as handle:
-        torch.save(obj, handle)
-        handle.flush()
-        os.fsync(handle.fileno())
-    os.replace(tmp, path)
-
-
-def atomic_write_text(text, path):
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp.{os.getpid()}")
-    with open(tmp, "w") as handle:
-        handle.write(text)
-        handle.flush()
-        os.fsync(handle.fileno())
-    os.replace(tmp, path)
 
 
 def rng_state():
@@ -96,11 +44,6 @@ def restore_rng_state(state):
     torch.set_rng_state(state["torch"])
     np.random.set_state(state["numpy"])
     random.setstate(state["python"])
-
-
-def input_mean_buffers(state_dict):
-    """The per-channel input-mean buffers (docs/conventions.md §1) out of a model state_dict."""
-    return {name: tensor.clone() for name, tensor in state_dict.items() if "mean" in name.split(".")[-1]}
 
 
 def save_checkpoint(path, *, model_state, stage_prefixes, optimizer_state, schedule, iteration,
@@ -120,16 +63,6 @@ def save_checkpoint(path, *, model_state, stage_prefixes, optimizer_state, sched
     }
     atomic_torch_save(payload, path)
     return Path(path)
-
-
-def load_checkpoint(path):
-    """The checkpoint at `path`; a LayoutError if its weights are in another concat layout
-    than LAYOUT (`crl convert --relayout` reads any)."""
-    payload = safe_load(path)
-    if not isinstance(payload, dict) or "model" not in payload:
-        raise ModelFileError(f"{path}: not a crl checkpoint (it holds no 'model')")
-    check_layout(payload, path)
-    return payload
 
 
 def write_last_pointer(folder, path):

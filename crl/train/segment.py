@@ -12,8 +12,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from crl.inference.device import bf16_emulation_warning
+from crl.io.model_file import read_model_file
 from crl.layers.loss import L1Loss
+from crl.ops.device import bf16_emulation_warning
 from crl.ops.winograd import use_winograd
 from crl.train import checkpoint as ckpt
 from crl.train.batches import training_batches
@@ -205,7 +206,7 @@ def load_initial_weights(model, paths):
     number of stages loaded."""
     stages = []
     for path in paths:
-        payload = ckpt.load_checkpoint(path)
+        payload = read_model_file(path)
         found = ckpt.split_stages(payload["model"], payload["stage_prefixes"])
         stages.extend(found[len(stages):])
     return model.load_stage_weights(stages)
@@ -266,7 +267,7 @@ def _train(options, segment, context):
     resume_path = ckpt.latest_checkpoint(out) if options.resume else None
     if options.resume and resume_path is None:
         raise FileNotFoundError(f"--resume {out}: no checkpoint_iter_*.pt or model_final.pt there")
-    start = ckpt.load_checkpoint(resume_path)["iteration"] if resume_path else 0
+    start = read_model_file(resume_path)["iteration"] if resume_path else 0
     run_log = NullRunLog()
     if context.is_main:
         out.mkdir(parents=True, exist_ok=True)

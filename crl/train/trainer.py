@@ -13,6 +13,7 @@ from pathlib import Path
 
 import torch
 
+from crl.io.model_file import read_model_file
 from crl.train import checkpoint as ckpt
 from crl.train.deferred_signals import signals_deferred
 from crl.train.distributed import DistContext, all_ranks_sum, barrier
@@ -128,7 +129,7 @@ class Trainer:
 
     def resume(self, path):
         """Continue exactly from checkpoint `path`: weights, optimizer, iteration, RNG."""
-        payload = ckpt.load_checkpoint(path)
+        payload = read_model_file(path)
         saved_segment = payload["schedule"].get("segment")
         if saved_segment != self.run_info.get("segment"):
             raise ValueError(f"--resume {path}: checkpoint is of segment {saved_segment!r}, this run "

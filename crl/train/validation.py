@@ -1,14 +1,14 @@
 """Periodic validation on a held-out split: EPE and 3PE (docs/conventions.md §5).
 
 Each pair is brought to the net's input size by the DispNet protocol (resize to the next
-multiple of 64, disparity rescaled by the width ratio, crl.inference.fit), predicted, and
+multiple of 64, disparity rescaled by the width ratio, crl.util.input_fit), predicted, and
 compared with its ground truth at the original size. EPE and 3PE are pooled over all valid
 pixels of the samples seen.
 """
 
 import torch
 
-from crl.inference.fit import fit_pair
+from crl.util.input_fit import fit_pair
 
 BAD_THRESHOLD = 3.0  # px; the paper's 3PE
 

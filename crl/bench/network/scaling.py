@@ -73,7 +73,7 @@ def measure_point(spec: dict) -> dict:
     """In the child: one (net, mode, size) point -> its row (see FIELDS)."""
     from crl.bench.network.modes import MODES
     from crl.inference.bands import plan_bands, window_rows
-    from crl.inference.fit import InputFit
+    from crl.util.input_fit import InputFit
     from crl.inference.predictor import Predictor
 
     torch.set_num_threads(spec["threads"])
@@ -209,7 +209,7 @@ def sweep(nets: list, modes: list, megapixels: list, repeats: int, threads: int,
           checkpoint: str | None, out_dir: Path, budget_mib: float, timeout: float) -> list:
     """Every (net, mode, size) point in turn; writes scaling.csv after each point and
     scaling.png at the end into `out_dir`. Returns the rows."""
-    from crl.inference.fit import InputFit
+    from crl.util.input_fit import InputFit
 
     out_dir.mkdir(parents=True, exist_ok=True)
     rows = []

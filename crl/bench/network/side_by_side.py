@@ -101,7 +101,7 @@ def motorcycle_accuracy(rows: list, runners: dict, copies: NetCopies, blob: str,
     """Runs every mode of `rows` on the Motorcycle pair and fills each row's `motorcycle`
     with its EPE and its mean |d| against the reference, in image pixels."""
     from crl.data.motorcycle import load_motorcycle
-    from crl.inference.fit import fit_pair
+    from crl.util.input_fit import fit_pair
     from crl.metrics.errors import end_point_error
 
     sample = load_motorcycle()

@@ -17,7 +17,7 @@ from crl.bench.network.breakdown import (format_shares, macs_by_category, profil
                                          shares_to_json)
 from crl.bench.network.handcoded_crl import HandCRL, load_caffenet_weights
 from crl.inference import compiled
-from crl.inference.fit import InputFit
+from crl.util.input_fit import InputFit
 from crl.net import build_cascade, build_net
 from crl.proto.narrow import narrow
 

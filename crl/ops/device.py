@@ -1,5 +1,9 @@
-"""Checking a device name before any work, so that a typo or a missing GPU is one clear line
-instead of a traceback from deep inside torch."""
+"""Where crl's ops can run: a device name checked before any work, so that a typo or a missing
+GPU is one clear line instead of a traceback from deep inside torch, and whether bfloat16 is
+native on this CPU's oneDNN.
+
+It lives with the ops because whether a device can run the model is whether the C++
+extension has kernels for it (importing this module loads the extension)."""
 
 import torch
 
@@ -7,9 +11,7 @@ CUSTOM_OP = "crl::correlation1d"  # any of the three: setup.py builds their CUDA
 
 
 def _has_cuda_kernels() -> bool:
-    """Whether crl's C++ extension was built with its CUDA kernels."""
-    import crl.ops  # noqa: F401  (registers the ops)
-
+    """Whether crl's C++ extension (registered by crl/ops/__init__.py) has its CUDA kernels."""
     # torch has no public query for "is this op implemented for a dispatch key"; this is the
     # one torch.library's own tests use.
     has_kernel = getattr(torch._C, "_dispatch_has_kernel_for_dispatch_key", None)

@@ -1,9 +1,9 @@
-"""crl.inference.device.resolve_device: every way a device can be unusable is one clear line."""
+"""crl.ops.device.resolve_device: every way a device can be unusable is one clear line."""
 
 import pytest
 import torch
 
-from crl.inference import device as devices
+from crl.ops import device as devices
 
 
 def test_cpu_and_torch_devices_pass():
@@ -54,7 +54,7 @@ def test_a_cpu_build_has_no_cuda_kernels():
 
 
 def test_bf16_on_a_cpu_without_bfloat16_instructions_is_warned_about(monkeypatch):
-    from crl.inference.device import bf16_emulation_warning
+    from crl.ops.device import bf16_emulation_warning
 
     monkeypatch.setattr(torch.ops.mkldnn, "_is_mkldnn_bf16_supported", lambda: False)
     assert "emulated" in bf16_emulation_warning("cpu")

@@ -5,7 +5,7 @@ input with the same kind of message: the flag, what was expected and what was fo
 """
 import argparse
 
-from crl.inference.fit import NET_MULTIPLE
+from crl.util.input_fit import NET_MULTIPLE
 
 
 class SizeTextError(argparse.ArgumentTypeError, ValueError):

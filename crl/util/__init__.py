@@ -1,0 +1,3 @@
+"""Helpers that several layers share and that import nothing else of crl: the net's
+input-size contract (`input_fit`: multiples of 64, resize or pad a pair and bring the
+disparity back) and `HxW` size text from a command line (`size_text`)."""
