@@ -16,13 +16,13 @@ from fresh_process import output_of
 
 ROOT = Path(__file__).resolve().parents[1]
 # tools/NAME.py: the crl command it is.
-WRAPPERS = {"evaluate": "evaluate", "bench_ops": "bench ops", "bench_net": "bench net",
+WRAPPERS = {"evaluate": "evaluate", "train": "train", "bench_ops": "bench ops", "bench_net": "bench net",
             "bench_inference": "bench inference", "bench_train": "bench train",
             "build_net": "spec show", "narrow_spec": "spec narrow"}
 
 
 def test_every_command_s_help_builds_without_torch():
-    commands = [[], *([name] for name in ("infer", "evaluate", "bench", "spec")),
+    commands = [[], *([name] for name in ("infer", "evaluate", "train", "bench", "spec")),
                 *(command.split() for command in WRAPPERS.values())]
     loaded = output_of(f"""
 import contextlib, io, sys

@@ -6,11 +6,12 @@ import dataclasses
 import pytest
 import torch
 
+from crl.cli import build_parser
+from crl.cli.train import options_from_args
 from crl.data import Compose, DispNetAugment, SyntheticStereo, VerticalFlip
 from crl.train.segment import SegmentOptions, make_transform
 
 from grid_warp import warp_right_to_left
-from tool_scripts import load_tool
 
 
 @pytest.fixture(scope="module")
@@ -64,11 +65,10 @@ def test_the_option_adds_the_flip_after_the_crop_and_none_by_default():
 
 
 def test_the_command_line_passes_it_on_and_refuses_bad_values(capsys):
-    train = load_tool("train")
-    flags = ["--segment", "2F", "--net1", "n.prototxt", "--solver", "s.prototxt", "--out", "runs/x"]
-    assert train.options_from_args(train.build_parser().parse_args(flags)).augment_vflip == 0.0
-    args = train.build_parser().parse_args(flags + ["--augment-vflip", "0.25"])
-    assert train.options_from_args(args).augment_vflip == 0.25
+    flags = ["train", "--segment", "2F", "--net1", "n.prototxt", "--solver", "s.prototxt", "--out", "runs/x"]
+    assert options_from_args(build_parser().parse_args(flags)).augment_vflip == 0.0
+    args = build_parser().parse_args(flags + ["--augment-vflip", "0.25"])
+    assert options_from_args(args).augment_vflip == 0.25
     with pytest.raises(SystemExit):
-        train.build_parser().parse_args(flags + ["--augment-vflip", "2"])
+        build_parser().parse_args(flags + ["--augment-vflip", "2"])
     assert "--augment-vflip" in capsys.readouterr().err

@@ -6,10 +6,10 @@ import dataclasses
 import pytest
 import torch
 
+from crl.cli import build_parser
+from crl.cli.train import options_from_args
 from crl.data import DispNetAugment
 from crl.train.segment import SegmentOptions, make_transform
-
-from tool_scripts import load_tool
 
 
 def options(**changes):
@@ -60,8 +60,7 @@ def test_bad_ranges_are_refused(changes, message):
 
 
 def test_the_command_line_passes_them_on():
-    train = load_tool("train")
-    args = train.build_parser().parse_args(
-        ["--segment", "1S", "--net1", "n.prototxt", "--solver", "s.prototxt", "--out", "runs/x", "--augment-noise", "0.01", "--augment-zoom", "0.82", "1.25"])
-    built = train.options_from_args(args)
+    args = build_parser().parse_args(
+        ["train", "--segment", "1S", "--net1", "n.prototxt", "--solver", "s.prototxt", "--out", "runs/x", "--augment-noise", "0.01", "--augment-zoom", "0.82", "1.25"])
+    built = options_from_args(args)
     assert built.augment_noise == 0.01 and built.augment_zoom == (0.82, 1.25)

@@ -186,7 +186,7 @@ def start_train_sh(out):
 
 
 def segment_pids(out):
-    found = subprocess.run(["pgrep", "-f", f"tools/train.py.*{out}"], capture_output=True, text=True)
+    found = subprocess.run(["pgrep", "-f", f"crl.cli train.*{out}"], capture_output=True, text=True)
     return [int(pid) for pid in found.stdout.split()]
 
 

@@ -138,7 +138,7 @@ def test_resumed_run_reproduces_uninterrupted_losses(tmp_path, dataset):
 
 
 def test_channels_last_training_matches_nchw(tmp_path, dataset):
-    # tools/train.py trains channels_last by default (faster oneDNN convolutions): the batches
+    # crl train trains channels_last by default (faster oneDNN convolutions): the batches
     # must reach the net in that layout and the run must follow the NCHW one to rounding.
     layouts = []
     model = standin_model(1)

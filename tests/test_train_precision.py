@@ -1,16 +1,18 @@
 """The training precision: --bf16, --fp32, or chosen by the CPU and said so."""
 
 import pytest
-from tool_scripts import load_tool
 
-train = load_tool("train")
-REQUIRED = ["--segment", "1S", "--net1", "n.prototxt", "--solver", "s.prototxt", "--out", "o"]
+from crl.cli import build_parser
+from crl.cli import train
+from crl.ops import device
+
+REQUIRED = ["train", "--segment", "1S", "--net1", "n.prototxt", "--solver", "s.prototxt", "--out", "o"]
 
 
 @pytest.mark.parametrize("native", [True, False])
 def test_the_default_follows_the_cpu_and_the_flags_override_it(monkeypatch, native):
-    monkeypatch.setattr(train, "cpu_has_native_bf16", lambda: native)
-    parser = train.build_parser()
+    monkeypatch.setattr(device, "cpu_has_native_bf16", lambda: native)
+    parser = build_parser()
     default = parser.parse_args(REQUIRED + ["--device", "cpu"])
     assert train.use_bf16(default) is native
     assert train.describe_precision(default, native) == (
@@ -26,5 +28,5 @@ def test_the_default_follows_the_cpu_and_the_flags_override_it(monkeypatch, nati
 
 def test_bf16_and_fp32_together_are_refused(capsys):
     with pytest.raises(SystemExit):
-        train.build_parser().parse_args(REQUIRED + ["--bf16", "--fp32"])
+        build_parser().parse_args(REQUIRED + ["--bf16", "--fp32"])
     assert "not allowed with argument" in capsys.readouterr().err

@@ -1,14 +1,15 @@
 #!/usr/bin/env bash
 # Runs a CRL training schedule (SPEC §4), one segment after another:
 #
-#   tools/train.sh SCHEDULE [options] [-- extra tools/train.py flags]
+#   tools/train.sh SCHEDULE [options] [-- extra crl train flags]
 #
 # The paper's schedules (Pang et al. 2017, Sec. 4):
 #   FlyingThings3D   1F-2F          1F-2F-0F
 #   KITTI 2015       1F-1K-2F-2K    1F-1K-2F-2K-0K
 # Segment ND: N = 1 stage 1 alone, 2 stage 2 with stage 1 frozen, 0 the whole cascade;
 # D = F FlyingThings3D, K KITTI 2015, S synthetic (on the fly, no download).
-# Each segment starts from the previous segment's model_final.pt. Rerunning the same
+# Each segment is one `crl train` call (its --help lists the extra flags) and starts from
+# the previous segment's model_final.pt. Rerunning the same
 # command continues: finished segments are skipped, an interrupted one is resumed exactly.
 #
 # Options (all optional):
@@ -31,7 +32,7 @@ ROOT="$(cd "$(dirname "$0")/.." && pwd)"
 PYTHON="${PYTHON:-$ROOT/.venv/bin/python}"
 [ -x "$PYTHON" ] || PYTHON=python3
 
-usage() { sed -n '2,30p' "$0" | sed 's/^# \{0,1\}//'; exit "${1:-0}"; }
+usage() { awk 'NR > 1 && !/^#/ { exit } NR > 1' "$0" | sed 's/^# \{0,1\}//'; exit "${1:-0}"; }  # the header
 [ $# -ge 1 ] || usage 1
 case "$1" in -h|--help) usage 0 ;; esac
 SCHEDULE="$1"; shift
@@ -81,9 +82,9 @@ trap forward INT TERM
 launch() {
   local status=0
   if [ "$NPROC" -gt 1 ]; then
-    "$PYTHON" -m torch.distributed.run --standalone --nproc_per_node "$NPROC" "$ROOT/tools/train.py" "$@" &
+    "$PYTHON" -m torch.distributed.run --standalone --nproc_per_node "$NPROC" -m crl.cli train "$@" &
   else
-    CRL_DIE_WITH_PARENT=1 "$PYTHON" "$ROOT/tools/train.py" "$@" &
+    CRL_DIE_WITH_PARENT=1 "$PYTHON" -m crl.cli train "$@" &
   fi
   CHILD=$!
   # wait returns early when a trapped signal arrives: wait again for the child's own status.

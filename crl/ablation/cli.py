@@ -32,7 +32,7 @@ docs/ablation.md has the CPU-scale and the paper's (GPU) commands.
 
 
 def parse_crop(text):
-    """`HxW` -> the same text, once checked: it is passed on to tools/train.py as it stands."""
+    """`HxW` -> the same text, once checked: it is passed on to crl train as it stands."""
     height, width = parse_size_text(text, "--crop", NET_MULTIPLE, example="256x512")
     return f"{height}x{width}"
 
@@ -40,7 +40,7 @@ def parse_crop(text):
 def build_parser():
     p = argparse.ArgumentParser(prog=PROG, description=__doc__, epilog=EPILOG,
                                 formatter_class=argparse.RawDescriptionHelpFormatter,
-                                usage=f"{PROG} --dataset L [options] [-- extra tools/train.py flags]")
+                                usage=f"{PROG} --dataset L [options] [-- extra crl train flags]")
     p.add_argument("--dataset", required=True, metavar="L",
                    help="dataset letter of the schedules: F FlyingThings3D, K KITTI 2015, S synthetic")
     p.add_argument("--data", action="append", default=[], metavar="L=DIR",
@@ -123,7 +123,7 @@ def describe(recipe, out, seeds):
              f"crop {recipe.crop or 'tools/train.sh default'}; iterations {iters}; solvers {solvers}; "
              f"seeds {', '.join(map(str, seeds))}."]
     if recipe.extra:
-        lines.append(f"tools/train.py flags: `{' '.join(recipe.extra)}`.")
+        lines.append(f"crl train flags: `{' '.join(recipe.extra)}`.")
     if recipe.dispnetc_weights:
         lines.append(f"DispNetC's stage 1 started from `{recipe.dispnetc_weights}`, as the paper's "
                      f"started from the released DispNetC; every other model from scratch.")

@@ -1,7 +1,7 @@
 """What the ten models of one ablation share, and the files derived from it in its folder.
 
 Every model gets the same dataset, width, iterations per segment kind, crop, solvers and
-extra tools/train.py flags (seeds aside: each seed repeats all ten). The folder records the
+extra crl train flags (seeds aside: each seed repeats all ten). The folder records the
 recipe in `ablation.json`; a rerun with another recipe is refused, since its finished models
 would not be comparable with the new ones.
 """
@@ -24,7 +24,7 @@ DEFAULT_SOLVER2 = SPEC_DIR / "solver_default_model_stage2.prototxt"
 RECORD = "ablation.json"
 # Datasets that generate their samples and need no folder.
 NO_ROOT = {"S"}
-# tools/train.py flags the ablation sets itself for each segment, and the option to use instead.
+# crl train flags the ablation sets itself for each segment, and the option to use instead.
 OWN_FLAGS = {
     "--segment": "the model list", "--schedule": "the model list", "--net1": "--divide",
     "--net2": "--divide", "--solver": "--solver1 / --solver2 / --solver0", "--out": "--out",
@@ -90,7 +90,7 @@ def check_recipe(recipe, seeds=(1,)):
         if not Path(path).is_file():
             raise AblationError(f"--solver{stage} {path}: no such solver file")
         if len(seeds) > 1 and load_solver(path).random_seed >= 0:
-            # tools/train.py's --seed only applies where the solver's random_seed is -1.
+            # crl train's --seed only applies where the solver's random_seed is -1.
             raise AblationError(f"--solver{stage} {path} fixes random_seed, so every seed would "
                                 f"train the same model; remove it from the solver")
     for item in recipe.extra:

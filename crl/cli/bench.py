@@ -89,8 +89,8 @@ column). The first `--warmup` iterations are run but not timed.
 TRAIN_EPILOG = """examples:
   crl bench train --crop 128x256 --iters 5
   crl bench train --stages 1 --net1 prototxt/dispnetc.prototxt --batch 4
-  crl bench train --crop 256x512 --bf16          (tools/train.py's --bf16)
-  crl bench train --crop 256x512 --winograd      (tools/train.py's --winograd)
+  crl bench train --crop 256x512 --bf16          (crl train's --bf16)
+  crl bench train --crop 256x512 --winograd      (crl train's --winograd)
 """
 
 
@@ -186,11 +186,11 @@ def add_train_arguments(parser):
     parser.add_argument("--batch", type=int, default=0, help="default 4 (stage 1, 2) / 2 (cascade)")
     parser.add_argument("--iters", type=int, default=5)
     parser.add_argument("--warmup", type=int, default=1)
-    parser.add_argument("--workers", type=int, default=0, help="data loader processes, as tools/train.py's flag")
-    parser.add_argument("--prefetch", type=int, default=2, help="batches made ahead in a thread, as tools/train.py's flag")
-    parser.add_argument("--no-channels-last", action="store_true", help="NCHW, as tools/train.py's flag")
-    parser.add_argument("--bf16", action="store_true", help="bfloat16 autocast, as tools/train.py's flag")
-    parser.add_argument("--winograd", action="store_true", help="Winograd 3 x 3 layers, as tools/train.py's flag")
+    parser.add_argument("--workers", type=int, default=0, help="data loader processes, as crl train's flag")
+    parser.add_argument("--prefetch", type=int, default=2, help="batches made ahead in a thread, as crl train's flag")
+    parser.add_argument("--no-channels-last", action="store_true", help="NCHW, as crl train's flag")
+    parser.add_argument("--bf16", action="store_true", help="bfloat16 autocast, as crl train's flag")
+    parser.add_argument("--winograd", action="store_true", help="Winograd 3 x 3 layers, as crl train's flag")
 
 
 # name: (the module whose run(args) it is, --help line, description, epilog, its flags)

@@ -5,7 +5,7 @@ Public API:
     learning_rate(config, iteration), apply_learning_rate(optimizer, rate)
     CaffeAdam, CaffeSGD, make_optimizer(config, model)
     parse_schedule("1F-2F-0F") -> [Segment, ...]
-    crl.train.segment.train_segment(options) -> the result of one segment (tools/train.py)
+    crl.train.segment.train_segment(options) -> the result of one segment (crl train)
 """
 
 from crl.train.caffe_adam import CaffeAdam

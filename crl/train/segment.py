@@ -1,6 +1,6 @@
 """One schedule segment end to end: options -> data, model, solver, Trainer -> final weights.
 
-This is what `tools/train.py` runs; `tools/train.sh` calls it once per segment, passing the
+This is what `crl train` runs; `tools/train.sh` calls it once per segment, passing the
 previous segment's `model_final.pt` as `weights`.
 """
 
@@ -36,7 +36,7 @@ VALIDATION_SPLITS = {"flyingthings3d": "test", "kitti2015": "val", "middlebury05
 
 @dataclass
 class SegmentOptions:
-    """Everything one segment needs; every field is a tools/train.py flag."""
+    """Everything one segment needs; every field is a crl train flag."""
 
     segment: str                       # "1F", "2K", ...
     net1: str                          # stage-1 prototxt (DispNetC or DispFulNet)
