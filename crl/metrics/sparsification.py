@@ -6,6 +6,9 @@ from __future__ import annotations
 
 import torch
 
+from crl.metrics.accumulator import pooled_epe, pooled_rate
+from crl.metrics.errors import THREE_PE, scored_errors, valid_mask
+
 KEPT_SHARES = (1.0, 0.8, 0.6, 0.4, 0.2)
 LEAST_TRUSTED = 0.2
 
@@ -13,7 +16,7 @@ LEAST_TRUSTED = 0.2
 class ConfidenceCurve:
     """Collects (error, confidence) over scored pixels; `summary` gives the curve."""
 
-    def __init__(self, threshold: float = 3.0):
+    def __init__(self, threshold: float = THREE_PE):
         self.threshold = threshold
         self._errors, self._trust = [], []
 
@@ -22,9 +25,9 @@ class ConfidenceCurve:
         if not prediction.shape == gt.shape == confidence.shape:
             raise ValueError(f"prediction {tuple(prediction.shape)}, ground truth "
                              f"{tuple(gt.shape)} and confidence {tuple(confidence.shape)} differ")
-        valid = torch.isfinite(gt)
-        self._errors.append((prediction[valid] - gt[valid]).abs().double())
-        self._trust.append(confidence[valid].double())
+        error, _ = scored_errors(prediction, gt)  # the pixels and |error| every table scores
+        self._errors.append(error)
+        self._trust.append(confidence[valid_mask(gt)].double())
 
     def summary(self) -> dict:
         """{"least_trusted_share_of_bad": share of the errors over `threshold` that fall in the
@@ -40,8 +43,8 @@ class ConfidenceCurve:
         curve = []
         for kept in KEPT_SHARES:
             top = errors[count - max(1, int(round(kept * count))):]
-            curve.append({"kept": kept, "epe": float(top.mean()),
-                          "bad": float(100 * (top > self.threshold).double().mean())})
+            curve.append({"kept": kept, "epe": pooled_epe(float(top.sum()), top.numel()),
+                          "bad": pooled_rate(int((top > self.threshold).sum()), top.numel())})
         share = float(least / bad.sum()) if bad.any() else float("nan")
         return {"least_trusted_share_of_bad": share, "threshold": self.threshold, "curve": curve}
 
