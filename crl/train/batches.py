@@ -99,9 +99,10 @@ class PrefetchingBatches:
     On 2 cores a loader *process* costs the step more than it saves (docs/benchmarks.md:
     it takes a core from the convolutions), but a thread pays: the renderer's numpy and
     OpenCV calls release the GIL and fill the gaps of the step's Python and single-threaded
-    ops. The thread's own torch calls run on one thread so that they do not start a second
-    pool beside the step's. An error in the thread is raised by the next `next()`;
-    `close()`, or dropping the iterator, stops the thread.
+    ops. The thread keeps torch's thread settings: torch.set_num_threads there would also
+    set MKL's count for the whole process and change the step's rounding. The run stays
+    bitwise the run without the thread. An error in the thread is raised by the next
+    `next()`; `close()`, or dropping the iterator, stops the thread.
     """
 
     def __init__(self, batches, depth=2):
@@ -138,7 +139,6 @@ class PrefetchingBatches:
 
 def _fill_queue(batches, out, stop):
     """PrefetchingBatches' thread: ("batch", b) per batch, then ("end", None) or ("error", e)."""
-    torch.set_num_threads(1)  # per thread under OpenMP: the step keeps its threads
 
     def put(item):
         while not stop.is_set():
