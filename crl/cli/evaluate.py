@@ -144,6 +144,8 @@ def check_arguments(args):
 
 def check_mode(args):
     """What --compare and --dataset synthetic-splits cannot be combined with."""
+    if args.compare is not None and args.compare[0] == args.compare[1]:
+        raise ValueError(f"--compare {args.compare[0]} {args.compare[1]}: the same method twice")
     if args.compare is not None and args.save_maps:
         raise ValueError("--save-maps: one method's maps at a time, not with --compare")
     if args.dataset != "synthetic-splits":
@@ -276,7 +278,7 @@ def score_method(args) -> dict:
         print(format_readings(readings.rows))
     if regions is not None:
         report["regions"] = regions.summary()
-        print(format_regions(report["regions"], f"errors by region | method {args.method}"))
+        print(format_regions(report["regions"], f"errors by region | method {args.method} | pooled over pixels"))
     if args.confidence:
         from crl.metrics.sparsification import format_curve
 
@@ -295,8 +297,6 @@ def compare_methods(args) -> dict:
     dataset, split, scale = build_dataset(args)
     models = {}  # a model named twice (stage1:M and M) is loaded and run once
     names = tuple(args.compare)
-    if names[0] == names[1]:
-        raise ValueError(f"--compare {names[0]} {names[1]}: the same method twice")
     methods = {name: resolve_method(name, num_disparities=_num_disparities(args), device=args.device,
                                     models=models) for name in names}
     tile = args.tile or TILE
@@ -314,7 +314,7 @@ def compare_methods(args) -> dict:
     if comparison.regions is not None:
         report["regions"] = {name: regions.summary() for name, regions in comparison.regions.items()}
         for name, regions in report["regions"].items():
-            print(format_regions(regions, f"errors by region | method {name}"))
+            print(format_regions(regions, f"errors by region | method {name} | pooled over pixels"))
     report["difference"] = dataclasses.asdict(comparison.difference)
     print(format_difference(comparison.difference, *names, tile))
     return report
