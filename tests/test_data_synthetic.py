@@ -5,9 +5,9 @@ import pytest
 import torch
 
 from crl.data import FlyingThings3D, SyntheticStereo, make_dataset
-from crl.data.synthetic_render import render
-from crl.data.synthetic_scene import Layer
-from crl.data.write_synthetic import write_sceneflow
+from crl.data.synthetic.render import render
+from crl.data.synthetic.scene import Layer
+from crl.data.synthetic.write import write_sceneflow
 
 from grid_warp import warp_right_to_left
 
@@ -130,7 +130,7 @@ def test_rendering_in_several_processes_writes_the_same_files(tmp_path, dataset)
 
 
 def test_writing_refuses_fewer_than_one_worker(tmp_path, dataset, capsys):
-    from crl.data.write_synthetic import main
+    from crl.data.synthetic.write import main
 
     with pytest.raises(ValueError, match="workers must be >= 1, got 0"):
         write_sceneflow(dataset, tmp_path, workers=0)
@@ -148,7 +148,7 @@ def test_registry_builds_a_synthetic_dataset():
 
 
 def test_write_synthetic_cli_refuses_a_far_background_fraction_out_of_range(tmp_path, capsys):
-    from crl.data.write_synthetic import main
+    from crl.data.synthetic.write import main
 
     with pytest.raises(SystemExit):
         main(["--root", str(tmp_path), "--count", "1", "--far-background", "1.5"])
@@ -187,7 +187,7 @@ def test_surface_grain_leaves_less_weak_texture_and_both_views_still_match():
 
 
 def test_objects_range_bounds_the_layers_of_every_scene():
-    from crl.data.synthetic_scene import random_scene
+    from crl.data.synthetic.scene import random_scene
 
     for index in range(6):
         rng = np.random.default_rng([1, index])
@@ -204,7 +204,7 @@ def test_objects_range_bounds_the_layers_of_every_scene():
 
 
 def test_a_ground_plane_grows_nearer_downwards_from_its_horizon_and_both_views_match():
-    from crl.data.synthetic_scene import random_scene
+    from crl.data.synthetic.scene import random_scene
 
     for index in range(6):
         rng = np.random.default_rng([3, index])
@@ -231,7 +231,7 @@ def test_a_ground_plane_grows_nearer_downwards_from_its_horizon_and_both_views_m
 
 
 def test_tilted_objects_slant_steeply_in_y_mostly_nearer_downwards_and_both_views_match():
-    from crl.data.synthetic_scene import random_scene
+    from crl.data.synthetic.scene import random_scene
 
     def object_slopes(tilt):
         slopes = []
@@ -259,7 +259,7 @@ def test_tilted_objects_slant_steeply_in_y_mostly_nearer_downwards_and_both_view
 
 
 def test_thin_objects_are_narrow_bars_that_add_depth_edges_and_both_views_match():
-    from crl.data.synthetic_scene import random_scene
+    from crl.data.synthetic.scene import random_scene
     from crl.metrics.regions import edge_distance
 
     def scene(index, thin):
@@ -319,7 +319,7 @@ def test_lens_blur_softens_both_views_alike_and_keeps_the_scene():
 
 
 def test_photos_sets_the_chance_of_a_photo_texture():
-    from crl.data.synthetic_textures import _texture_kind, photo_patch
+    from crl.data.synthetic.textures import _texture_kind, photo_patch
 
     def photo_share(photos, draws=2000):
         rng = np.random.default_rng(5)
@@ -333,7 +333,7 @@ def test_photos_sets_the_chance_of_a_photo_texture():
 
 
 def test_check_scene_options_names_the_keyword_or_the_flag():
-    from crl.data.scene_options import check_scene_options
+    from crl.data.synthetic.options import check_scene_options
 
     check_scene_options(num_objects=(0, 0), far_background=0.0, grain=1.0, ground=0.5)
     with pytest.raises(ValueError, match=r"^far_background must be in \[0, 1\], got 2$"):
@@ -360,7 +360,7 @@ def test_check_scene_options_names_the_keyword_or_the_flag():
     ],
 )
 def test_write_synthetic_cli_refuses_bad_grain_and_objects(tmp_path, capsys, arguments, message):
-    from crl.data.write_synthetic import main
+    from crl.data.synthetic.write import main
 
     with pytest.raises(SystemExit):
         main(["--root", str(tmp_path), "--count", "1", *arguments])
@@ -369,7 +369,7 @@ def test_write_synthetic_cli_refuses_bad_grain_and_objects(tmp_path, capsys, arg
 
 
 def test_write_synthetic_cli_writes_scenes_with_grain_objects_and_ground(tmp_path):
-    from crl.data.write_synthetic import main
+    from crl.data.synthetic.write import main
 
     main(["--root", str(tmp_path), "--count", "2", "--height", "48", "--width", "96", "--max-disparity", "30",
           "--objects", "6", "8", "--grain", "1", "--far-background", "0", "--ground", "1", "--tilt", "1", "--thin", "0.5"])

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from crl.data import SyntheticStereo
-from crl.data.synthetic_scene import Layer, random_light, random_scene
-from crl.data.synthetic_shading import shade
+from crl.data.synthetic.scene import Layer, random_light, random_scene
+from crl.data.synthetic.shading import shade
 
 from grid_warp import warp_right_to_left
 

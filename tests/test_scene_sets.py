@@ -3,7 +3,7 @@ from pathlib import Path
 
 import pytest
 
-from crl.data import write_synthetic
+from crl.data.synthetic import write as write_synthetic
 from crl.data.scene_sets import SCENE_SETS, scene_flags
 
 SMALL = ["--count", "2", "--height", "64", "--width", "128", "--max-disparity", "16", "--seed", "3"]

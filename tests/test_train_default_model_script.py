@@ -51,7 +51,7 @@ def commands(lines, prefix):
 
 
 def test_each_scene_set_is_rendered_once_before_the_first_pass_that_trains_on_it(lines):
-    renders = commands(lines, "python -m crl.data.write_synthetic")
+    renders = commands(lines, "python -m crl.data.synthetic.write")
     folders = [re.search(r"--root (\S+)", line).group(1) for line in renders]
     sets = ["first", "refined", "ground", "mixed", "lens", "curved"]
     assert folders == [f"out/scenes/{name}" for name in sets for _ in "12"] + ["out/scenes/curved_144"] * 2
@@ -130,7 +130,7 @@ def test_a_rerun_skips_the_passes_before_the_newest_result(tmp_path):
     assert "== out/23_long/model.pt: done" in lines
     assert [line.split()[1] for line in commands(lines, "train.sh")] == ["1M", "2M"]
     assert "--weights out/23_long/model.pt" in commands(lines, "train.sh 1M")[0]
-    renders = commands(lines, "python -m crl.data.write_synthetic")
+    renders = commands(lines, "python -m crl.data.synthetic.write")
     assert all("--root out/scenes/curved_144 " in line for line in renders)
 
 

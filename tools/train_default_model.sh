@@ -77,7 +77,7 @@ render() {  # FOLDER SET MAX_DISPARITY TRAIN_COUNT: the set's training and test 
   for split in train test; do
     count=16; [ "$split" = train ] && count="$4"
     [ -f "$1/.complete_$split" ] && continue
-    "$PYTHON" -m crl.data.write_synthetic --root "$1" --split "$split" --count "$count" --seed 0 \
+    "$PYTHON" -m crl.data.synthetic.write --root "$1" --split "$split" --count "$count" --seed 0 \
         --workers "$(nproc 2>/dev/null || echo 1)" --height 320 --width 640 --max-disparity "$3" --scenes "$2"
     touch "$1/.complete_$split"
   done

@@ -1,7 +1,7 @@
 """The held-out synthetic test splits: one per named scene set (crl.data.scene_sets), from the
 plain scenes of the shipped model's first passes to the curved, shaded ones of its last.
 
-Each split is rendered (`python -m crl.data.write_synthetic`, FlyingThings3D layout, seed 0,
+Each split is rendered (`python -m crl.data.synthetic.write`, FlyingThings3D layout, seed 0,
 disparities up to 96 px) into a folder of its own on first use and read back afterwards. The
 folder records the flags it was written with and is refused if they change, so a figure always
 speaks of the scenes the flags say. `crl evaluate --dataset synthetic-splits` scores them.
@@ -34,7 +34,7 @@ def split_names(text: str | None) -> list[str]:
 
 def render_split(root, name: str, count: int = COUNT, size: tuple[int, int] = SIZE) -> Path:
     """The folder of split NAME under ROOT, written first if it is not there yet."""
-    from crl.data import write_synthetic
+    from crl.data.synthetic import write as write_synthetic
 
     folder = Path(root) / name
     flags = ["--split", "test", "--count", str(count), "--seed", "0", "--height", str(size[0]),

@@ -1,6 +1,6 @@
 """The named sets of synthetic scenes the shipped model is trained and tested on.
 
-Each set is a list of `python -m crl.data.write_synthetic` flags (`--scenes NAME` there). The
+Each set is a list of `python -m crl.data.synthetic.write` flags (`--scenes NAME` there). The
 shipped recipe, tools/train_default_model.sh, trains on first, refined, ground, mixed, lens
 and curved, in that order; detail, thin and photos are further kinds of scene that only the
 held-out test splits measure (crl.data.held_out renders a split of every set). Each later

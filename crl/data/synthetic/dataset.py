@@ -2,7 +2,7 @@
 
 Sample i of a dataset with seed s is rendered from `numpy.random.default_rng([s, split,
 i])`, so it is the same in every process, worker order and run. Views are quantised to
-8 bits like real photos, so a sample read back from disk (write_synthetic.py) is
+8 bits like real photos, so a sample read back from disk (crl.data.synthetic.write) is
 identical to the one generated in memory.
 """
 
@@ -13,9 +13,9 @@ from torch.utils.data import Dataset
 
 from crl.data.registry import register_dataset
 from crl.data.sample import build_sample, mask_to_tensor
-from crl.data.scene_options import check_scene_options
-from crl.data.synthetic_render import LENS_SIGMA, Rendering, blur_views, render
-from crl.data.synthetic_scene import random_scene
+from crl.data.synthetic.options import check_scene_options
+from crl.data.synthetic.render import LENS_SIGMA, Rendering, blur_views, render
+from crl.data.synthetic.scene import random_scene
 
 _SPLIT_CODES = {"train": 0, "val": 1, "test": 2}
 

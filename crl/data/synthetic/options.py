@@ -1,6 +1,6 @@
 """The synthetic generator's scene knobs: their checks and their command-line flags, in one place.
 
-`SyntheticStereo` and `python -m crl.data.write_synthetic` take the same knobs; each refuses a
+`SyntheticStereo` and `python -m crl.data.synthetic.write` take the same knobs; each refuses a
 bad value with the same words, naming the keyword or the flag.
 """
 

@@ -16,7 +16,7 @@ import dataclasses
 import cv2
 import numpy as np
 
-from crl.data.synthetic_scene import Layer
+from crl.data.synthetic.scene import Layer
 
 _DEPTH_EPS = 1e-3  # disparity margin for "nearer"; planes that touch do not occlude each other
 

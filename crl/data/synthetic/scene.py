@@ -6,7 +6,7 @@ coordinate), a disparity plane d(x, y) = d0 + gx (x - cx) + gy (y - cy) in left-
 pixels, optionally bulging toward the camera (a dome; a ring, a torus; a rectangle, a tube
 along its long axis), and a texture attached to the surface. Because everything is analytic, the
 right view and the exact ground truth follow from geometry alone (see
-synthetic_render.py), not from warping the left image.
+render.py), not from warping the left image.
 """
 
 from __future__ import annotations
@@ -16,8 +16,8 @@ import functools
 
 import numpy as np
 
-from crl.data.synthetic_shading import shade
-from crl.data.synthetic_textures import random_texture
+from crl.data.synthetic.shading import shade
+from crl.data.synthetic.textures import random_texture
 
 SHAPES = ("ellipse", "rectangle", "blob", "ring")
 _ANGLE_BINS = 2048  # blob outlines are tabulated per angle: the same table serves both views

@@ -1,6 +1,6 @@
 """Writes synthetic scenes to disk in the SceneFlow FlyingThings3D layout.
 
-    python -m crl.data.write_synthetic --root DIR --count 200 [--split train] [--seed 0]
+    python -m crl.data.synthetic.write --root DIR --count 200 [--split train] [--seed 0]
         [--workers N] [--far-background F] [--objects LOW HIGH] [--grain G] [--ground G] [--tilt T] [--thin T]
         [--photos P] [--blur B] [--curved C]
 
@@ -25,9 +25,9 @@ from tqdm import tqdm
 
 from crl.data.images import write_rgb
 from crl.data.pfm import write_pfm
-from crl.data.scene_options import add_scene_arguments, check_scene_options, scene_knobs
 from crl.data.scene_sets import SCENE_SETS, scene_flags
-from crl.data.synthetic import SyntheticStereo, to_uint8
+from crl.data.synthetic.dataset import SyntheticStereo, to_uint8
+from crl.data.synthetic.options import add_scene_arguments, check_scene_options, scene_knobs
 
 FRAMES_PER_SEQUENCE = 10
 FIRST_FRAME = 6  # FlyingThings3D numbers the frames of a sequence 0006..0015
@@ -102,7 +102,8 @@ def _write_held_sample(index: int) -> str:
 
 
 def main(argv=None) -> None:
-    parser = argparse.ArgumentParser(description="Write synthetic stereo data in the SceneFlow layout.")
+    parser = argparse.ArgumentParser(prog="python -m crl.data.synthetic.write",
+                                     description="Write synthetic stereo data in the SceneFlow layout.")
     parser.add_argument("--root", required=True, help="output directory")
     parser.add_argument("--count", type=int, required=True, help="number of samples")
     parser.add_argument("--split", choices=sorted(_SPLIT_DIRS), default="train")
