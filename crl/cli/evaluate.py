@@ -20,7 +20,6 @@ copy shifted 8, 24, 40 px; crl.data.sanity). --dataset synthetic-splits scores t
 held-out synthetic test splits (crl.data.held_out), rendered into --root on first use.
 """
 
-import dataclasses
 import json
 import math
 from pathlib import Path
@@ -152,6 +151,8 @@ def check_mode(args):
         return
     from crl.data.held_out import split_names
 
+    from crl.cli.evaluate_modes import scene_size
+
     split_names(args.split)  # names a bad split before anything is rendered
     scene_size(args)
     for flag, given in (("--compare", args.compare), ("--regions", args.regions),
@@ -174,11 +175,11 @@ def build_dataset(args):
     # Middlebury says which scale it is scored at (and whether the files were already so).
     scale = dataset.describe_scale() if hasattr(dataset, "describe_scale") else None
     if args.limit is not None:
-        dataset = _Prefix(dataset, args.limit)
+        dataset = Prefix(dataset, args.limit)
     return dataset, split, scale
 
 
-class _Prefix:
+class Prefix:
     """The first `count` samples of a dataset."""
 
     def __init__(self, dataset, count):
@@ -203,18 +204,12 @@ def _json_safe(value):
     return value
 
 
-def scene_size(args) -> tuple[int, int]:
-    """synthetic-splits: the scenes' (height, width), from --size HxW."""
-    from crl.data.held_out import SIZE
-    from crl.util.size_text import parse_size_text
-
-    return SIZE if args.size is None else parse_size_text(args.size, "--size", example="320x640")
-
-
 def score(args) -> dict:
     """Score args.method (or both --compare methods) on the dataset, print the tables (and
     write --json); the report."""
     check_arguments(args)
+    from crl.cli.evaluate_modes import compare_methods, score_splits
+
     if args.dataset == "synthetic-splits":
         report = score_splits(args)
     elif args.compare is not None:
@@ -228,20 +223,20 @@ def score(args) -> dict:
     return report
 
 
-def _num_disparities(args):
+def num_disparities(args):
     return None if args.max_disp is None else int(math.ceil(args.max_disp))
 
 
-def _reduction(args):
+def reduction(args):
     return "mean over images" if args.per_image else "pooled over pixels"
 
 
-def _heading(args, dataset, split, scale):
+def heading(args, dataset, split, scale):
     at = f", {scale}" if scale else ""
     return f"{args.dataset} ({split}, {len(dataset)} images{at})"
 
 
-def _report(args, dataset, split, scale):
+def report_head(args, dataset, split, scale):
     return {"dataset": args.dataset, "split": split, "images": len(dataset),
             "max_disparity": args.max_disp, "scale": scale,
             "reduction": "per_image" if args.per_image else "pooled"}
@@ -256,7 +251,7 @@ def score_method(args) -> dict:
     from crl.metrics.report import format_regions
 
     dataset, split, scale = build_dataset(args)
-    method = resolve_method(args.method, num_disparities=_num_disparities(args), device=args.device)
+    method = resolve_method(args.method, num_disparities=num_disparities(args), device=args.device)
     regions = RegionErrors(args.max_disp) if args.regions else None
     readings = Readings() if args.dataset == "sanity" else None
     accumulator = evaluate(
@@ -269,9 +264,9 @@ def score_method(args) -> dict:
         observers=[observer for observer in (regions, readings) if observer is not None],
     )
     summary = accumulator.summary(per_image=args.per_image)
-    heading = _heading(args, dataset, split, scale)
-    print(format_table(summary, f"{heading} | method {args.method} | {_reduction(args)}"))
-    report = {**_report(args, dataset, split, scale), "method": args.method, "summary": summary,
+    title = heading(args, dataset, split, scale)
+    print(format_table(summary, f"{title} | method {args.method} | {reduction(args)}"))
+    report = {**report_head(args, dataset, split, scale), "method": args.method, "summary": summary,
               "per_image": accumulator.per_image()}
     if readings is not None:
         report["readings"] = readings.rows
@@ -285,71 +280,6 @@ def score_method(args) -> dict:
         report["confidence"] = confidence_curve(dataset, method, args.max_disp)
         print(format_curve(report["confidence"]))
     return report
-
-
-def compare_methods(args) -> dict:
-    """Both --compare methods' tables, and B minus A with its bootstrap interval."""
-    from crl.baselines import resolve_method
-    from crl.metrics import format_table
-    from crl.metrics.evaluation import compare
-    from crl.metrics.report import format_difference, format_regions
-
-    dataset, split, scale = build_dataset(args)
-    models = {}  # a model named twice (stage1:M and M) is loaded and run once
-    names = tuple(args.compare)
-    methods = {name: resolve_method(name, num_disparities=_num_disparities(args), device=args.device,
-                                    models=models) for name in names}
-    tile = args.tile or TILE
-    resamples = args.resamples or RESAMPLES
-    comparison = compare(dataset, methods, max_disparity=args.max_disp, tile=tile, resamples=resamples,
-                         progress=not args.no_progress, description=f"{args.dataset}/{split}",
-                         regions=args.regions)
-    heading = _heading(args, dataset, split, scale)
-    report = {**_report(args, dataset, split, scale), "methods": list(names), "summary": {},
-              "per_image": {}, "tile": tile, "resamples": resamples}
-    for name, accumulator in comparison.accumulators.items():
-        report["summary"][name] = accumulator.summary(per_image=args.per_image)
-        report["per_image"][name] = accumulator.per_image()
-        print(format_table(report["summary"][name], f"{heading} | method {name} | {_reduction(args)}"))
-    if comparison.regions is not None:
-        report["regions"] = {name: regions.summary() for name, regions in comparison.regions.items()}
-        for name, regions in report["regions"].items():
-            print(format_regions(regions, f"errors by region | method {name} | pooled over pixels"))
-    report["difference"] = dataclasses.asdict(comparison.difference)
-    print(format_difference(comparison.difference, *names, tile))
-    return report
-
-
-def score_splits(args) -> dict:
-    """One row a held-out synthetic test split (crl.data.held_out), rendered on first use."""
-    from crl.baselines import resolve_method
-    from crl.data import make_dataset
-    from crl.data.held_out import COUNT, render_split, split_names
-    from crl.metrics import evaluate, format_table
-
-    root = Path(args.root or SPLITS_ROOT)
-    names = split_names(args.split)
-    count = args.length or COUNT
-    size = scene_size(args)
-    method = resolve_method(args.method, num_disparities=_num_disparities(args), device=args.device)
-    summaries, per_image = {}, {}
-    for name in names:
-        folder = render_split(root, name, count, size)
-        dataset = make_dataset("flyingthings3d", str(folder), "test", progress=False)
-        if args.limit is not None:
-            dataset = _Prefix(dataset, args.limit)
-        accumulator = evaluate(dataset, method, max_disparity=args.max_disp,
-                               progress=not args.no_progress, description=f"{args.dataset}/{name}")
-        summaries[name] = accumulator.summary(per_image=args.per_image)["all"]
-        per_image[name] = accumulator.per_image()
-    scenes = f"{count} scene{'s' if count > 1 else ''}"
-    title = (f"synthetic test splits ({scenes} each, {size[0]} x {size[1]}, {root}) | "
-             f"method {args.method} | {_reduction(args)}")
-    print(format_table(summaries, title, order=names, label="split"))
-    return {"dataset": args.dataset, "splits": names, "root": str(root), "count": count,
-            "size": list(size), "method": args.method, "max_disparity": args.max_disp,
-            "reduction": "per_image" if args.per_image else "pooled", "summary": summaries,
-            "per_image": per_image}
 
 
 def confidence_curve(dataset, predictions, max_disparity=None) -> dict:
