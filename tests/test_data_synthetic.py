@@ -5,6 +5,7 @@ import pytest
 import torch
 
 from crl.data import FlyingThings3D, SyntheticStereo, make_dataset
+from crl.data.synthetic.options import SceneOptions
 from crl.data.synthetic.render import render
 from crl.data.synthetic.scene import Layer
 from crl.data.synthetic.write import write_sceneflow
@@ -191,7 +192,7 @@ def test_objects_range_bounds_the_layers_of_every_scene():
 
     for index in range(6):
         rng = np.random.default_rng([1, index])
-        layers = random_scene(rng, 48, 96, 30.0, num_objects=(2, 3), far_background=0.0)
+        layers = random_scene(rng, SceneOptions(48, 96, 30.0, num_objects=(2, 3), far_background=0.0))
         assert layers[0].shape == "plane" and 1 <= len(layers) - 1 <= 3  # objects wholly outside are dropped
     many = SyntheticStereo(length=6, seed=2, height=48, width=96, max_disparity=30.0, num_objects=(20, 30))
     few = SyntheticStereo(length=6, seed=2, height=48, width=96, max_disparity=30.0, num_objects=(0, 0))
@@ -208,7 +209,8 @@ def test_a_ground_plane_grows_nearer_downwards_from_its_horizon_and_both_views_m
 
     for index in range(6):
         rng = np.random.default_rng([3, index])
-        layers = random_scene(rng, HEIGHT, WIDTH, MAX_DISPARITY, num_objects=(0, 0), far_background=0.5, ground=1.0)
+        layers = random_scene(rng, SceneOptions(HEIGHT, WIDTH, MAX_DISPARITY, num_objects=(0, 0), far_background=0.5,
+                                                 ground=1.0))
         background, ground = layers
         assert ground.shape == "plane" and HEIGHT // 4 <= ground.y0 < HEIGHT and ground.y1 == HEIGHT
         # From at least the background's disparity at the horizon to well nearer at the bottom.
@@ -230,41 +232,14 @@ def test_a_ground_plane_grows_nearer_downwards_from_its_horizon_and_both_views_m
         SyntheticStereo(length=1, ground=1.5)
 
 
-def test_tilted_objects_slant_steeply_in_y_mostly_nearer_downwards_and_both_views_match():
-    from crl.data.synthetic.scene import random_scene
-
-    def object_slopes(tilt):
-        slopes = []
-        for index in range(12):
-            rng = np.random.default_rng([5, index])
-            layers = random_scene(rng, HEIGHT, WIDTH, MAX_DISPARITY, num_objects=(6, 6), far_background=0.0, tilt=tilt)
-            slopes += [(layer.gx, layer.gy) for layer in layers[1:]]
-        return np.array(slopes)
-
-    plain, tilted = object_slopes(0.0), object_slopes(1.0)
-    assert np.abs(plain[:, 1]).max() <= 0.15  # the mild slants of untilted objects
-    # Halving to keep a big object's disparity in range flattens some; most stay steep.
-    steep = np.abs(tilted[:, 1]) >= 0.1
-    assert steep.mean() > 0.5 and (tilted[steep, 1] > 0).mean() > 0.6
-    assert np.abs(tilted[:, 0]).max() <= 0.15  # x slants, which bound invertibility, stay mild
-    scenes = SyntheticStereo(length=3, seed=6, height=HEIGHT, width=WIDTH, max_disparity=MAX_DISPARITY, tilt=1.0)
-    for index in range(3):
-        sample = scenes[index]
-        assert 0 <= float(sample["disparity"].min()) and float(sample["disparity"].max()) <= MAX_DISPARITY
-        visible = sample["noc_mask"][0]
-        warped = warp_right_to_left(sample["right"], sample["disparity"])
-        assert float((warped - sample["left"]).abs().amax(0)[visible].median()) < 0.03
-    with pytest.raises(ValueError, match="tilt"):
-        SyntheticStereo(length=1, tilt=-0.1)
-
-
 def test_thin_objects_are_narrow_bars_that_add_depth_edges_and_both_views_match():
     from crl.data.synthetic.scene import random_scene
     from crl.metrics.regions import edge_distance
 
     def scene(index, thin):
         rng = np.random.default_rng([7, index])
-        return random_scene(rng, HEIGHT, WIDTH, MAX_DISPARITY, num_objects=(6, 6), far_background=0.0, thin=thin)
+        return random_scene(rng, SceneOptions(HEIGHT, WIDTH, MAX_DISPARITY, num_objects=(6, 6), far_background=0.0,
+                                                thin=thin))
 
     bars = []
     for index in range(12):
@@ -346,13 +321,32 @@ def test_check_scene_options_names_the_keyword_or_the_flag():
         check_scene_options(grian=0.5)
 
 
+def test_the_scene_knobs_are_one_dataclass_and_the_writer_has_a_flag_for_each(capsys):
+    import dataclasses
+
+    from crl.data.synthetic.options import flag_of
+    from crl.data.synthetic.write import main
+
+    assert SyntheticStereo(length=1, height=48, width=96, max_disparity=30).options == SceneOptions(48, 96, 30.0)
+    assert SceneOptions(num_objects=[2, 3], height=48.0) == SceneOptions(num_objects=(2, 3), height=48)
+    with pytest.raises(TypeError, match="tilt"):
+        make_dataset("synthetic", None, "train", length=1, tilt=0.5)
+    with pytest.raises(ValueError, match=r"^SyntheticStereo: height must be at least 8, got 4$"):
+        SyntheticStereo(length=1, height=4)
+    with pytest.raises(ValueError, match=r"max_disparity must be above 1"):
+        SyntheticStereo(length=1, max_disparity=1)
+    with pytest.raises(SystemExit):
+        main(["--help"])
+    usage = capsys.readouterr().out
+    assert all(flag_of(field.name) in usage for field in dataclasses.fields(SceneOptions))
+
+
 @pytest.mark.parametrize(
     "arguments, message",
     [
         (["--grain", "1.5"], "--grain must be in [0, 1]"),
         (["--objects", "5", "2"], "--objects needs 0 <= LOW <= HIGH"),
         (["--ground", "-0.5"], "--ground must be in [0, 1]"),
-        (["--tilt", "1.5"], "--tilt must be in [0, 1]"),
         (["--thin", "-1"], "--thin must be in [0, 1]"),
         (["--photos", "2"], "--photos must be in [0, 1]"),
         (["--blur", "-0.5"], "--blur must be in [0, 1]"),
@@ -372,10 +366,10 @@ def test_write_synthetic_cli_writes_scenes_with_grain_objects_and_ground(tmp_pat
     from crl.data.synthetic.write import main
 
     main(["--root", str(tmp_path), "--count", "2", "--height", "48", "--width", "96", "--max-disparity", "30",
-          "--objects", "6", "8", "--grain", "1", "--far-background", "0", "--ground", "1", "--tilt", "1", "--thin", "0.5"])
+          "--objects", "6", "8", "--grain", "1", "--far-background", "0", "--ground", "1", "--thin", "0.5"])
     written = FlyingThings3D(str(tmp_path), split="train")
     expected = SyntheticStereo(length=2, seed=0, height=48, width=96, max_disparity=30.0,
-                               num_objects=(6, 8), far_background=0.0, grain=1.0, ground=1.0, tilt=1.0, thin=0.5)
+                               num_objects=(6, 8), far_background=0.0, grain=1.0, ground=1.0, thin=0.5)
     assert len(written) == 2
     for index in range(2):
         assert torch.equal(written[index]["left"], expected[index]["left"])

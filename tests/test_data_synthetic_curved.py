@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from crl.data import SyntheticStereo
+from crl.data.synthetic.options import SceneOptions
 from crl.data.synthetic.scene import Layer, random_light, random_scene
 from crl.data.synthetic.shading import shade
 
@@ -51,8 +52,8 @@ def test_curved_sets_the_share_of_bulging_objects_within_the_slope_and_the_range
         layers = []
         for index in range(12):
             rng = np.random.default_rng([4, index])
-            scene = random_scene(rng, HEIGHT, WIDTH, MAX_DISPARITY, num_objects=(6, 6), far_background=0.0,
-                                 thin=0.5, curved=curved)
+            scene = random_scene(rng, SceneOptions(HEIGHT, WIDTH, MAX_DISPARITY, num_objects=(6, 6),
+                                                   far_background=0.0, thin=0.5, curved=curved))
             layers += scene[1:]
         return layers
 

@@ -19,7 +19,7 @@ from crl.data.mix import MixedDataset
 from crl.data.motorcycle import Motorcycle, load_motorcycle
 from crl.data.pfm import read_pfm, write_pfm
 from crl.data.registry import dataset_names, make_dataset, register_dataset
-from crl.data.synthetic import SyntheticStereo
+from crl.data.synthetic import SceneOptions, SyntheticStereo
 
 __all__ = [
     "Compose",
@@ -31,6 +31,7 @@ __all__ = [
     "MixedDataset",
     "Motorcycle",
     "RandomCrop",
+    "SceneOptions",
     "StereoCalibration",
     "StereoDataError",
     "SyntheticStereo",

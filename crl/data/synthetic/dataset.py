@@ -13,7 +13,7 @@ from torch.utils.data import Dataset
 
 from crl.data.registry import register_dataset
 from crl.data.sample import build_sample, mask_to_tensor
-from crl.data.synthetic.options import check_scene_options
+from crl.data.synthetic.options import SceneOptions
 from crl.data.synthetic.render import LENS_SIGMA, Rendering, blur_views, render
 from crl.data.synthetic.scene import random_scene
 
@@ -26,67 +26,22 @@ class SyntheticStereo(Dataset):
     Args:
         length: number of samples.
         seed: base seed; `split` selects a disjoint stream ("train", "val", "test").
-        height, width: view size (default 384 x 768, DispNet's training crop).
-        max_disparity: largest disparity in pixels.
-        num_objects: inclusive range of the number of foreground objects.
-        far_background: fraction of scenes whose background is far (disparity 0 to 2 px).
-        grain: fraction of surfaces whose texture carries fine, pixel-scale grain.
-        ground: fraction of scenes with a ground plane (a floor or road) from a horizon row down.
-        tilt: fraction of objects tilted steeply in y (0.1 to 0.6 px a row).
-        thin: chance that each object brings a thin bar, 1.5 to 8 px wide (a spoke, a pole).
-        photos: chance that a surface is textured with a photo patch (None: the texture
-            mixture's own 30%).
-        blur: fraction of scenes whose views both pass through the same lens blur (a
-            Gaussian of 0.4 to 1.0 px), drawn after the scene: the same scenes as blur=0.
-        curved: fraction of objects that bulge toward the camera (domes; rectangles and bars,
-            tubes; rings, tori), shaded by one light per scene.
+        **knobs: the fields of SceneOptions (the view size, the largest disparity and what the
+            scenes hold; its docstring says what each means), e.g. height=64, far_background=0.
 
     Items: the contract dict plus `noc_mask` (visible in the right view) and `occ_mask`.
     """
 
-    def __init__(
-        self,
-        length=1000,
-        seed=0,
-        split="train",
-        height=384,
-        width=768,
-        max_disparity=128.0,
-        num_objects=(4, 12),
-        far_background=0.25,
-        grain=0.0,
-        ground=0.0,
-        tilt=0.0,
-        thin=0.0,
-        photos=None,
-        blur=0.0,
-        curved=0.0,
-    ):
+    def __init__(self, length=1000, seed=0, split="train", **knobs):
         if split not in _SPLIT_CODES:
             raise ValueError(f"SyntheticStereo: split must be one of {sorted(_SPLIT_CODES)}, got {split!r}")
+        if length < 0:
+            raise ValueError(f"SyntheticStereo: need length >= 0, got {length}")
         try:
-            check_scene_options(
-                num_objects=num_objects, far_background=far_background, grain=grain, ground=ground, tilt=tilt,
-                thin=thin, photos=photos, blur=blur, curved=curved,
-            )
+            self.options = SceneOptions(**knobs)
         except ValueError as error:
             raise ValueError(f"SyntheticStereo: {error}") from None
-        if length < 0 or height < 8 or width < 8 or max_disparity <= 1:
-            raise ValueError(
-                f"SyntheticStereo: need length >= 0, height/width >= 8 and max_disparity > 1, got "
-                f"length={length}, height={height}, width={width}, max_disparity={max_disparity}"
-            )
         self.length, self.seed, self.split = int(length), int(seed), split
-        self.height, self.width, self.max_disparity = int(height), int(width), float(max_disparity)
-        self.num_objects = tuple(num_objects)
-        self.far_background = float(far_background)
-        self.grain = float(grain)
-        self.ground = float(ground)
-        self.tilt = float(tilt)
-        self.thin = float(thin)
-        self.photos = None if photos is None else float(photos)
-        self.blur = float(blur)
-        self.curved = float(curved)
 
     def __len__(self) -> int:
         return self.length
@@ -99,12 +54,9 @@ class SyntheticStereo(Dataset):
         if not 0 <= index < self.length:
             raise IndexError(f"SyntheticStereo: index {index} out of range for length {self.length}")
         rng = np.random.default_rng([self.seed, _SPLIT_CODES[self.split], index])
-        layers = random_scene(
-            rng, self.height, self.width, self.max_disparity, self.num_objects, self.far_background, self.grain,
-            self.ground, self.tilt, self.thin, self.photos, self.curved,
-        )
-        result = render(layers, self.height, self.width)
-        if self.blur > 0 and rng.random() < self.blur:  # no draw at 0: the scenes of earlier releases
+        options = self.options
+        result = render(random_scene(rng, options), options.height, options.width)
+        if options.blur > 0 and rng.random() < options.blur:  # no draw at 0: the scenes without blur
             result = blur_views(result, float(rng.uniform(*LENS_SIGMA)))
         result.left = quantise(result.left)
         result.right = quantise(result.right)

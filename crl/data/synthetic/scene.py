@@ -16,16 +16,13 @@ import functools
 
 import numpy as np
 
+from crl.data.synthetic.options import SceneOptions
 from crl.data.synthetic.shading import shade
 from crl.data.synthetic.textures import random_texture
 
 SHAPES = ("ellipse", "rectangle", "blob", "ring")
 _ANGLE_BINS = 2048  # blob outlines are tabulated per angle: the same table serves both views
 _MAX_SLOPE = 0.15  # |gx| < 1 keeps x -> x - d(x) invertible; FlyingThings3D slants are mild
-# A tilted object's slant in y, px a row: a table top, a seat, a bike's frame seen from above
-# the eye line. Only gx bounds invertibility, so gy may be steep; most tilt like a floor.
-_TILT_SLOPE = (0.1, 0.6)
-_TILT_DOWNWARDS = 0.75
 # A thin object's half width, px: a spoke, a pole, a frame tube, a shelf's edge. Real scenes
 # are full of them and of the depth edges on both their sides; the net blurs them away.
 _THIN_HALF_WIDTH = (0.75, 4.0)
@@ -167,16 +164,9 @@ def _angle_bin(u: np.ndarray, v: np.ndarray) -> np.ndarray:
     return np.rint((np.arctan2(v, u) + np.float32(np.pi)) * scale).astype(np.intp)
 
 
-def _plane_gradients(rng, box, d0, cx, cy, low, high, tilt: float = 0.0):
-    """Random slants, halved until d stays in [low, high] over the box corners.
-
-    With probability `tilt` the slant in y is steep (`_TILT_SLOPE`), nearer downwards
-    with probability `_TILT_DOWNWARDS`.
-    """
+def _plane_gradients(rng, box, d0, cx, cy, low, high):
+    """Random slants, halved until d stays in [low, high] over the box corners."""
     gx, gy = rng.uniform(-_MAX_SLOPE, _MAX_SLOPE, size=2) * rng.uniform(0.0, 1.0)
-    if tilt > 0 and rng.random() < tilt:  # no draw at 0: the scenes of earlier releases
-        sign = 1.0 if rng.random() < _TILT_DOWNWARDS else -1.0
-        gy = sign * rng.uniform(*_TILT_SLOPE)
     x0, y0, x1, y1 = box
     corners_x, corners_y = np.array([x0, x1, x0, x1]), np.array([y0, y0, y1, y1])
     for _ in range(8):
@@ -230,8 +220,7 @@ def _ground(rng, height, width, max_disparity, background: Layer, texture_of) ->
 
 
 def _object(
-    rng, height, width, max_disparity, floor, texture_of, tilt: float, bar: bool = False, curved: float = 0.0,
-    light=None,
+    rng, height, width, max_disparity, floor, texture_of, bar: bool = False, curved: float = 0.0, light=None,
 ) -> Layer | None:
     """A random object; with `bar`, a thin bar (a rectangle `_THIN_HALF_WIDTH` px wide). With
     probability `curved` it bulges toward the camera and its texture is shaded by `light`."""
@@ -257,7 +246,7 @@ def _object(
     y0, y1 = max(int(np.floor(cy - reach)), 0), min(int(np.ceil(cy + reach)) + 1, height)
     if x1 - x0 < 2 or y1 - y0 < 2:
         return None
-    gx, gy = _plane_gradients(rng, (x0, y0, x1, y1), d0, cx, cy, 0.5, max_disparity, tilt)
+    gx, gy = _plane_gradients(rng, (x0, y0, x1, y1), d0, cx, cy, 0.5, max_disparity)
     texture = texture_of(rng, y1 - y0, x1 - x0)
     layer = Layer(
         shape,
@@ -277,7 +266,7 @@ def _object(
         wobble=wobble,
         phases=phases,
     )
-    if curved > 0 and rng.random() < curved:  # no draw at 0: the scenes of earlier releases
+    if curved > 0 and rng.random() < curved:  # no draw at 0: the scenes without curved objects
         _bulge(rng, layer, width, max_disparity)
         layer.texture = shade(layer, light, _FOCAL_WIDTHS * width)
     return layer
@@ -302,45 +291,34 @@ def random_light(rng: np.random.Generator) -> np.ndarray:
     return np.array([*(direction / np.linalg.norm(direction)), rng.uniform(0.3, 0.7)])
 
 
-def random_scene(
-    rng: np.random.Generator,
-    height: int,
-    width: int,
-    max_disparity: float,
-    num_objects: tuple[int, int] = (4, 12),
-    far_background: float = 0.25,
-    grain: float = 0.0,
-    ground: float = 0.0,
-    tilt: float = 0.0,
-    thin: float = 0.0,
-    photos: float | None = None,
-    curved: float = 0.0,
-) -> list[Layer]:
-    """A background plane and a random number (within `num_objects`, inclusive) of objects.
+def random_scene(rng: np.random.Generator, options: SceneOptions) -> list[Layer]:
+    """A background plane and a random number (within `options.num_objects`, inclusive) of
+    objects, in `options.height` x `options.width` views.
 
     With probability `far_background` the background is far: disparity within [0, 2] px.
     Each surface's texture gets fine grain with probability `grain`. With probability
-    `ground` a ground plane covers the view from a horizon row down. Each object is tilted
-    (steeply slanted in y, 0.1 to 0.6 px a row) with probability `tilt`, and brings a thin bar
-    (1.5 to 8 px wide, drawn after all the objects, so the objects stay those of `thin=0`)
+    `ground` a ground plane covers the view from a horizon row down. Each object brings a thin
+    bar (1.5 to 8 px wide, drawn after all the objects, so the objects stay those of `thin=0`)
     with probability `thin`. Each surface is textured with a photo patch with probability
     `photos` (None: the texture mixture's own share, 30%). Each object (bars too) bulges toward
     the camera with probability `curved` (a dome; a rectangle, a tube), its texture shaded by
     one light for the whole scene.
     """
-    # No draw at all for a knob at 0: those scenes stay the ones of earlier releases.
-    far = far_background > 0 and rng.random() < far_background
-    texture_of = functools.partial(random_texture, grain=grain, photos=photos)
+    height, width, max_disparity = options.height, options.width, options.max_disparity
+    # No draw at all for a knob at 0: those scenes stay the ones without it.
+    far = options.far_background > 0 and rng.random() < options.far_background
+    texture_of = functools.partial(random_texture, grain=options.grain, photos=options.photos)
     background = _background(rng, height, width, max_disparity, far, texture_of)
     floor = float(background.disparity(np.array([0.0, width]), np.array([0.0, height])).min())
     surfaces = [background]
-    if ground > 0 and rng.random() < ground:
+    if options.ground > 0 and rng.random() < options.ground:
         surfaces.append(_ground(rng, height, width, max_disparity, background, texture_of))
-    count = int(rng.integers(num_objects[0], num_objects[1] + 1))
-    light = random_light(rng) if curved > 0 else None
-    shape_of = functools.partial(_object, rng, height, width, max_disparity, floor, texture_of, tilt,
-                                 curved=curved, light=light)
+    low, high = options.num_objects
+    count = int(rng.integers(low, high + 1))
+    light = random_light(rng) if options.curved > 0 else None
+    shape_of = functools.partial(_object, rng, height, width, max_disparity, floor, texture_of,
+                                 curved=options.curved, light=light)
     objects = [shape_of() for _ in range(count)]
-    bars = int(rng.binomial(count, thin)) if thin > 0 else 0  # no draw at 0: the scenes of earlier releases
+    bars = int(rng.binomial(count, options.thin)) if options.thin > 0 else 0
     objects += [shape_of(bar=True) for _ in range(bars)]
     return surfaces + [layer for layer in objects if layer is not None]

@@ -177,7 +177,7 @@ def random_texture(
     """
     kind = _texture_kind(rng, photos)
     texture = kind(rng, height, width)
-    # No draw at all without grain: those textures stay the ones of earlier releases.
+    # No draw at all without grain: those textures stay the ones without it.
     if grain > 0 and rng.random() < grain:
         texture = np.clip(texture + surface_grain(rng, height, width), 0.0, 1.0)
     return np.ascontiguousarray(texture, dtype=np.float32)

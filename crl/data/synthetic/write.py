@@ -1,8 +1,9 @@
 """Writes synthetic scenes to disk in the SceneFlow FlyingThings3D layout.
 
     python -m crl.data.synthetic.write --root DIR --count 200 [--split train] [--seed 0]
-        [--workers N] [--far-background F] [--objects LOW HIGH] [--grain G] [--ground G] [--tilt T] [--thin T]
-        [--photos P] [--blur B] [--curved C]
+        [--workers N] [--scenes SET] [scene flags: --height H --width W --max-disparity D
+        --objects LOW HIGH --far-background F --grain G --ground G --thin T --photos P --blur B
+        --curved C; crl.data.synthetic.options]
 
 Files (10 frames, 0006..0015, per sequence, like FlyingThings3D; letter A):
     frames_cleanpass/TRAIN/A/0000/{left,right}/0006.png
@@ -14,6 +15,7 @@ The FlyingThings3D loader reads the result unchanged.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import multiprocessing
 import os
 import sys
@@ -27,7 +29,7 @@ from crl.data.images import write_rgb
 from crl.data.pfm import write_pfm
 from crl.data.scene_sets import SCENE_SETS, scene_flags
 from crl.data.synthetic.dataset import SyntheticStereo, to_uint8
-from crl.data.synthetic.options import add_scene_arguments, check_scene_options, scene_knobs
+from crl.data.synthetic.options import add_scene_arguments, options_from_args
 
 FRAMES_PER_SEQUENCE = 10
 FIRST_FRAME = 6  # FlyingThings3D numbers the frames of a sequence 0006..0015
@@ -110,13 +112,6 @@ def main(argv=None) -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--workers", type=int, default=1,
                         help="processes rendering the scenes (default 1; the files do not depend on it)")
-    parser.add_argument("--height", type=int, default=384)
-    parser.add_argument("--width", type=int, default=768)
-    parser.add_argument("--max-disparity", type=float, default=128.0)
-    parser.add_argument(
-        "--far-background", type=float, default=0.25,
-        help="fraction of scenes whose background is far, at 0 to 2 px disparity (default 0.25)",
-    )
     add_scene_arguments(parser)
     parser.add_argument("--scenes", choices=list(SCENE_SETS), metavar="SET",
                         help="a named set of the flags above, as crl.data.scene_sets lists them "
@@ -127,13 +122,10 @@ def main(argv=None) -> None:
     if args.workers < 1:
         parser.error(f"--workers must be >= 1, got {args.workers}")
     try:
-        check_scene_options(flags=True, far_background=args.far_background, **scene_knobs(args))
+        options = options_from_args(args)
     except ValueError as error:
         parser.error(str(error))
-    dataset = SyntheticStereo(
-        args.count, args.seed, args.split, args.height, args.width, args.max_disparity,
-        far_background=args.far_background, **scene_knobs(args),
-    )
+    dataset = SyntheticStereo(args.count, args.seed, args.split, **dataclasses.asdict(options))
     write_sceneflow(dataset, args.root, progress=True, workers=args.workers)
 
 
