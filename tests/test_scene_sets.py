@@ -1,4 +1,4 @@
-"""crl.data.scene_sets: the named scene sets, and write_synthetic's --scenes that renders them."""
+"""crl.data.scene_sets: the named scene sets, and the writer's --scenes that renders them."""
 from pathlib import Path
 
 import pytest

@@ -26,7 +26,7 @@ SCENE_SETS: dict[str, list[str]] = {
 
 
 def scene_flags(name: str) -> list[str]:
-    """The write_synthetic flags of the set NAME (a copy: callers may extend it)."""
+    """The crl.data.synthetic.write flags of the set NAME (a copy: callers may extend it)."""
     try:
         return list(SCENE_SETS[name])
     except KeyError:
