@@ -13,7 +13,7 @@ import torch
 
 from crl.cli import main
 from crl.data.images import write_rgb
-from crl.io.model_file import ModelFileError, safe_load
+from crl.io.model_file import ModelFileError, read_model_file
 from crl.train import checkpoint as ckpt
 
 from inference_fixtures import write_checkpoint
@@ -43,10 +43,10 @@ def hostile(tmp_path):
     return path, marker
 
 
-def test_safe_load_refuses_the_object_and_runs_nothing(hostile):
+def test_the_reader_refuses_the_object_and_runs_nothing(hostile):
     path, marker = hostile
     with pytest.raises(ModelFileError) as caught:
-        safe_load(path)
+        read_model_file(path)
     message = str(caught.value)
     assert message.startswith(f"{path}: refused") and "Python object (" in message and "\n" not in message
     assert not marker.exists()
@@ -54,7 +54,7 @@ def test_safe_load_refuses_the_object_and_runs_nothing(hostile):
 
 def test_our_own_checkpoints_load_with_their_rng_state(tmp_path):
     path = write_checkpoint(tmp_path / "c.pt")
-    payload = safe_load(path)
+    payload = read_model_file(path)
     ckpt.restore_rng_state(payload["rng"])
     assert payload["iteration"] == 0 and payload["model"]
 
@@ -63,14 +63,14 @@ def test_a_file_that_is_not_a_checkpoint_is_named_in_one_line(tmp_path):
     garbage = tmp_path / "garbage.pt"
     garbage.write_bytes(b"PK\x03\x04" + b"\x00" * 64)
     with pytest.raises(ModelFileError, match="garbage.pt: not a readable checkpoint") as caught:
-        safe_load(garbage)
+        read_model_file(garbage)
     assert "\n" not in str(caught.value)
     with pytest.raises(ModelFileError, match="nothing.pt: no such checkpoint"):
-        safe_load(tmp_path / "nothing.pt")
+        read_model_file(tmp_path / "nothing.pt")
     truncated = tmp_path / "truncated.pt"
     truncated.write_bytes(write_checkpoint(tmp_path / "whole.pt").read_bytes()[:20000])
     with pytest.raises(ModelFileError, match=r"truncated.pt: not a readable checkpoint \(truncated, or not") as caught:
-        safe_load(truncated)
+        read_model_file(truncated)
     assert "miniz" not in str(caught.value) and len(str(caught.value)) < len(str(truncated)) + 150
 
 

@@ -26,7 +26,7 @@ from crl.caffe.caffemodel import read_caffemodel
 from crl.convert.release_graph import ReleaseGraph
 from crl.convert.release_layouts import Recognition, detect_release, is_disparity_valued
 from crl.convert.release_values import Roots, Value, ValueTracer, concat_parts
-from crl.io.model_file import LAYOUT, input_mean_buffers
+from crl.io.model_file import model_payload
 
 PROTOTXT = Path(__file__).resolve().parents[2] / "prototxt"
 TOLERANCE = 1e-4   # on input factors: the releases write 1/255 as 0.00392156...
@@ -145,9 +145,8 @@ def convert_release(prototxt, caffemodel):
         state.update({prefix + key: value for key, value in conversion.run().items()})
         means.update(conversion.means)
     payload = {
-        "model": state, "stage_prefixes": prefixes, "layout": LAYOUT,
-        "spec_text": {f"stage{s.index + 1}:{s.name}": s.text for s in stages},
-        "input_mean": input_mean_buffers(state), "schedule": {}, "iteration": 0,
+        **model_payload(state, prefixes, {f"stage{s.index + 1}:{s.name}": s.text for s in stages}),
+        "schedule": {}, "iteration": 0,
         "provenance": {"source": caffemodel.name, "weights_dtype": "float32",
                        "note": f"converted from {release.title}: {prototxt.name}, {caffemodel.name}"},
     }

@@ -16,12 +16,12 @@ Files are written to a temporary name in the same folder, flushed to disk, then 
 so a process killed mid-write never leaves a truncated file behind.
 
 A `.pt` file is a pickle, and unpickling may call any function the file names: a model file
-handed around could run a shell command the moment it is loaded. `safe_load` (and so
-`read_model_file`, the one reader) loads with `torch.load(weights_only=True)`, which rebuilds
-only tensors, numbers, strings, lists, tuples and dicts, plus the numpy names that a
-checkpoint's numpy RNG state needs (an array of integers rebuilt by numpy, and its dtype; an
-array's own contents go through the same allowlist). A file naming anything else is refused
-in one line that names the file and the object.
+handed around could run a shell command the moment it is loaded. `read_model_file`, the one
+reader, loads with `torch.load(weights_only=True)`, which rebuilds only tensors, numbers,
+strings, lists, tuples and dicts, plus the numpy names that a checkpoint's numpy RNG state
+needs (an array of integers rebuilt by numpy, and its dtype; an array's own contents go
+through the same allowlist). A file naming anything else is refused in one line that names
+the file and the object.
 """
 
 from __future__ import annotations
@@ -59,7 +59,7 @@ _NUMPY_RNG_STATE = [_NUMPY_CORE.multiarray._reconstruct, np.ndarray, np.dtype,
 _UNSUPPORTED = re.compile(r"Unsupported global: GLOBAL (\S+)")
 
 
-def safe_load(path) -> object:
+def _safe_load(path) -> object:
     """The payload of the torch file at `path`, on the CPU, loaded weights-only.
 
     Raises ModelFileError (one line naming the file) when the file is missing, not a torch
@@ -102,11 +102,11 @@ def check_layout(payload, path):
 
 
 def read_model_file(path, any_layout=False):
-    """The model file or checkpoint at `path`, loaded weights-only (`safe_load`), checked to
+    """The model file or checkpoint at `path`, loaded weights-only (`_safe_load`), checked to
     carry a model and its specs, in LAYOUT unless `any_layout` (what `crl convert
     --relayout` reads). Raises ModelFileError otherwise."""
     path = Path(path)
-    payload = safe_load(path)
+    payload = _safe_load(path)
     missing = [key for key in ("model", "spec_text") if key not in payload] \
         if isinstance(payload, dict) else ["model", "spec_text"]
     if missing:
@@ -141,6 +141,13 @@ def atomic_write_text(text, path):
 def input_mean_buffers(state_dict):
     """The per-channel input-mean buffers (docs/conventions.md §1) out of a model state_dict."""
     return {name: tensor.clone() for name, tensor in state_dict.items() if "mean" in name.split(".")[-1]}
+
+
+def model_payload(model_state, stage_prefixes, spec_text):
+    """The keys every model file holds (listed above) for the weights `model_state`."""
+    return {"model": model_state, "stage_prefixes": list(stage_prefixes),
+            "spec_text": dict(spec_text), "input_mean": input_mean_buffers(model_state),
+            "layout": LAYOUT}
 
 
 def average_weights(payloads, names):

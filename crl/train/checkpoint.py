@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from crl.io.model_file import LAYOUT, atomic_torch_save, atomic_write_text, input_mean_buffers
+from crl.io.model_file import atomic_torch_save, atomic_write_text, model_payload
 
 CHECKPOINT_PATTERN = re.compile(r"^checkpoint_iter_(\d+)\.pt$")
 LAST_POINTER = "last_checkpoint"
@@ -50,16 +50,12 @@ def save_checkpoint(path, *, model_state, stage_prefixes, optimizer_state, sched
                     spec_text, extra=None):
     """Write one checkpoint atomically; returns its path."""
     payload = {
-        "model": model_state,
-        "stage_prefixes": list(stage_prefixes),
+        **model_payload(model_state, stage_prefixes, spec_text),
         "optimizer": optimizer_state,
         "schedule": schedule,
         "iteration": int(iteration),
         "rng": rng_state(),
-        "spec_text": dict(spec_text),
-        "input_mean": input_mean_buffers(model_state),
         "extra": dict(extra or {}),
-        "layout": LAYOUT,
     }
     atomic_torch_save(payload, path)
     return Path(path)
