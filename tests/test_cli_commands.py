@@ -39,9 +39,9 @@ print("torch" in sys.modules)
 
 
 def test_the_names_the_parser_spells_out_are_crl_bench_s():
+    from crl.bench.names import MODES, OPS
     from crl.bench.network.modes import MODES as MODE_TABLE
     from crl.bench.ops import bench_modules
-    from crl.cli.bench import MODES, OPS
 
     assert list(OPS) == bench_modules()
     assert list(MODES) == list(MODE_TABLE)

@@ -32,9 +32,6 @@ OWNER = {"_C": "ops"}
 
 # Upward imports that stay for now, each with why: (importing module, imported package).
 KNOWN_EXCEPTIONS = {
-    # `crl bench inference`'s sweep reads SCALING_MODES, defined with the command's flags in
-    # crl/cli/bench.py; the list belongs in crl.bench.
-    ("crl.bench.network.inference", "cli"),
     # resolve_method turns `--method FILE` into a Predictor (importlib, by name); the method
     # registry belongs above inference, beside `crl evaluate`.
     ("crl.baselines.methods", "inference"),

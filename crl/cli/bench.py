@@ -9,6 +9,8 @@ import argparse
 import importlib
 from pathlib import Path
 
+from crl.bench.names import MODES, NETS, OPS, SCALING_MODES
+
 HELP = "time the custom ops, the net's forward pass, inference modes or training"
 EPILOG = """examples:
   crl bench ops --only warp --json ops.json
@@ -17,14 +19,6 @@ EPILOG = """examples:
   crl bench train --crop 128x256 --iters 5
   crl bench net --help
 """
-# The modules of crl.bench.ops (crl.bench.ops.bench_modules()), spelled out so that building
-# the parser does not load torch.
-OPS = ("correlation1d", "downsample", "warp", "winograd")
-# The keys of crl.bench.network.modes.MODES, spelled out for the same reason.
-MODES = ("eager-fp32-nchw", "eager-fp32-cl", "eager-bf16-cl", "winograd-fp32-cl", "fused-fp32-cl",
-         "fused-winograd-fp32-cl", "compiled-fp32", "compiled-bf16", "onnxruntime-fp32")
-SCALING_MODES = "eager-fp32-cl,eager-bf16-cl,compiled-bf16"
-NETS = ("full", "shipped")
 ROOT = Path(__file__).resolve().parents[2]
 # The default specs and solver of `crl bench train`, in the repository.
 TRAIN_FILES = {"net1": "prototxt/dispfulnet.prototxt", "net2": "prototxt/dispresnet.prototxt",

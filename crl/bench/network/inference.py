@@ -11,12 +11,12 @@ import torch
 
 from crl.bench.common import stage_macs
 from crl.bench.machine import describe_cpu, measure_peaks
+from crl.bench.names import SCALING_MODES
 from crl.bench.network.modes import MODES, NetCopies, parse_modes
 from crl.bench.network.scaling import build_network, mem_available_mib, sweep
 from crl.bench.network.side_by_side import (compare_modes, format_table, motorcycle_accuracy,
                                             rows_to_json, set_shares_of_peak)
 from crl.bench.network.timing import input_pair
-from crl.cli.bench import SCALING_MODES
 
 
 def check_arguments(args) -> None:
