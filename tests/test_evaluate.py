@@ -87,9 +87,6 @@ def test_sgbm_method_and_size_mismatch(tmp_path, capsys):
 def test_checkpoint_method_goes_through_crl_inference(tmp_path, monkeypatch):
     checkpoint = tmp_path / "model.pt"
     checkpoint.write_bytes(b"not read by this test")
-    monkeypatch.setitem(sys.modules, "crl.inference", types.ModuleType("crl.inference"))
-    with pytest.raises(RuntimeError, match="checkpoint evaluation needs crl.inference.load_predictor"):
-        main(["evaluate", "--dataset", "motorcycle", "--method", str(checkpoint), "--no-progress"])
     calls = []
 
     class Predictor:  # what crl evaluate reads of crl.inference's: its stages

@@ -30,12 +30,8 @@ LAYERS = [
 # Modules that are not a package of their own: the compiled half of crl.ops.
 OWNER = {"_C": "ops"}
 
-# Upward imports that stay for now, each with why: (importing module, imported package).
-KNOWN_EXCEPTIONS = {
-    # resolve_method turns `--method FILE` into a Predictor (importlib, by name); the method
-    # registry belongs above inference, beside `crl evaluate`.
-    ("crl.baselines.methods", "inference"),
-}
+# Upward imports allowed, each with why: (importing module, imported package). None now.
+KNOWN_EXCEPTIONS = set()
 
 
 def layer_of():

@@ -1,6 +1,5 @@
 """Methods that evaluation can score beside CRL: OpenCV SGBM and precomputed predictions."""
 
-from crl.baselines.methods import from_pair_method, resolve_method
 from crl.baselines.predictions import PredictionsDirectory, read_disparity_file
 from crl.baselines.sgbm import SGBM, fill_background
 
@@ -8,7 +7,5 @@ __all__ = [
     "PredictionsDirectory",
     "SGBM",
     "fill_background",
-    "from_pair_method",
     "read_disparity_file",
-    "resolve_method",
 ]

@@ -244,7 +244,7 @@ def report_head(args, dataset, split, scale):
 
 def score_method(args) -> dict:
     """The table of one --method (with --regions, --confidence and the sanity readings)."""
-    from crl.baselines import resolve_method
+    from crl.cli.methods import resolve_method
     from crl.metrics import evaluate, format_table
     from crl.metrics.readings import Readings, format_readings
     from crl.metrics.regions import RegionErrors

@@ -11,7 +11,7 @@ from crl.cli.evaluate import (RESAMPLES, SPLITS_ROOT, TILE, Prefix, build_datase
 
 def compare_methods(args) -> dict:
     """Both --compare methods' tables, and B minus A with its bootstrap interval."""
-    from crl.baselines import resolve_method
+    from crl.cli.methods import resolve_method
     from crl.metrics import format_table
     from crl.metrics.evaluation import compare
     from crl.metrics.report import format_difference, format_regions
@@ -44,7 +44,7 @@ def compare_methods(args) -> dict:
 
 def score_splits(args) -> dict:
     """One row a held-out synthetic test split (crl.data.held_out), rendered on first use."""
-    from crl.baselines import resolve_method
+    from crl.cli.methods import resolve_method
     from crl.data import make_dataset
     from crl.data.held_out import COUNT, render_split, split_names
     from crl.metrics import evaluate, format_table

@@ -15,7 +15,6 @@ are -- are adapted to take the whole sample.
 
 from __future__ import annotations
 
-import importlib
 import os
 from collections.abc import Callable
 
@@ -37,15 +36,9 @@ def from_pair_method(pair_method: Callable[[torch.Tensor, torch.Tensor], torch.T
 
 
 def load_checkpoint_method(path: str, device: str = "cpu"):
-    """The trained model's (left, right) -> disparity callable, via crl.inference.load_predictor."""
-    try:
-        inference = importlib.import_module("crl.inference")
-        load_predictor = inference.load_predictor
-    except (ImportError, AttributeError) as error:
-        raise RuntimeError(
-            f"checkpoint evaluation needs crl.inference.load_predictor(path, device), which is not available "
-            f"({type(error).__name__}: {error}); evaluate {path} once the inference API has landed"
-        ) from error
+    """The trained model's (left, right) -> disparity callable (crl.inference.load_predictor)."""
+    from crl.inference import load_predictor  # torch-heavy: only when a model is evaluated
+
     return load_predictor(path, device=device)
 
 
