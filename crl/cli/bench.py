@@ -10,6 +10,7 @@ import importlib
 from pathlib import Path
 
 from crl.bench.names import MODES, NETS, OPS, SCALING_MODES
+from crl.cli.precision import add_bf16_argument
 
 HELP = "time the custom ops, the net's forward pass, inference modes or training"
 EPILOG = """examples:
@@ -135,8 +136,7 @@ def add_net_arguments(parser):
     parser.add_argument("--json", metavar="FILE", help="also write the results to FILE as JSON")
     parser.add_argument("--channels-last", action="store_true",
                         help="weights and inputs channels_last, as crl infer runs them")
-    parser.add_argument("--bf16", action="store_true",
-                        help="bfloat16 autocast, as crl infer --bf16 (the custom ops stay float32)")
+    add_bf16_argument(parser)
     parser.add_argument("--compile", action="store_true",
                         help="both through torch.compile, as crl infer --compile (the first "
                              "pass of each compiles, minutes at full width)")
@@ -183,7 +183,7 @@ def add_train_arguments(parser):
     parser.add_argument("--workers", type=int, default=0, help="data loader processes, as crl train's flag")
     parser.add_argument("--prefetch", type=int, default=2, help="batches made ahead in a thread, as crl train's flag")
     parser.add_argument("--no-channels-last", action="store_true", help="NCHW, as crl train's flag")
-    parser.add_argument("--bf16", action="store_true", help="bfloat16 autocast, as crl train's flag")
+    add_bf16_argument(parser)
     parser.add_argument("--winograd", action="store_true", help="Winograd 3 x 3 layers, as crl train's flag")
 
 
@@ -207,7 +207,7 @@ def add_adapt_arguments(parser):
     parser.add_argument("--steps", type=int, default=5, help="timed steps (default 5)")
     parser.add_argument("--weights", type=name_list(("all", "stage2"), "--weights"),
                         default=["all", "stage2"], help="all, stage2 or both, comma-separated")
-    parser.add_argument("--bf16", action="store_true", help="bfloat16 autocast, as crl infer's flag")
+    add_bf16_argument(parser)
     parser.add_argument("--threads", type=int, help="torch threads (default: torch's)")
 
 

@@ -10,6 +10,7 @@ unsure (crl.inference.views).
 """
 
 from crl.cli.pairs import find_pairs
+from crl.cli.precision import add_bf16_argument
 
 # The share of a map near the trained range's top that earns a warning: a few near pixels are
 # noise, one in a hundred is a surface.
@@ -48,10 +49,7 @@ def add_arguments(parser):
                              "exceed the range the model was trained on (the shipped model: up to "
                              "about 144 px at the net's input; a warning says when a map nears it)")
     parser.add_argument("--device", default="cpu", help="torch device (default: cpu)")
-    parser.add_argument("--bf16", action="store_true",
-                        help="convolutions in bfloat16 (autocast): faster on CPUs with bfloat16 "
-                             "instructions for wide nets, a small difference from float32 "
-                             "(docs/benchmarks.md)")
+    add_bf16_argument(parser)
     parser.add_argument("--winograd", action="store_true",
                         help="3 x 3 convolutions by Winograd F(4x4, 3x3): 4x fewer "
                              "multiplications, faster float32 on the CPU for wide nets "

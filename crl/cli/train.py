@@ -15,6 +15,7 @@ import os
 import signal
 import sys
 
+from crl.cli.precision import add_bf16_argument
 from crl.cli.subcommands import CommandError, CommandStopped
 
 HELP = "train one schedule segment (tools/train.sh runs a whole schedule)"
@@ -164,12 +165,8 @@ def add_arguments(p):
     p.add_argument("--no-channels-last", action="store_true",
                    help="keep weights and batches NCHW (default: channels_last, faster here)")
     precision = p.add_mutually_exclusive_group()
-    precision.add_argument("--bf16", action="store_true",
-                           help="run the forward's convolutions in bfloat16 (torch.autocast; "
-                                "weights and optimizer stay float32). Default where the CPU has "
-                                "bfloat16 instructions (AVX-512 BF16, AMX): there a stage-1 step "
-                                "at 1/2 width is 1.2x and at full width 2.1x faster; elsewhere "
-                                "it is emulated and slower than float32")
+    add_bf16_argument(precision, "The default where the CPU has bfloat16 instructions; the "
+                                 "optimizer stays float32")
     precision.add_argument("--fp32", action="store_true",
                            help="float32 throughout, also where --bf16 is the default")
     p.add_argument("--winograd", action="store_true",
