@@ -16,13 +16,13 @@ def run(args) -> int:
     from crl.inference import load_predictor
     from crl.inference.adapt import AdaptOptions, adapt_pair
     from crl.util.input_fit import fit_pair
-    from crl.models import default_model_path
+    from crl.models import resolve_model
 
     if args.steps < 1:
         raise ValueError(f"--steps: expected >= 1, found {args.steps}")
     if args.threads:
         torch.set_num_threads(args.threads)
-    checkpoint = args.checkpoint or default_model_path()
+    checkpoint = resolve_model(args.checkpoint)
     predictor = load_predictor(checkpoint, autocast_dtype=torch.bfloat16 if args.bf16 else None)
     sample = load_motorcycle()
     left, right, _ = fit_pair(sample["left"], sample["right"])

@@ -10,6 +10,7 @@ import importlib
 from pathlib import Path
 
 from crl.bench.names import MODES, NETS, OPS, SCALING_MODES
+from crl.cli.model_argument import add_checkpoint_argument
 from crl.cli.precision import add_bf16_argument
 
 HELP = "time the custom ops, the net's forward pass, inference modes or training"
@@ -157,7 +158,7 @@ def add_inference_arguments(parser):
     parser.add_argument("--warmup", type=int, default=1,
                         help="untimed rounds after the first call (default 1)")
     parser.add_argument("--divide", type=int, default=1, help="'full' at 1/D width instead")
-    parser.add_argument("--checkpoint", help="model file for 'shipped' (default: the shipped one)")
+    add_checkpoint_argument(parser, "model file for 'shipped'")
     parser.add_argument("--json", metavar="FILE", help="also write the results to FILE")
     scaling = parser.add_argument_group("--scaling")
     scaling.add_argument("--scaling", action="store_true", help="time and memory vs image size")
@@ -203,7 +204,7 @@ ADAPT_EPILOG = """examples:
 
 
 def add_adapt_arguments(parser):
-    parser.add_argument("--checkpoint", help="model file (default: the shipped model)")
+    add_checkpoint_argument(parser)
     parser.add_argument("--steps", type=int, default=5, help="timed steps (default 5)")
     parser.add_argument("--weights", type=name_list(("all", "stage2"), "--weights"),
                         default=["all", "stage2"], help="all, stage2 or both, comma-separated")

@@ -24,8 +24,9 @@ def add_arguments(parser):
     parser.add_argument("--relayout", nargs=2, metavar=("OLD", "NEW"),
                         help="rewrite a layout-1 crl model file or checkpoint in the specs' layout")
     parser.add_argument("--widen", nargs=2, metavar=("MODEL", "WIDE"),
-                        help="copy a model into the wider specs --net1 (and --net2): the same "
-                             "outputs, the new channels free to learn when trained on")
+                        help="copy a model ('default': the shipped one) into the wider specs "
+                             "--net1 (and --net2): the same outputs, the new channels free to "
+                             "learn when trained on")
     parser.add_argument("--net1", help="with --widen: the wider stage-1 spec (default: keep)")
     parser.add_argument("--net2", help="with --widen: the wider stage-2 spec (default: keep)")
     parser.add_argument("--prototxt", help="a release's deploy prototxt (or deploy.tpl.prototxt)")
@@ -59,6 +60,7 @@ def run(args):
 def widen(args, release_args):
     from crl.cli.outputs import check_output_file
     from crl.convert.widen import widen_file
+    from crl.models import resolve_model
 
     if args.relayout or any(release_args):
         raise ValueError("--widen converts one crl model file: give it without --relayout, "
@@ -66,6 +68,7 @@ def widen(args, release_args):
     if not (args.net1 or args.net2):
         raise ValueError("--widen needs --net1 and/or --net2: the wider spec(s) to copy into")
     source, destination = args.widen
+    source = resolve_model(source, "--widen")
     check_output_file(destination, "WIDE")
     written = widen_file(source, destination, [args.net1, args.net2])
     print(f"wrote {written} (same outputs as {source}; train it on to use the new channels)")

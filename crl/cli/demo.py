@@ -7,6 +7,8 @@ truth, and writes panel.png (every map at a glance, with colour keys) beside the
 colourised disparity and error maps.
 """
 
+from crl.cli.model_argument import add_checkpoint_argument
+
 HELP = "run the model on the bundled Middlebury Motorcycle pair, beside SGBM"
 EPILOG = """examples:
   crl demo
@@ -21,7 +23,7 @@ COLUMNS = (("epe", "EPE", "{:>8.3f}"), ("bad3", "3PE", "{:>8.2f}%"), ("d1", "D1-
 
 
 def add_arguments(parser):
-    parser.add_argument("--checkpoint", help="model file (default: the shipped model)")
+    add_checkpoint_argument(parser)
     parser.add_argument("--output", default="crl_demo", help="where the maps go (default: crl_demo)")
     parser.add_argument("--device", default="cpu", help="torch device (default: cpu)")
     parser.add_argument("--adapt", nargs="?", type=int, const=-1, metavar="N",
@@ -99,13 +101,13 @@ def run(args):
     from crl.inference import load_predictor
     from crl.inference.adapt import AdaptOptions
     from crl.ops.device import resolve_device
-    from crl.models import default_model_path
+    from crl.models import resolve_model
 
     if args.adapt is not None and args.adapt != -1 and args.adapt < 1:
         raise ValueError(f"--adapt: expected a number of steps >= 1, found {args.adapt}")
     device = resolve_device(args.device, "--device")
     output = prepare_output_folder(args.output)
-    checkpoint = args.checkpoint or default_model_path()
+    checkpoint = resolve_model(args.checkpoint)
     sample = load_motorcycle()
     left, right, ground_truth = sample["left"], sample["right"], sample["disparity"]
     predictor = load_predictor(checkpoint, device=device)

@@ -7,6 +7,8 @@ that are multiples of 64 from 128 to 4096 unless --static. Loading .pt / .pt2 fi
 `import crl.ops` first (crl.export.load does it). docs/export_and_speed.md has the details.
 """
 
+from crl.cli.model_argument import add_checkpoint_argument
+
 HELP = "export a model to TorchScript, torch.export or ONNX"
 EPILOG = """examples:
   crl export crl.pt2 --size 384x1280                       # the shipped model
@@ -19,8 +21,7 @@ FORMAT_NAMES = ("export", "onnx", "torchscript")
 
 def add_arguments(parser):
     parser.add_argument("output", help="the file to write (.pt, .pt2 or .onnx)")
-    parser.add_argument("--checkpoint",
-                        help="model file or training checkpoint (default: the shipped model)")
+    add_checkpoint_argument(parser, "model file or training checkpoint")
     parser.add_argument("--format", choices=FORMAT_NAMES,
                         help="default: from the output's suffix (.pt torchscript, .pt2 export, "
                              ".onnx onnx)")
@@ -45,14 +46,14 @@ def run(args):
 
     from crl.cli.outputs import check_output_file
     from crl.export import export_model_file, format_for
-    from crl.models import default_model_path
+    from crl.models import resolve_model
 
     size = parse_size(args.size)
     if args.batch < 1:
         raise ValueError(f"--batch: expected at least 1, found {args.batch}")
     file_format = format_for(args.output, args.format)
     check_output_file(args.output)
-    checkpoint = args.checkpoint or default_model_path()
+    checkpoint = resolve_model(args.checkpoint)
     try:
         path = export_model_file(checkpoint, args.output, size, file_format, batch=args.batch,
                                  dynamic=not args.static)

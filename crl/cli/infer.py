@@ -9,6 +9,7 @@ Scene/im0.png -> Scene.pfm). --adapt adapts a copy of the model on each pair fir
 unsure (crl.inference.views).
 """
 
+from crl.cli.model_argument import add_checkpoint_argument
 from crl.cli.pairs import find_pairs
 from crl.cli.precision import add_bf16_argument
 
@@ -34,7 +35,7 @@ EPILOG = """examples:
 def add_arguments(parser):
     parser.add_argument("--left", required=True, help="left image, folder of left images, or glob")
     parser.add_argument("--right", required=True, help="right image(s), matched in sorted order")
-    parser.add_argument("--checkpoint", help="model file (default: the shipped model)")
+    add_checkpoint_argument(parser)
     parser.add_argument("--prototxt", help="run an authors' Caffe release instead: its deploy "
                                            "prototxt (or deploy.tpl.prototxt), with --caffemodel")
     parser.add_argument("--caffemodel", help="the release's weights (with --prototxt)")
@@ -294,7 +295,7 @@ def run(args):
     from crl.inference.adapt import AdaptOptions
     from crl.inference.writers import parse_formats, write_confidence, write_disparity
     from crl.io.model_file import atomic_write_text
-    from crl.models import default_model_path
+    from crl.models import resolve_model
     from crl.ops.device import bf16_emulation_warning, resolve_device
 
     # Everything is checked before the output folder is made: the flags, the output's place,
@@ -313,7 +314,7 @@ def run(args):
     if args.prototxt or args.caffemodel:
         predictor = release_predictor(args, device)
     else:
-        checkpoint = args.checkpoint or default_model_path()
+        checkpoint = resolve_model(args.checkpoint)
         warning = bf16_emulation_warning(device) if args.bf16 else ""
         if warning:
             print(warning, file=sys.stderr)

@@ -22,6 +22,7 @@ import torch
 
 from crl.baselines.predictions import PredictionsDirectory
 from crl.baselines.sgbm import SGBM
+from crl.models import DEFAULT_NAME, resolve_model
 from crl.net.cascade import STAGE1_DISPARITY  # stage 1's final map in a cascade
 
 
@@ -70,11 +71,9 @@ class ModelPasses:
 
 
 def _model_path(spec: str) -> str:
-    if spec == "default":
-        from crl.models import default_model_path
-
-        return str(default_model_path())
-    return spec
+    """"default" -> the shipped model's path; anything else as it is (a file, a folder or
+    neither: resolve_method tells them apart)."""
+    return str(resolve_model(spec, "--method")) if spec == DEFAULT_NAME else spec
 
 
 def resolve_method(spec: str, *, num_disparities: int | None = None, device: str = "cpu",

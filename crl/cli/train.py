@@ -135,8 +135,9 @@ def add_arguments(p):
                         "(default 0; a rectified pair stays rectified; docs/training.md)")
     start = p.add_mutually_exclusive_group()
     start.add_argument("--weights", action="append", default=[], metavar="FILE",
-                       help="initialise from this checkpoint's weights only (repeatable: each "
-                            "stage from the first file that holds it)")
+                       help="initialise from this checkpoint's weights only, 'default' the "
+                            "shipped model's (repeatable: each stage from the first file that "
+                            "holds it)")
     start.add_argument("--resume", default="", help="continue the run in this folder exactly")
     p.add_argument("--seed", type=int, default=1, help="used when the solver's random_seed is -1")
     p.add_argument("--workers", type=int, default=0, help="data loader worker processes")
@@ -204,6 +205,7 @@ def describe_precision(args, bf16: bool) -> str:
 
 def options_from_args(args):
     """The parsed flags -> crl.train.segment.SegmentOptions."""
+    from crl.models import resolve_model
     from crl.train.segment import SegmentOptions
 
     if not args.out and not args.resume:
@@ -216,7 +218,8 @@ def options_from_args(args):
         crop=args.crop, augment=args.augment, augment_ramp=args.augment_ramp,
         augment_noise=args.augment_noise, augment_zoom=tuple(args.augment_zoom),
         augment_vflip=args.augment_vflip,
-        weights=tuple(args.weights), resume=args.resume, seed=args.seed,
+        weights=tuple(str(resolve_model(path, "--weights")) for path in args.weights),
+        resume=args.resume, seed=args.seed,
         workers=args.workers, prefetch=args.prefetch, val_every=args.val_every, val_samples=args.val_samples,
         val_split=args.val_split, val_real=tuple(args.val_real), no_validation=args.no_validation,
         tensorboard=not args.no_tensorboard, progress=not args.no_progress,

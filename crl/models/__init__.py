@@ -15,3 +15,19 @@ def default_model_path():
         raise FileNotFoundError(f"no default model at {DEFAULT_MODEL} (this checkout ships none); "
                                 f"pass --checkpoint FILE, e.g. a model_final.pt from tools/train.sh")
     return DEFAULT_MODEL
+
+
+DEFAULT_NAME = "default"  # what every command's model argument accepts for the shipped model
+
+
+def resolve_model(choice, argument: str = "--checkpoint") -> Path:
+    """A command's model argument -> the model file: None or "default" the shipped model, a
+    path that file, checked to exist (a one-line error naming `argument` otherwise)."""
+    if choice is None or str(choice) == DEFAULT_NAME:
+        return default_model_path()
+    path = Path(choice)
+    if path.is_dir():
+        raise ValueError(f"{argument} {path}: is a folder, expected a model file")
+    if not path.is_file():
+        raise ValueError(f"{argument} {path}: no such checkpoint")
+    return path

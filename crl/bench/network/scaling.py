@@ -60,12 +60,12 @@ def build_network(net: str, divide: int, checkpoint: str | None, shape: tuple):
     file, default the shipped one) -> a TEST-phase net in NCHW."""
     from crl.bench.network.timing import build_graph
     from crl.inference.predictor import Predictor
-    from crl.models import default_model_path
+    from crl.models import resolve_model
 
     if net == "full":
         torch.manual_seed(0)
         return build_graph(False, divide, shape).eval()
-    path = checkpoint or default_model_path()
+    path = resolve_model(checkpoint)
     return Predictor.from_checkpoint(path, memory_format=torch.contiguous_format).network
 
 
