@@ -7,7 +7,7 @@ import time
 
 import torch
 
-from crl.bench.common import median_ms
+from crl.bench.common import seconds_of
 from crl.bench.machine import describe_cpu
 
 
@@ -43,9 +43,7 @@ def run(args) -> int:
         def time_a_forward_pass(step, loss, seconds):
             # One forward pass after each step: the machine's speed drifts by tens of
             # percent within seconds here, so each step is set against its neighbour.
-            began = time.perf_counter()
-            forward()
-            forward_seconds.append(time.perf_counter() - began)
+            forward_seconds.append(seconds_of(forward))
 
         began = time.perf_counter()
         result = adapt_pair(predictor.network, left, right, options,

@@ -1,10 +1,11 @@
-"""Timing, roofline and table helpers shared by the op benchmarks in crl/bench/ops/<op>.py.
+"""Timing, roofline and table helpers shared by the benchmarks of crl/bench/ (the timers: every
+benchmark times its calls with seconds_of, and several implementations with time_alternating).
 
 Each crl/bench/ops/<op>.py defines `run(report: Report) -> None` and calls `report.compare(...)`
 once per measured case; `crl bench ops` builds the Report (measuring the machine's roofline
 first) and calls every module's `run`. A case is timed as the median of repeated calls after
 a warm-up (the fastest call is shown too), ours and its baselines called in turn round by
-round, and printed with its GFLOP/s, GB/s and the share of the roofline bound it reaches:
+round (time_alternating), and printed with its GFLOP/s, GB/s and the share of the roofline bound it reaches:
 
     bound_ms = max(flops / peak_flops, nbytes / peak_bandwidth)      % of bound = bound / time
 """
@@ -28,19 +29,36 @@ class Roofline:
         return max(flops / (self.gflops * 1e9), nbytes / (self.gbps * 1e9)) * 1e3
 
 
+def seconds_of(fn: Callable[[], object]) -> float:
+    """Wall seconds of one `fn()` call."""
+    start = time.perf_counter()
+    fn()
+    return time.perf_counter() - start
+
+
+def time_alternating(fns: dict[str, Callable[[], object]], rounds: int,
+                     counts: dict[str, int] | None = None) -> dict[str, list[float]]:
+    """{name: [seconds per call]}: one call of each of `fns` per round, the order reversed
+    every other round so that none always runs first; `counts` ({name: calls}, default
+    `rounds` each) lets a slow one drop out of the later rounds.
+
+    On a shared machine the speed drifts by tens of percent within seconds; timing one
+    implementation after the other would let the drift land on one of them and move the
+    ratio. Called in turn, each round sees about the same conditions for all of them.
+    """
+    counts = counts or dict.fromkeys(fns, rounds)
+    names, samples = list(fns), {name: [] for name in fns}
+    for round_index in range(rounds):
+        for name in names if round_index % 2 == 0 else reversed(names):
+            if round_index < counts[name]:
+                samples[name].append(seconds_of(fns[name]))
+    return samples
+
+
 def _calls_for(fn: Callable[[], object], warmup: int, repeats: int, budget_s: float) -> int:
     """Runs `warmup` untimed calls; returns how many timed calls fit in `budget_s` (3 ... repeats)."""
-    start = time.perf_counter()
-    for _ in range(warmup):
-        fn()
-    per_call = (time.perf_counter() - start) / max(warmup, 1)
+    per_call = seconds_of(lambda: [fn() for _ in range(warmup)]) / max(warmup, 1)
     return max(3, min(repeats, int(budget_s / max(per_call, 1e-9))))
-
-
-def _time_ms(fn: Callable[[], object]) -> float:
-    t0 = time.perf_counter()
-    fn()
-    return (time.perf_counter() - t0) * 1e3
 
 
 def timings_ms(fn: Callable[[], object], *, warmup: int = 2, repeats: int = 9,
@@ -51,24 +69,15 @@ def timings_ms(fn: Callable[[], object], *, warmup: int = 2, repeats: int = 9,
     `budget_s`; at least 3 timed calls are always made.
     """
     n = _calls_for(fn, warmup, repeats, budget_s)
-    return [_time_ms(fn) for _ in range(n)]
+    return [seconds_of(fn) * 1e3 for _ in range(n)]
 
 
 def interleaved_timings_ms(fns: dict[str, Callable[[], object]], *, warmup: int = 2,
                            repeats: int = 15, budget_s: float = 6.0) -> dict[str, list[float]]:
-    """timings_ms for several implementations of one case, called in turn, round by round.
-
-    On a shared machine the speed drifts by tens of percent within seconds; timing one
-    implementation after the other let the drift land on one of them and move the ratio.
-    Called in turn, each round sees about the same conditions for all of them.
-    """
+    """timings_ms for several implementations of one case, called in turn (time_alternating)."""
     counts = {name: _calls_for(fn, warmup, repeats, budget_s) for name, fn in fns.items()}
-    times: dict[str, list[float]] = {name: [] for name in fns}
-    for round_index in range(max(counts.values())):
-        for name, fn in fns.items():
-            if round_index < counts[name]:
-                times[name].append(_time_ms(fn))
-    return times
+    samples = time_alternating(fns, max(counts.values()), counts)
+    return {name: [seconds * 1e3 for seconds in times] for name, times in samples.items()}
 
 
 def median_ms(fn: Callable[[], object], **kwargs) -> float:

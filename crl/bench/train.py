@@ -3,12 +3,11 @@ segment kind trained for a few iterations on synthetic data by crl.train's Train
 per iteration split by phase."""
 
 import tempfile
-import time
 from pathlib import Path
 
 import torch
 
-from crl.bench.common import stage_macs
+from crl.bench.common import seconds_of, stage_macs
 from crl.bench.machine import describe_cpu, measure_peaks
 from crl.data import RandomCrop, make_dataset
 from crl.ops.winograd import use_winograd
@@ -56,9 +55,7 @@ def bench_stage(stage, args, out_dir):
     trainer.train()  # warm-up: allocations, thread pools, the generator's first scene
     trainer.times = type(trainer.times)()
     trainer.settings.stop_after = 0
-    started = time.perf_counter()
-    trainer.train()
-    elapsed = time.perf_counter() - started
+    elapsed = seconds_of(trainer.train)
     return batch, trainer.times.per_iteration(), args.iters / elapsed, step_macs(model, batch, height, width)
 
 

@@ -7,10 +7,11 @@ Python: the graph walk of CaffeNet (dict lookups, module calls) or of the hand-c
 MACs come from the nets' setup log (`SetupEntry.macs`, the layer table's column).
 """
 
-import time
 from dataclasses import asdict, dataclass
 
 from torch.profiler import ProfilerActivity, profile
+
+from crl.bench.common import seconds_of
 
 # Top-level operator -> category; the rest are "other ops" (mean subtraction, |err|, sums).
 CATEGORIES = {
@@ -57,9 +58,7 @@ def macs_by_category(setup_log) -> dict:
 def profile_pass(run, macs: dict) -> tuple:
     """Profile one call of `run()` -> (wall ms, [Share per category in ORDER])."""
     with profile(activities=[ProfilerActivity.CPU]) as prof:
-        start = time.perf_counter()
-        run()
-        wall_ms = (time.perf_counter() - start) * 1e3
+        wall_ms = seconds_of(run) * 1e3
     spent, calls = {}, {}
     for event in prof.events():
         if event.cpu_parent is not None:

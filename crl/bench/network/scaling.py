@@ -22,10 +22,11 @@ import resource
 import statistics
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import torch
+
+from crl.bench.common import seconds_of
 
 FIELDS = ("net", "mode", "megapixels", "image_height", "image_width", "net_height", "net_width",
           "max_megapixels", "bands", "first_call_s", "median_s", "samples_s", "setup_rss_mib",
@@ -92,14 +93,8 @@ def measure_point(spec: dict) -> dict:
     generator = torch.Generator().manual_seed(0)
     left, right = (torch.rand(3, height, width, generator=generator) for _ in range(2))
     setup = rss_mib()
-    start = time.perf_counter()
-    predictor(left, right)
-    first = time.perf_counter() - start
-    samples = []
-    for _ in range(spec["repeats"]):
-        start = time.perf_counter()
-        predictor(left, right)
-        samples.append(time.perf_counter() - start)
+    first = seconds_of(lambda: predictor(left, right))
+    samples = [seconds_of(lambda: predictor(left, right)) for _ in range(spec["repeats"])]
     return {**spec, "net_height": fit.net_height, "net_width": fit.net_width, "bands": bands,
             "first_call_s": first, "median_s": statistics.median(samples) if samples else first,
             "samples_s": samples, "setup_rss_mib": setup, "peak_rss_mib": peak_rss_mib(),

@@ -28,8 +28,8 @@ from typing import Optional
 
 import torch
 
+from crl.bench.common import time_alternating
 from crl.bench.network.modes import MODES, REFERENCE, NetCopies, build_runner
-from crl.bench.network.timing import time_alternating
 
 
 @dataclass

@@ -6,12 +6,11 @@ own cost.
 
 import json
 import statistics
-import time
 from pathlib import Path
 
 import torch
 
-from crl.bench.common import measure_roofline
+from crl.bench.common import measure_roofline, time_alternating
 from crl.bench.machine import describe_cpu, measure_peaks
 from crl.bench.network.breakdown import (format_shares, macs_by_category, profile_pass,
                                          shares_to_json)
@@ -61,18 +60,6 @@ def compiled_runners(graph, hand, left, right, blobs) -> dict:
     forwards = {"graph": compiled.compile_forward(graph_forward),
                 "hand": compiled.compile_forward(lambda l, r: hand(l, r))}
     return {impl: (lambda forward=forward: forward(left, right)) for impl, forward in forwards.items()}
-
-
-def time_alternating(runners: dict, repeats: int) -> dict:
-    """{name: [seconds per call]}: one call of each runner per round, the order reversed
-    every other round so neither always runs first."""
-    names, samples = list(runners), {name: [] for name in runners}
-    for round_index in range(repeats):
-        for name in names if round_index % 2 == 0 else reversed(names):
-            start = time.perf_counter()
-            runners[name]()
-            samples[name].append(time.perf_counter() - start)
-    return samples
 
 
 def overhead_probe(stage1: bool, repeats: int) -> dict:
