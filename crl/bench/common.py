@@ -17,6 +17,8 @@ from typing import Callable
 
 import torch
 
+from crl.util.text_table import format_table
+
 
 @dataclass
 class Roofline:
@@ -164,12 +166,11 @@ class Report:
     @staticmethod
     def _print(title: str, bound: float, rows: list[Row]) -> None:
         print(f"\n{title}   (bound {bound:.3f} ms)")
-        print(f"  {'impl':<28}{'ms':>10}{'min ms':>10}{'crl speedup':>13}{'GFLOP/s':>10}"
-              f"{'GB/s':>8}{'% bound':>9}{'max|diff|':>11}")
-        for r in rows:
-            print(f"  {r.impl:<28}{r.ms:>10.3f}{r.min_ms:>10.3f}{r.ours_speedup:>12.2f}x"
-                  f"{r.gflops:>10.1f}{r.gbps:>8.1f}{r.percent_of_bound:>8.1f}%"
-                  f"{r.max_abs_diff:>11.2e}")
+        header = ["impl", "ms", "min ms", "crl speedup", "GFLOP/s", "GB/s", "% bound", "max|diff|"]
+        cells = [[r.impl, f"{r.ms:.3f}", f"{r.min_ms:.3f}", f"{r.ours_speedup:.2f}x",
+                  f"{r.gflops:.1f}", f"{r.gbps:.1f}", f"{r.percent_of_bound:.1f}%",
+                  f"{r.max_abs_diff:.2e}"] for r in rows]
+        print(format_table(header, cells, (28, 10, 10, 13, 10, 8, 9, 11), indent="  "))
 
     def to_json(self) -> dict:
         return {"roofline": asdict(self.roofline), "rows": [asdict(r) for r in self.rows]}

@@ -17,6 +17,7 @@ from crl.train.schedule import parse_schedule
 from crl.train.segment import build_segment_model, set_seeds
 from crl.train.solver_config import load_solver
 from crl.train.trainer import PHASES, LoopSettings, Trainer
+from crl.util.text_table import table_row
 
 STAGE_LABELS = {"1": "1: stage 1", "2": "2: stage 2 (1 frozen)", "0": "0: whole cascade"}
 
@@ -73,16 +74,16 @@ def run(args) -> int:
     peaks = measure_peaks()
     print(f"{peaks.describe()}; a step counts 3 x the forward's MACs of a stage that learns, "
           f"1 x of a frozen one")
-    header = (f"{'segment':<28}{'batch':>6}{'it/s':>8}{'GMAC':>8}{'GMAC/s':>8}{'% peak':>8}"
-              + "".join(f"{p + ' s':>12}" for p in PHASES))
-    print(header)
+    widths = (28, 6, 8, 8, 8, 8, *(12 for _ in PHASES))
+    print(table_row(["segment", "batch", "it/s", "GMAC", "GMAC/s", "% peak",
+                     *(f"{phase} s" for phase in PHASES)], widths))
     with tempfile.TemporaryDirectory() as out_dir:
         for stage in stages:
             batch, per_iteration, rate, macs = bench_stage(int(stage), args, Path(out_dir))
             gmac_per_s = macs / 1e9 * rate
             peak = peaks.of(args.bf16)
-            share = f"{100 * gmac_per_s / peak:>7.0f}%" if peak else f"{'-':>8}"
-            print(f"{STAGE_LABELS[stage]:<28}{batch:>6}{rate:>8.3f}{macs / 1e9:>8.2f}"
-                  f"{gmac_per_s:>8.1f}{share}" +
-                  "".join(f"{per_iteration[p]:>12.4f}" for p in PHASES))
+            share = f"{100 * gmac_per_s / peak:.0f}%" if peak else "-"
+            print(table_row([STAGE_LABELS[stage], str(batch), f"{rate:.3f}", f"{macs / 1e9:.2f}",
+                             f"{gmac_per_s:.1f}", share,
+                             *(f"{per_iteration[phase]:.4f}" for phase in PHASES)], widths))
     return 0

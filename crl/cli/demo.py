@@ -8,6 +8,7 @@ colourised disparity and error maps.
 """
 
 from crl.cli.model_argument import add_checkpoint_argument
+from crl.util.text_table import format_table
 
 HELP = "run the model on the bundled Middlebury Motorcycle pair, beside SGBM"
 EPILOG = """examples:
@@ -19,7 +20,8 @@ EPILOG = """examples:
 ADAPTED = "adapted"
 NAMES = {"pr_s1": "CRL stage 1 (pr_s1)", "pr_s2": "CRL cascade (pr_s2)",
          ADAPTED: "CRL cascade, --adapt", "sgbm": "SGBM (OpenCV)"}
-COLUMNS = (("epe", "EPE", "{:>8.3f}"), ("bad3", "3PE", "{:>8.2f}%"), ("d1", "D1-all", "{:>8.2f}%"))
+COLUMNS = (("epe", "EPE", "{:.3f}"), ("bad3", "3PE", "{:.2f}%"), ("d1", "D1-all", "{:.2f}%"))
+WIDTHS = (26, 9, 9, 9, 9)  # method, the COLUMNS, time
 
 
 def add_arguments(parser):
@@ -41,12 +43,10 @@ def score(disparity, ground_truth):
 
 def format_rows(rows):
     """rows: [(method, figures, seconds)] -> the table as text."""
-    header = f"{'method':<26}" + "".join(f"{title:>9}" for _, title, _ in COLUMNS) + f"{'time':>9}"
-    lines = [header, "-" * len(header)]
-    for method, figures, seconds in rows:
-        cells = "".join(fmt.format(figures[key]) for key, _, fmt in COLUMNS)
-        lines.append(f"{method:<26}{cells}{seconds:>8.2f}s")
-    return "\n".join(lines)
+    header = ["method", *(title for _, title, _ in COLUMNS), "time"]
+    cells = [[method, *(fmt.format(figures[key]) for key, _, fmt in COLUMNS), f"{seconds:.2f}s"]
+             for method, figures, seconds in rows]
+    return format_table(header, cells, WIDTHS, rule=True)
 
 
 def timed(function, *args):

@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import torch
 
+from crl.util.text_table import format_table
+
 
 class Readings:
     """[{"name", "truth", "mean", "median"}] per image (`update` once per image)."""
@@ -26,7 +28,6 @@ class Readings:
 
 def format_readings(rows: list[dict]) -> str:
     """The readings as lines of text."""
-    lines = [f"{'pair':<18}{'truth':>8}{'mean':>8}{'median':>8}"]
-    lines += [f"{row['name']:<18}{row['truth']:>8.2f}{row['mean']:>8.2f}{row['median']:>8.2f}"
-              for row in rows]
-    return "\n".join(lines)
+    cells = [[row["name"], *(f"{row[key]:.2f}" for key in ("truth", "mean", "median"))]
+             for row in rows]
+    return format_table(["pair", "truth", "mean", "median"], cells, (18, 8, 8, 8))

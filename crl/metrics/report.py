@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import math
 
+from crl.util import text_table
+
 # (key in the figures dict, column title); 3PE is CRL's name for bad-3 (Pang et al. 2017, Sec. 4).
 COLUMNS = (
     ("epe", "EPE"),
@@ -18,8 +20,8 @@ COLUMNS = (
 
 def _cell(key: str, value) -> str:
     if value is None or math.isnan(value):
-        return f"{'-':>9}"
-    return f"{value:>9.3f}" if key == "epe" else f"{value:>8.2f}%"
+        return "-"
+    return f"{value:.3f}" if key == "epe" else f"{value:.2f}%"
 
 
 def format_table(summary: dict, title: str, order=None, label: str = "region") -> str:
@@ -27,28 +29,25 @@ def format_table(summary: dict, title: str, order=None, label: str = "region") -
     px; '-' where a figure is absent."""
     columns = [(key, name) for key, name in COLUMNS if any(key in row for row in summary.values())]
     rows = order or ("all", "noc", *sorted(set(summary) - {"all", "noc"}))
-    width = max(8, *(len(row) + 2 for row in rows))
-    header = f"{label:<{width}}" + "".join(f"{name:>9}" for _, name in columns) + f"{'pixels':>12}"
-    lines = [title, header, "-" * len(header)]
-    for region in rows:
-        if region not in summary:
-            continue
-        row = summary[region]
-        cells = [_cell(key, row.get(key)) for key, _ in columns]
-        lines.append(f"{region:<{width}}" + "".join(cells) + f"{row.get('pixels', 0):>12d}")
-    return "\n".join(lines)
+    widths = (max(8, *(len(row) + 2 for row in rows)), *(9 for _ in columns), 12)
+    header = [label, *(name for _, name in columns), "pixels"]
+    cells = [[region, *(_cell(key, summary[region].get(key)) for key, _ in columns),
+              str(summary[region].get("pixels", 0))] for region in rows if region in summary]
+    return f"{title}\n{text_table.format_table(header, cells, widths, rule=True)}"
 
 
 def format_regions(summary: dict, title: str) -> str:
     """RegionErrors.summary() as lines: one row a region, each group's shares adding to 100%."""
-    header = f"{'region':<16}{'share':>8}{'EPE':>9}{'3PE':>9}{'bias':>9}{'pixels':>12}"
+    widths = (16, 8, 9, 9, 9, 12)
+    header = text_table.table_row(["region", "share", "EPE", "3PE", "bias", "pixels"], widths)
     lines = [title, header]
     for regions in summary.values():
         lines.append("-" * len(header))
         for name, row in regions.items():
-            bias = f"{'-':>9}" if math.isnan(row["bias"]) else f"{row['bias']:>+9.3f}"
-            lines.append(f"{name:<16}{100 * row['share']:>7.1f}%{_cell('epe', row['epe'])}"
-                         f"{_cell('bad3', row['bad3'])}{bias}{row['pixels']:>12d}")
+            bias = "-" if math.isnan(row["bias"]) else f"{row['bias']:+.3f}"
+            cells = [name, f"{100 * row['share']:.1f}%", _cell("epe", row["epe"]),
+                     _cell("bad3", row["bad3"]), bias, str(row["pixels"])]
+            lines.append(text_table.table_row(cells, widths))
     return "\n".join(lines)
 
 

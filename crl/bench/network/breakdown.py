@@ -12,6 +12,7 @@ from dataclasses import asdict, dataclass
 from torch.profiler import ProfilerActivity, profile
 
 from crl.bench.common import seconds_of
+from crl.util.text_table import format_table
 
 # Top-level operator -> category; the rest are "other ops" (mean subtraction, |err|, sums).
 CATEGORIES = {
@@ -73,13 +74,12 @@ def profile_pass(run, macs: dict) -> tuple:
 
 
 def format_shares(wall_ms: float, shares) -> str:
-    lines = [f"  {'category':<24}{'ms':>10}{'%':>7}{'calls':>7}{'GMAC':>9}{'GMAC/s':>9}"]
-    for s in shares:
-        rate = f"{s.gmac_per_s:>9.1f}" if s.gmacs else f"{'-':>9}"
-        gmacs = f"{s.gmacs:>9.2f}" if s.gmacs else f"{'-':>9}"
-        lines.append(f"  {s.category:<24}{s.ms:>10.1f}{s.percent:>6.1f}%{s.calls:>7}{gmacs}{rate}")
-    lines.append(f"  {'total (wall)':<24}{wall_ms:>10.1f}")
-    return "\n".join(lines)
+    header = ["category", "ms", "%", "calls", "GMAC", "GMAC/s"]
+    rows = [[s.category, f"{s.ms:.1f}", f"{s.percent:.1f}%", str(s.calls),
+             f"{s.gmacs:.2f}" if s.gmacs else "-", f"{s.gmac_per_s:.1f}" if s.gmacs else "-"]
+            for s in shares]
+    rows.append(["total (wall)", f"{wall_ms:.1f}"])
+    return format_table(header, rows, (24, 10, 7, 7, 9, 9), indent="  ")
 
 
 def shares_to_json(wall_ms: float, shares) -> dict:

@@ -30,6 +30,7 @@ import torch
 
 from crl.bench.common import time_alternating
 from crl.bench.network.modes import MODES, REFERENCE, NetCopies, build_runner
+from crl.util import text_table
 
 
 @dataclass
@@ -127,22 +128,21 @@ def set_shares_of_peak(rows: list, gmacs_per_pass: float, peaks) -> None:
 
 
 def format_table(rows: list) -> str:
-    has_real = any(row.motorcycle for row in rows)
-    header = (f"  {'mode':<18}{'median s':>10}{'speedup':>9}{'% peak':>8}{'mean d px':>11}"
-              f"{'mean |d| px':>13}{'first call s':>14}{'faults':>9}")
-    if has_real:
-        header += f"{'Moto EPE':>10}{'Moto |d| px':>13}"
-    lines = [header]
+    header = ["mode", "median s", "speedup", "% peak", "mean d px", "mean |d| px",
+              "first call s", "faults"]
+    widths = [18, 10, 9, 8, 11, 13, 14, 9]
+    if any(row.motorcycle for row in rows):
+        header += ["Moto EPE", "Moto |d| px"]
+        widths += [10, 13]
+    cells = []
     for row in rows:
-        share = f"{row.percent_of_peak:>7.0f}%" if row.percent_of_peak is not None else f"{'-':>8}"
-        line = (f"  {row.mode:<18}{row.median_s:>10.3f}{row.speedup:>8.2f}x{share}"
-                f"{row.mean_disparity_px:>11.2f}{row.mean_abs_diff_px:>13.4f}"
-                f"{row.first_call_s:>14.1f}{row.faults_per_pass:>9}")
-        if has_real:
-            line += (f"{row.motorcycle['epe']:>10.3f}{row.motorcycle['mean_abs_diff_px']:>13.4f}"
-                     if row.motorcycle else "")
-        lines.append(line)
-    return "\n".join(lines)
+        share = f"{row.percent_of_peak:.0f}%" if row.percent_of_peak is not None else "-"
+        cells.append([row.mode, f"{row.median_s:.3f}", f"{row.speedup:.2f}x", share,
+                      f"{row.mean_disparity_px:.2f}", f"{row.mean_abs_diff_px:.4f}",
+                      f"{row.first_call_s:.1f}", str(row.faults_per_pass)])
+        if row.motorcycle:
+            cells[-1] += [f"{row.motorcycle['epe']:.3f}", f"{row.motorcycle['mean_abs_diff_px']:.4f}"]
+    return text_table.format_table(header, cells, widths, indent="  ")
 
 
 def rows_to_json(rows: list) -> list:
