@@ -1,33 +1,26 @@
 """Dataset registry: `make_dataset(name, root, split, **kw)`.
 
-Datasets register a factory by decorator (the fvcore `Registry` habit): duplicates
+Datasets register a factory by decorator (crl.util.registry, the fvcore habit): duplicates
 are rejected and an unknown name fails listing the known ones.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
-
 from torch.utils.data import Dataset
 
-_FACTORIES: dict[str, Callable[..., Dataset]] = {}
+from crl.util.registry import Registry
+
+_FACTORIES = Registry("dataset", duplicate_error=KeyError)  # name -> factory(root, split, **kw)
 
 
 def register_dataset(name: str):
     """Decorator registering `factory(root, split, **kw) -> Dataset` under `name`."""
-
-    def decorator(factory):
-        if name in _FACTORIES:
-            raise KeyError(f"dataset {name!r} is already registered (by {_FACTORIES[name]!r})")
-        _FACTORIES[name] = factory
-        return factory
-
-    return decorator
+    return _FACTORIES.register(name)
 
 
 def dataset_names() -> list[str]:
     """The registered dataset names, sorted."""
-    return sorted(_FACTORIES)
+    return _FACTORIES.names()
 
 
 def make_dataset(name: str, root=None, split: str = "train", **kwargs) -> Dataset:
@@ -42,6 +35,7 @@ def make_dataset(name: str, root=None, split: str = "train", **kwargs) -> Datase
             docs/data.md).
         **kwargs: dataset-specific options (e.g. `passes`, `downscale`, `length`, `seed`).
     """
-    if name not in _FACTORIES:
+    factory = _FACTORIES.find(name)
+    if factory is None:
         raise KeyError(f"unknown dataset {name!r}; known datasets: {', '.join(dataset_names())}")
-    return _FACTORIES[name](root=root, split=split, **kwargs)
+    return factory(root=root, split=split, **kwargs)

@@ -6,12 +6,13 @@ An adapter takes (LayerSpec, bottom shapes) and returns a `Built`: the module pl
 shapes it infers, the names of its learnable blobs in Caffe order, and its multiply-accumulates.
 """
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Callable, Optional
 
 import torch.nn as nn
 
 from crl.proto import LayerSpec
+from crl.util import registry
 
 Shape = tuple
 
@@ -44,35 +45,27 @@ class LayerType:
     is_loss: bool = False
 
 
-@dataclass
-class Registry:
-    """Caffe type string -> LayerType."""
+class Registry(registry.Registry):
+    """Caffe type string -> LayerType (crl.util.registry: duplicates rejected by name)."""
 
-    types: dict = field(default_factory=dict)
+    def __init__(self):
+        super().__init__("layer type", owner=lambda entry: entry.build.__module__)
+
+    @property
+    def types(self) -> dict:
+        return self.entries
 
     def register(self, type_name: str, *, is_loss: bool = False):
         """Decorator registering an adapter `build(layer, bottom_shapes) -> Built`."""
-        def decorate(build):
-            if type_name in self.types:
-                raise ValueError(f"layer type {type_name!r} is already registered "
-                                 f"(by {self.types[type_name].build.__module__})")
-            self.types[type_name] = LayerType(type_name, build, is_loss)
-            return build
-        return decorate
+        return super().register(type_name, lambda build: LayerType(type_name, build, is_loss))
 
     def get(self, layer: LayerSpec) -> LayerType:
         """The LayerType for `layer.type`; an unknown type is a ProtoTextError at the layer."""
-        entry = self.types.get(layer.type)
+        entry = self.find(layer.type)
         if entry is None:
-            raise layer.error(f"expected a known layer type ({', '.join(sorted(self.types))}), "
+            raise layer.error(f"expected a known layer type ({', '.join(self.names())}), "
                               f"found unknown type {layer.type!r}", "type")
         return entry
-
-    def __contains__(self, type_name: str) -> bool:
-        return type_name in self.types
-
-    def names(self) -> list:
-        return sorted(self.types)
 
 
 LAYERS = Registry()
