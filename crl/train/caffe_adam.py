@@ -14,7 +14,7 @@ early in training (docs/conventions.md §4).
 
 import torch
 
-from crl.train.regularize import regularized_grad
+from crl.train.regularize import closure_loss, regularized_grad
 
 
 class CaffeAdam(torch.optim.Optimizer):
@@ -43,10 +43,7 @@ class CaffeAdam(torch.optim.Optimizer):
 
     @torch.no_grad()
     def step(self, closure=None):
-        loss = None
-        if closure is not None:
-            with torch.enable_grad():
-                loss = closure()
+        loss = closure_loss(closure)
         for group in self.param_groups:
             params = [param for param in group["params"] if param.grad is not None]
             for param in params:

@@ -9,7 +9,7 @@ the two agree only while lr is constant, so a step or multistep schedule needs t
 
 import torch
 
-from crl.train.regularize import regularized_grad
+from crl.train.regularize import closure_loss, regularized_grad
 
 
 class CaffeSGD(torch.optim.Optimizer):
@@ -27,10 +27,7 @@ class CaffeSGD(torch.optim.Optimizer):
 
     @torch.no_grad()
     def step(self, closure=None):
-        loss = None
-        if closure is not None:
-            with torch.enable_grad():
-                loss = closure()
+        loss = closure_loss(closure)
         for group in self.param_groups:
             for param in group["params"]:
                 if param.grad is None:

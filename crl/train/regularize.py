@@ -1,4 +1,5 @@
-"""Caffe's coupled weight decay (SGDSolver::Regularize), shared by both solvers.
+"""What both Caffe solvers share: the coupled weight decay (SGDSolver::Regularize) and
+torch's closure contract.
 
 Caffe adds the decay term to the gradient before the solver's update rule sees it, so
 Adam's moments include it (coupled L2, not AdamW). Each group's `weight_decay` is
@@ -20,3 +21,11 @@ def regularized_grad(param, group):
     if kind == "L1":
         return grad.add(torch.sign(param), alpha=decay)
     raise ValueError(f"regularization_type must be 'L2' or 'L1', got {kind!r}")
+
+
+def closure_loss(closure):
+    """The loss `closure()` returns, run with gradients on (torch.optim's step contract), or None."""
+    if closure is None:
+        return None
+    with torch.enable_grad():
+        return closure()
