@@ -3,7 +3,7 @@
 Trained on stage 1's answers alone, stage 2 learns the shape of stage 1's errors (maps
 smoothed across depth edges) and corrects that shape wherever the views show an edge, even
 where the map in front of it is right: handed the truth, the shipped stage 2 moves it by
-about 1 px (`tools/level_errors.py --truth-to-stage2`). With probability P a training
+about 1 px (measured by feeding it the truth as its stage-1 map). With probability P a training
 sample's stage-1 map is replaced by `d + a (truth - d)`, `a` uniform in [0, 1], where the
 truth is known: the same error shapes at every strength from none to all, so that how much
 stage 2 corrects has to follow what the views show (the warp's error) rather than where

@@ -8,16 +8,9 @@ pixels of the samples seen.
 
 import torch
 
+from crl.metrics.accumulator import ErrorCounts, count_errors, pooled_epe, pooled_rate
+from crl.metrics.errors import THREE_PE
 from crl.util.input_fit import fit_pair
-
-BAD_THRESHOLD = 3.0  # px; the paper's 3PE
-
-
-def pooled_errors(prediction, ground_truth):
-    """(sum of |error|, count of errors > 3 px, valid pixel count) over non-NaN GT."""
-    valid = torch.isfinite(ground_truth)
-    error = (prediction - ground_truth).abs()[valid]
-    return float(error.sum()), int((error > BAD_THRESHOLD).sum()), int(valid.sum())
 
 
 class Validator:
@@ -35,19 +28,24 @@ class Validator:
             raise ValueError("the validation split is empty")
 
     def __call__(self, model, iteration):
-        abs_sum, bad, pixels = 0.0, 0, 0
+        total, finite = ErrorCounts(), True
         for index in self.indices:
             sample = self.dataset[index]
             left, right, fit = fit_pair(sample["left"], sample["right"])
             prediction = model.predict(left.to(self.device), right.to(self.device))
-            prediction = fit.from_net(prediction.float().cpu())
-            a, b, c = pooled_errors(prediction[0], sample["disparity"])
-            abs_sum, bad, pixels = abs_sum + a, bad + b, pixels + c
-        if pixels == 0:
+            prediction = fit.from_net(prediction.float().cpu())[0]
+            # A net gone non-finite is logged as NaN figures, not an error that ends the run.
+            finite = finite and bool(torch.isfinite(prediction).all())
+            prediction = torch.nan_to_num(prediction, nan=0.0, posinf=0.0, neginf=0.0)
+            total.add(count_errors(prediction, sample["disparity"], None, (THREE_PE,)))
+        if total.pixels == 0:
             raise ValueError(f"iteration {iteration}: the validation samples have no valid "
                              f"ground-truth pixel")
-        return {"epe": abs_sum / pixels, "three_pe": 100.0 * bad / pixels, "pixels": pixels,
-                "samples": len(self.indices)}
+        nan = float("nan")
+        # "three_pe": the column name of every run's val_log.csv.
+        return {"epe": pooled_epe(total.abs_error, total.pixels) if finite else nan,
+                "three_pe": pooled_rate(total.bad[THREE_PE], total.pixels) if finite else nan,
+                "pixels": total.pixels, "samples": len(self.indices)}
 
 
 class ValidatorSet:
