@@ -12,7 +12,7 @@ from torch import nn
 from crl.cli import main
 from crl.data.images import write_rgb
 from crl.inference import load_predictor
-from crl.inference.adapt import AdaptOptions, adapt_pair, photometric_loss
+from crl.inference.adapt import AdaptOptions, adapt_pair, encoder_parameters, photometric_loss
 from crl.inference.self_supervision import (confidence, edge_aware_smoothness, in_view,
                                             left_right_difference, photometric_error,
                                             right_view_disparity)
@@ -197,6 +197,26 @@ def test_same_seed_same_answer_and_stage2_adapts_stage2_only(small_model):
     assert first.report["adapt"]["steps"] == 3 and not first.report["adapt"]["kept_start"]
 
 
+def test_decoders_adapt_every_layer_after_each_stage_encoder(small_model):
+    predictor = load_predictor(small_model)
+    left, right = shifted_pair(4, 64, 128)
+    options = AdaptOptions(steps=2, learning_rate=1e-3, guard=False, weights="decoders")
+    predictor.predict(left[0], right[0], adapt=options)
+    adapted = predictor.adapted_network.state_dict()
+    loaded = predictor.network.state_dict()
+    changed = {name for name in loaded if not torch.equal(loaded[name], adapted[name])}
+    for index, stage in enumerate(predictor.network.stages):
+        names = {id(p): f"stages.{index}.{n}" for n, p in stage.named_parameters()}
+        encoder = {names[id(p)] for p in encoder_parameters(stage)}
+        assert encoder and not encoder & changed  # the contracting half stays as loaded
+        assert any(name.startswith(f"stages.{index}.") and name not in encoder for name in changed)
+    # The encoder is the layers before the first deconvolution: conv1 is in it, pr1 is not.
+    first_stage = dict(predictor.network.stages[0].named_parameters())
+    encoder = {id(p) for p in encoder_parameters(predictor.network.stages[0])}
+    assert id(first_stage["conv1.weight"]) in encoder
+    assert not any(id(p) in encoder for n, p in first_stage.items() if n.startswith("pr1"))
+
+
 def test_adapt_across_starts_from_the_last_adapted_weights(small_model):
     predictor = load_predictor(small_model)
     left, right = shifted_pair(4, 64, 128)
@@ -326,6 +346,6 @@ def test_bench_adapt_times_a_step_against_a_forward_pass(small_model, capsys):
     printed = capsys.readouterr().out
     assert printed.startswith("CPU: ") and "threads" in printed.splitlines()[0]
     assert "weights=stage2" in printed and "x one forward pass" in printed
-    assert "the median of 2 step / next pass ratios" in printed
+    assert "before the steps" in printed and "after)" in printed
     assert main(["bench", "adapt", "--checkpoint", str(small_model), "--steps", "0"]) == 2
     assert "--steps: expected >= 1, found 0" in capsys.readouterr().err

@@ -38,21 +38,19 @@ def run(args) -> int:
     forward()  # warm-up
     for weights in args.weights:
         options = AdaptOptions(steps=args.steps + 1, weights=weights, guard=False)
-        forward_seconds = []
-
-        def time_a_forward_pass(step, loss, seconds):
-            # One forward pass after each step: the machine's speed drifts by tens of
-            # percent within seconds here, so each step is set against its neighbour.
-            forward_seconds.append(seconds_of(forward))
-
+        # Forward passes just before and just after the steps: the machine's speed drifts by
+        # tens of percent within a minute here, and passes between the steps would slow the
+        # steps themselves (each evicts the adapted copy's weights and activations).
+        before = [seconds_of(forward) for _ in range(3)]
         began = time.perf_counter()
         result = adapt_pair(predictor.network, left, right, options,
-                            autocast_dtype=predictor.autocast_dtype, report=time_a_forward_pass)
-        total = time.perf_counter() - began - sum(forward_seconds)
-        steps, passes = result.step_seconds[1:], forward_seconds[1:]  # the first step warms up
-        ratio = statistics.median(step / forward_pass for step, forward_pass in zip(steps, passes))
-        print(f"weights={weights:<7} one step {1e3 * statistics.median(steps):8.1f} ms = "
-              f"{ratio:4.2f} x one forward pass ({1e3 * statistics.median(passes):.1f} ms; the "
-              f"median of {len(steps)} step / next pass ratios); {options.steps} steps with the "
-              f"start's and the end's passes {total:.1f} s")
+                            autocast_dtype=predictor.autocast_dtype)
+        total = time.perf_counter() - began
+        after = [seconds_of(forward) for _ in range(3)]
+        step = statistics.median(result.step_seconds[1:])  # the first step warms up
+        forward_pass = statistics.median(before + after)
+        print(f"weights={weights:<8} one step {1e3 * step:8.1f} ms = {step / forward_pass:4.2f} x one "
+              f"forward pass ({1e3 * forward_pass:.1f} ms; {1e3 * statistics.median(before):.1f} "
+              f"before the steps, {1e3 * statistics.median(after):.1f} after); {options.steps} "
+              f"steps with the start's and the end's passes {total:.1f} s")
     return 0

@@ -192,10 +192,9 @@ def add_train_arguments(parser):
 ADAPT_DOC = """The cost of test-time adaptation (crl infer --adapt) on the bundled Motorcycle pair.
 
 Runs --steps adaptation steps after a first that warms up (each: the forward pass with
-gradients, the loss, the backward pass and Adam's update) for each --weights choice, with one
-forward pass of the model timed after each step, and prints the median step as a multiple of
-the forward pass (the median of each step's ratio to the pass beside it: the machine's speed
-drifts), with the CPU and its instruction sets.
+gradients, the loss, the backward pass and Adam's update) for each --weights choice, between
+three forward passes of the model timed just before and three just after, and prints the
+median step as a multiple of the median forward pass, with the CPU and its instruction sets.
 """
 ADAPT_EPILOG = """examples:
   crl bench adapt
@@ -206,8 +205,8 @@ ADAPT_EPILOG = """examples:
 def add_adapt_arguments(parser):
     add_checkpoint_argument(parser)
     parser.add_argument("--steps", type=int, default=5, help="timed steps (default 5)")
-    parser.add_argument("--weights", type=name_list(("all", "stage2"), "--weights"),
-                        default=["all", "stage2"], help="all, stage2 or both, comma-separated")
+    parser.add_argument("--weights", type=name_list(("all", "stage2", "decoders"), "--weights"),
+                        default=["all", "stage2"], help="all, stage2 and/or decoders, comma-separated")
     add_bf16_argument(parser)
     parser.add_argument("--threads", type=int, help="torch threads (default: torch's)")
 

@@ -35,7 +35,7 @@ from crl.inference.self_supervision import (LEFT_RIGHT_TOLERANCE, PairFigures,
 from crl.net.cascade import STAGE1_DISPARITY
 from crl.ops.warp import warp
 
-WEIGHT_CHOICES = ("stage2", "all")
+WEIGHT_CHOICES = ("stage2", "all", "decoders")
 HELD_OUT_SHARE, HELD_OUT_BLOCK = 0.2, 16
 # The share of left-right inconsistent pixels moves by a point or two between runs that
 # change the map little; a rise beyond that is a sign the map got worse.
@@ -147,6 +147,15 @@ def photometric_loss(left, right, disparity, mask, scales):
     return PhotometricTerm(left, right, mask, scales)(disparity)
 
 
+def encoder_parameters(stage):
+    """The weights of a stage's encoder: its layers before the first deconvolution, in the
+    spec's order (the contracting half of DispFulNet, DispNetC, DispResNet and DispNetS)."""
+    for step in stage._steps:
+        if getattr(step.module, "transposed", False):
+            return
+        yield from step.module.parameters()
+
+
 class _Runner:
     """The copy of the net being adapted, with stage 1's answers kept when it is frozen."""
 
@@ -157,7 +166,12 @@ class _Runner:
         stages = getattr(self.network, "stages", None)
         self.stage2_only = options.weights == "stage2" and stages is not None
         trained = stages[-1] if self.stage2_only else self.network
-        self.parameters = [p for p in trained.parameters() if p.is_floating_point()]
+        frozen = set()
+        if options.weights == "decoders":
+            for stage in stages if stages is not None else [self.network]:
+                frozen.update(id(p) for p in encoder_parameters(stage))
+        self.parameters = [p for p in trained.parameters()
+                           if p.is_floating_point() and id(p) not in frozen]
         for parameter in self.parameters:
             parameter.requires_grad_(True)
         self.stage1_cache = {}

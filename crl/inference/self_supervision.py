@@ -27,9 +27,6 @@ LEFT_RIGHT_TOLERANCE = 1.0
 
 def ssim_error(x: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
     """(1 - SSIM) / 2 over 3 x 3 windows, averaged over channels: N x 1 x H x W in [0, 1]."""
-    # Three-channel images pool (and pool backward) 1.4-1.6x faster in NCHW than in
-    # channels_last, the views' layout in crl.inference (measured at 0.4 MP).
-    x, y = x.contiguous(), y.contiguous()
     pool = lambda image: F.avg_pool2d(F.pad(image, (1, 1, 1, 1), mode="reflect"), 3, 1)  # noqa: E731
     mean_x, mean_y = pool(x), pool(y)
     var_x = pool(x * x) - mean_x ** 2
