@@ -4,11 +4,8 @@ recipe (tools/train.sh), evaluate them, write the table and a bar plot. See docs
 and `--help`; the logic is crl.ablation."""
 
 import sys
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from crl.ablation.cli import main  # noqa: E402
+from crl.ablation.cli import main
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -1,14 +1,14 @@
-"""The `crl` command: `crl infer`, `crl demo`, `crl evaluate`, `crl train`, `crl slim`,
-`crl export`, `crl convert`, `crl bench`, `crl spec`."""
+"""The `crl` command: `crl infer`, `crl demo`, `crl evaluate`, `crl train`, `crl curves`,
+`crl slim`, `crl export`, `crl convert`, `crl bench`, `crl spec`."""
 
 import argparse
 import sys
 
-from crl.cli import bench, convert, demo, evaluate, export, infer, slim, spec, train
+from crl.cli import bench, convert, curves, demo, evaluate, export, infer, slim, spec, train
 from crl.cli.subcommands import CommandError, CommandStopped, add_subcommand
 
-COMMANDS = {"infer": infer, "demo": demo, "evaluate": evaluate, "train": train, "slim": slim,
-            "export": export, "convert": convert, "bench": bench, "spec": spec}
+COMMANDS = {"infer": infer, "demo": demo, "evaluate": evaluate, "train": train, "curves": curves,
+            "slim": slim, "export": export, "convert": convert, "bench": bench, "spec": spec}
 EPILOG = """examples:
   crl demo
   crl infer --left im0.png --right im1.png

@@ -1,20 +1,9 @@
-#!/usr/bin/env python
-"""Learning curves of training runs: validation EPE against iteration and wall time.
+"""Learning curves of training runs: the validation rows of each run's val_log.csv files,
+chained over its segments, as a CSV and as EPE against iteration and against training time
+(`crl curves`)."""
 
-    python tools/plot_training.py --run schedule=/work/runs/probe_a --run fixed=runs/probe_b \\
-        --out docs/model/probes.png --csv docs/model/probes.csv
-
-Each --run is LABEL=DIR, DIR a segment folder (with val_log.csv) or a schedule folder
-(tools/train.sh --out: segments 1_1F, 2_2F, ... are chained, iterations and seconds
-continuing from one segment to the next). One panel per validation set in the logs
-(the held-out synthetic split; each --val-real dataset), EPE against iteration and
-against training seconds. Needs matplotlib (in the dev extra).
-"""
-
-import argparse
 import csv
 import re
-import sys
 from pathlib import Path
 
 SEGMENT_DIR = re.compile(r"^(\d+)_[0-9][A-Z]$")
@@ -27,7 +16,7 @@ def segment_dirs(folder: Path) -> list:
     found = sorted((int(m.group(1)), p) for p in folder.iterdir()
                    if p.is_dir() and (m := SEGMENT_DIR.match(p.name)))
     if not found:
-        raise SystemExit(f"plot_training.py: {folder} has no val_log.csv and no segment folders")
+        raise ValueError(f"--run: {folder} has no val_log.csv and no segment folders")
     return [path for _, path in found]
 
 
@@ -100,38 +89,3 @@ def plot(curves: dict, path: Path, title: str, main_name: str = "held-out split"
     path.parent.mkdir(parents=True, exist_ok=True)
     figure.savefig(path, dpi=90)
     plt.close(figure)
-
-
-def parse_run(text: str):
-    label, sep, folder = text.partition("=")
-    if not sep or not label or not folder:
-        raise argparse.ArgumentTypeError(f"--run expects LABEL=DIR, got {text!r}")
-    path = Path(folder)
-    if not path.is_dir():
-        raise argparse.ArgumentTypeError(f"--run {text}: {folder} is not a folder")
-    return label, path
-
-
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--run", type=parse_run, action="append", required=True, metavar="LABEL=DIR")
-    parser.add_argument("--out", type=Path, required=True, help="PNG to write")
-    parser.add_argument("--csv", type=Path, help="also write the plotted points to this CSV")
-    parser.add_argument("--title", default="validation EPE")
-    parser.add_argument("--split-name", default="held-out split",
-                        help="what the runs' own validation split is, for its panel's label "
-                             "(e.g. 'Middlebury validation families')")
-    args = parser.parse_args(argv)
-    curves = {label: read_curve(folder) for label, folder in args.run}
-    empty = [label for label, rows in curves.items() if not rows]
-    if empty:
-        parser.error(f"no validation rows in the run(s) {', '.join(empty)}")
-    plot(curves, args.out, args.title, args.split_name)
-    if args.csv:
-        write_csv(curves, args.csv)
-    print(f"wrote {args.out}" + (f" and {args.csv}" if args.csv else ""))
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
