@@ -59,12 +59,17 @@ class Peaks:
         """The peak of the precision a benchmark ran in."""
         return self.bf16_gmacs if bf16 else self.fp32_gmacs
 
+    def percent(self, gmac_per_s: float, bf16: bool) -> Optional[float]:
+        """`gmac_per_s` as a share (%) of the peak of its precision; None without a peak."""
+        peak = self.of(bf16)
+        return None if peak is None else 100 * gmac_per_s / peak
+
     def share(self, gmac_per_s: float, bf16: bool) -> str:
         """'64% of the bf16 peak', or 'no bf16 peak (emulated)'."""
-        peak = self.of(bf16)
-        if peak is None:
+        percent = self.percent(gmac_per_s, bf16)
+        if percent is None:
             return "no bf16 peak (emulated)"
-        return f"{100 * gmac_per_s / peak:.0f}% of the {'bf16' if bf16 else 'fp32'} peak"
+        return f"{percent:.0f}% of the {'bf16' if bf16 else 'fp32'} peak"
 
     def describe(self) -> str:
         bf16 = (f"bf16 GEMM {self.bf16_gmacs:.0f} GMAC/s" if self.bf16_gmacs is not None
@@ -72,8 +77,9 @@ class Peaks:
         return f"peak: fp32 sgemm {self.fp32_gmacs:.0f} GMAC/s, {bf16}"
 
 
-def measure_peaks(size: int = 2048) -> Peaks:
-    """Peaks from the median of repeated size x size GEMMs (size^3 MACs each)."""
+def measure_peaks(size: int = 2048, fp32_gmacs: Optional[float] = None) -> Peaks:
+    """Peaks from the median of repeated size x size GEMMs (size^3 MACs each); `fp32_gmacs`
+    when the sgemm was already measured (crl.bench.common.measure_roofline's, halved)."""
     def gemm_gmacs(dtype):
         a, b = torch.randn(size, size).to(dtype), torch.randn(size, size).to(dtype)
         out = torch.empty(size, size, dtype=dtype)
@@ -81,4 +87,4 @@ def measure_peaks(size: int = 2048) -> Peaks:
 
     _, flags = cpu_model_and_flags()
     bf16 = gemm_gmacs(torch.bfloat16) if has_native_bf16(flags) else None
-    return Peaks(fp32_gmacs=gemm_gmacs(torch.float32), bf16_gmacs=bf16)
+    return Peaks(fp32_gmacs=fp32_gmacs or gemm_gmacs(torch.float32), bf16_gmacs=bf16)

@@ -81,8 +81,8 @@ def run(args) -> int:
         for stage in stages:
             batch, per_iteration, rate, macs = bench_stage(int(stage), args, Path(out_dir))
             gmac_per_s = macs / 1e9 * rate
-            peak = peaks.of(args.bf16)
-            share = f"{100 * gmac_per_s / peak:.0f}%" if peak else "-"
+            percent = peaks.percent(gmac_per_s, args.bf16)
+            share = "-" if percent is None else f"{percent:.0f}%"
             print(table_row([STAGE_LABELS[stage], str(batch), f"{rate:.3f}", f"{macs / 1e9:.2f}",
                              f"{gmac_per_s:.1f}", share,
                              *(f"{per_iteration[phase]:.4f}" for phase in PHASES)], widths))

@@ -47,8 +47,9 @@ OUT_OF_VIEW_FLOOR = 0.75
 
 @dataclass(frozen=True)
 class AdaptOptions:
-    """How to adapt. steps: Adam steps on the pair; learning_rate: Adam's; weights: "stage2"
-    or "all"; smoothness, proxy, left_right: the terms' weights beside the photometric
+    """How to adapt. steps: Adam steps on the pair; learning_rate: Adam's; weights: "all",
+    "stage2" or "decoders" (every layer after each stage's encoder: a cheaper step, a worse
+    map on the validation families); smoothness, proxy, left_right: the terms' weights beside the photometric
     term's 1; scales: octaves of the photometric term; mask_occlusions: leave the pixels
     the starting left and right maps disagree on out of the photometric term; guard: keep
     the starting map when the figures got worse; seed: fixes what the run draws.

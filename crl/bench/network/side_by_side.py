@@ -123,8 +123,8 @@ def motorcycle_accuracy(rows: list, runners: dict, copies: NetCopies, blob: str,
 def set_shares_of_peak(rows: list, gmacs_per_pass: float, peaks) -> None:
     """Fills each row's percent_of_peak (peaks: crl.bench.machine.Peaks)."""
     for row in rows:
-        peak = peaks.of(MODES[row.mode].autocast_dtype == torch.bfloat16)
-        row.percent_of_peak = 100 * gmacs_per_pass / row.median_s / peak if peak else None
+        row.percent_of_peak = peaks.percent(gmacs_per_pass / row.median_s,
+                                            MODES[row.mode].autocast_dtype == torch.bfloat16)
 
 
 def format_table(rows: list) -> str:

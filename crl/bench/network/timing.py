@@ -109,7 +109,7 @@ def run(args) -> int:
     print(f"torch {torch.__version__}, {describe_cpu()}, {layout}"
           f"{', bfloat16 autocast' if args.bf16 else ''}{', compiled' if args.compile else ''}")
     roofline = measure_roofline()
-    peaks = measure_peaks()
+    peaks = measure_peaks(fp32_gmacs=roofline.gflops / 2)
     print(f"machine: {peaks.describe()}, copy {roofline.gbps:.1f} GB/s")
     print(f"MACs per pass: {total_gmacs:.2f} G (" + ", ".join(
         f"{category} {value / 1e9:.2f} G" for category, value in macs.items()) + ")")
