@@ -1,8 +1,9 @@
 """Models shipped with crl.
 
 `default.pt` is the model `crl infer` and `crl demo` use when no checkpoint is given: the
-CRL cascade at reduced width, trained on the synthetic data with the paper's staged
-schedule (docs/model.md says exactly how, how long it took and how well it does).
+CRL cascade at reduced width, trained on synthetic scenes and then on real Middlebury
+scenes by tools/train_default_model.sh (docs/model.md says how, how long it took and how
+well it does).
 """
 
 from pathlib import Path
