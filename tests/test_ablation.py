@@ -112,21 +112,41 @@ def test_table_per_seed_values_means_and_spreads():
     assert all("1.32 / 6.20" not in line for line in table_rows(text, "motorcycle"))
 
 
-def test_claims_follow_the_means_and_the_noise():
-    # Seed-to-seed noise 0.1 on every row; DispFulNet rows 1.0 lower than DispNetC ones,
-    # fine-tuning changes nothing (so claim iii is within noise).
+def test_claims_get_a_seed_paired_interval_and_a_verdict():
+    # DispFulNet rows 1.0 below DispNetC ones on every seed (claim i holds); DispNetS 0.5 above
+    # stage 1 alone (that part of claim ii does not hold); fine-tuning moves a row by +0.1,
+    # -0.1, +0.05 on seeds 1-3 (claim iii cannot be told); a shift by seed shared by all rows.
     def value(model, seed):
-        stage2 = {"": 5.0, "dispnets": 4.0, "dispresnet": 3.0}[model.stage2]
-        return stage2 - (1.0 if model.stage1 == "dispfulnet" else 0.0) + 0.1 * seed
+        stage2 = {"": 5.0, "dispnets": 5.5, "dispresnet": 3.0}[model.stage2]
+        tuned = {1: 0.1, 2: -0.1, 3: 0.05}[seed] if model.finetuned else 0.0
+        return stage2 + tuned - (1.0 if model.stage1 == "dispfulnet" else 0.0) + 0.3 * seed
 
-    text = markdown(fake_results([1, 2], value), TABLE3, [1, 2], ["val"])
-    claims = text.split("## The paper's claims", 1)[1].splitlines()
-    first = next(line for line in claims if "DispFulNet < DispNetC" in line)
-    assert "| +1.00 | 0.10 | yes |" in first
-    # Claim (iii)'s rows compare a separate model with its fine-tuned self.
-    tuned = [line for line in claims if line.startswith("| ") and
+    text = markdown(fake_results([1, 2, 3], value), TABLE3, [1, 2, 3], ["val", "motorcycle"])
+    claims = text.split("## The paper's claims", 1)[1]
+    assert claims.count("### On ") == 2
+    lines = claims.split("### On motorcycle", 1)[0].splitlines()
+    first = next(line for line in lines if "DispFulNet < DispNetC" in line)
+    assert first.endswith("| +1.00 (+1.00 to +1.00) | 3 | holds |")
+    against = next(line for line in lines if "DispFulNet + DispNetS, separate < DispFulNet |" in line)
+    assert against.endswith("| -0.50 (-0.50 to -0.50) | 3 | does not hold |")
+    tuned = [line for line in lines if line.startswith("| ") and
              line.split(" | ")[1].count("overall fine-tune") == 1 and "separate" in line]
-    assert len(tuned) == 4 and all("| 0.10 | no, within noise |" in line for line in tuned)
+    assert len(tuned) == 4 and all(line.endswith("| 3 | cannot tell at this noise |") for line in tuned)
+    one_seed = markdown(fake_results([1], value), TABLE3, [1], ["val"])
+    assert "| +1.00 | 1 | cannot tell: one seed, no interval |" in one_seed
+
+
+def test_paired_difference_by_hand():
+    from crl.ablation.table import paired_difference
+
+    better, worse = Model("dispfulnet"), Model("dispnetc")
+    summary = {(better.key, "val", "epe"): ({1: 1.0, 2: 1.0, 3: 1.0, 4: 9.0}, None, None),
+               (worse.key, "val", "epe"): ({1: 2.0, 2: 3.0, 3: 4.0}, None, None)}
+    mean, (low, high), seeds = paired_difference(summary, better, worse, "val")
+    # differences 1, 2, 3 (seed 4 has one model only): mean 2, sd 1, t(2) = 4.303
+    half = 4.303 / math.sqrt(3)
+    assert seeds == [1, 2, 3] and mean == pytest.approx(2.0)
+    assert (low, high) == (pytest.approx(2.0 - half), pytest.approx(2.0 + half))
 
 
 def test_dispnetc_gets_the_stage1_schedule_on_its_own_loss_tops(tmp_path):
@@ -341,3 +361,94 @@ def test_a_model_with_fewer_seeds_is_summarised_over_its_own():
     assert "| DispFulNet | - | separate | 2.00 | 20.00 | 2.00 / 20.00 | - |" in text
     rows = csv_rows(summary, TABLE3, [1, 2], ["val"], "S")
     assert rows[5]["seeds"] == "1" and rows[5]["val_epe_seed2"] == ""
+
+
+def test_a_stage1_trained_elsewhere_is_adopted_frozen_under_stage2s_of_their_own_width(tmp_path, capfd):
+    import torch
+
+    from crl.io.model_file import read_model_file
+    from crl.train.checkpoint import split_stages
+
+    from crl.cli import main as crl_main
+
+    # A stage 1 trained elsewhere (one crl train segment) for the ablation's cascades.
+    first = tmp_path / "first"
+    assert crl_main(["train", "--segment", "1S", "--net1", str(ROOT / "prototxt/narrow/dispfulnet_w8.prototxt"),
+                     "--solver", str(ROOT / "prototxt/solver_synthetic.prototxt"), "--iters", "1",
+                     "--out", str(first), *SMOKE[SMOKE.index("--") + 1:]]) == 0
+    source = first / "model_final.pt"
+    wanted = read_model_file(source)["model"]
+    capfd.readouterr()
+
+    second = tmp_path / "second"
+    run = ["--out", str(second), *SMOKE[:SMOKE.index("--")], "--divide2", "4", "--stage1-from", str(source),
+           "--no-real", *SMOKE[SMOKE.index("--"):]]
+    assert cli.main(run) == 0
+    printed = capfd.readouterr().out
+    assert "tools/train.sh 1S " not in printed and printed.count("tools/train.sh 1S-2S") == 4
+    assert "DispNetC" not in printed
+    adopted = read_model_file(final_checkpoint(second, 1, Model("dispfulnet"), "S"))
+    assert adopted["stage_prefixes"] == [""]
+    assert all(torch.equal(adopted["model"][key], tensor) for key, tensor in wanted.items())
+    # Stage 1 frozen under the separately trained stage 2; that stage 2 at 1/4 width.
+    cascade = read_model_file(final_checkpoint(second, 1, Model("dispfulnet", "dispnets"), "S"))
+    stage1, stage2 = split_stages(cascade["model"], cascade["stage_prefixes"])
+    assert all(torch.equal(stage1[key], tensor) for key, tensor in wanted.items())
+    assert "1/4 width" in (second / "specs" / "dispnets.prototxt").read_text().splitlines()[0]
+    assert "1/8 width" in (second / "specs" / "dispnetc.prototxt").read_text().splitlines()[0]
+    text = (second / "table3.md").read_text()
+    assert "Stage 1 not trained: the stage 1 of" in text and "stage 2 1/4 width" in text
+    assert len(table_rows(text, "synthetic val")) == 5
+    # The recipe records the file: another stage 1 is another recipe.
+    record = json.loads((second / "ablation.json").read_text())
+    assert len(record["stage1_from"]) == 16 and record["divide2"] == 4
+    assert cli.main(run[:run.index("--stage1-from") + 1] + ["default"] + run[run.index("--stage1-from") + 2:]) == 2
+    assert "another recipe" in capfd.readouterr().err
+
+
+def test_the_stage1_of_a_cascade_file_is_adopted_alone(tmp_path):
+    import torch
+
+    from crl.ablation.adopt import adopt_stage1
+    from crl.io.model_file import read_model_file
+    from crl.models import resolve_model
+    from crl.train.checkpoint import split_stages
+
+    shipped = read_model_file(resolve_model("default", "--stage1-from"))
+    recipe = Recipe(letter="S", crop="64x128", stage1_from=str(resolve_model("default", "x")),
+                    extra=("--data-option", "length=3", "--val-split", "test"))
+    final = adopt_stage1(recipe, tmp_path / "1_1S")
+    adopted = read_model_file(final)
+    wanted = split_stages(shipped["model"], shipped["stage_prefixes"])[0]
+    assert adopted["model"].keys() == wanted.keys()
+    assert all(torch.equal(adopted["model"][key], tensor) for key, tensor in wanted.items())
+    assert list(adopted["spec_text"]) == ["dispfulnet_w2"] and adopted["provenance"]["weights_dtype"] == "float16"
+    options = json.loads((tmp_path / "1_1S" / "options.json").read_text())
+    assert options["dataset_options"] == {"length": 3} and options["val_split"] == "test"
+    assert options["segment"] == "1S" and options["crop"] == [64, 128]
+
+
+@pytest.mark.parametrize("arguments, message", [
+    (["--stage1-from", "/no/model.pt"], "--stage1-from /no/model.pt: no such"),
+    (["--crop", "64x128", "--stage1-from", "default", "--stage1", "dispnetc"],
+     "--stage1 dispnetc: the --stage1-from file's stage 1 is DispFulNet"),
+    (["--stage1-from", "default"], "--stage1-from needs --crop"),
+    (["--crop", "64x128", "--stage1-from", "default", "--dispnetc-weights", str(ROOT / "crl/models/default.pt")],
+     "--stage1-from and --dispnetc-weights"),
+    (["--divide2", "-1"], "must be positive"),
+    (["--real", "nowhere:val"], "--real nowhere:val: not a dataset"),
+])
+def test_bad_stage1_and_width_input_is_one_line(arguments, message, tmp_path, capsys):
+    out = tmp_path / "ablation"
+    assert cli.main(["--out", str(out), "--dataset", "S", *arguments]) == 2
+    error = capsys.readouterr().err
+    assert error.startswith("tools/ablation.py: error: ") and message in error
+    assert error.count("\n") == 1
+    assert not out.exists()
+
+
+def test_real_sets_name_their_split():
+    from crl.ablation.evaluation import real_dataset
+
+    assert real_dataset("middlebury0506:val") == ("middlebury0506", "val")
+    assert real_dataset("motorcycle") == ("motorcycle", "test")

@@ -10,12 +10,13 @@ import signal
 import sys
 from pathlib import Path
 
-from crl.ablation.evaluation import HELD_OUT, evaluate_model
+from crl.ablation.adopt import AdoptError, adopted_spec
+from crl.ablation.evaluation import HELD_OUT, evaluate_model, real_dataset
 from crl.ablation.merge import RESULTS, read_results, write_results
-from crl.ablation.models import STAGE1_NETS, TABLE3, final_checkpoint
+from crl.ablation.models import STAGE1_NETS, STAGE_NAMES, TABLE3, final_checkpoint
 from crl.ablation.plot import bar_plot
 from crl.ablation.recipe import (DEFAULT_SOLVER1, DEFAULT_SOLVER2, AblationError, Recipe,
-                                 check_recipe, prepare, recipe_record, spec_texts)
+                                 check_recipe, prepare, recipe_record, recipe_texts)
 from crl.ablation.table import csv_rows, markdown, set_heading, summarise, write_csv
 from crl.ablation.training import Terminated, stop_on_sigterm, train_model
 from crl.util.input_fit import NET_MULTIPLE
@@ -47,6 +48,8 @@ def build_parser():
                    help="the dataset's folder (not for S), as tools/train.sh takes it")
     p.add_argument("--out", default="", help="output folder (default runs/ablation_L)")
     p.add_argument("--divide", type=int, default=1, help="width divisor of all four specs (1: full)")
+    p.add_argument("--divide2", type=int, default=0,
+                   help="width divisor of the two stage-2 specs (default --divide)")
     p.add_argument("--min-channels", type=int, default=1, help="no narrowed layer below this")
     p.add_argument("--iters", type=int, default=0, help="iterations of every segment (0: solver's)")
     for stage, what in ((1, "stage-1 (1D)"), (2, "stage-2 (2D)"), (0, "fine-tuning (0D)")):
@@ -54,9 +57,13 @@ def build_parser():
     p.add_argument("--crop", type=parse_crop, default=None,
                    help="training crop HxW (default: tools/train.sh's)")
     p.add_argument("--seeds", type=int, nargs="+", default=[1], help="repeat everything per seed")
-    p.add_argument("--stage1", nargs="+", choices=STAGE1_NETS, default=list(STAGE1_NETS),
+    p.add_argument("--stage1", nargs="+", choices=STAGE1_NETS, default=None,
                    help="train and evaluate only the five models on these stage-1 nets "
                         "(default both); merge the others' results.json")
+    p.add_argument("--stage1-from", default="", metavar="MODEL",
+                   help="no stage-1 training: the stage 1 of this model file (a file or 'default', "
+                        "the shipped model) is the stage-1 row and, frozen, every cascade's stage 1; "
+                        "only its net's five models are run")
     p.add_argument("--solver1", default=str(DEFAULT_SOLVER1), help="solver of stage-1 segments")
     p.add_argument("--solver2", default=str(DEFAULT_SOLVER2), help="solver of stage-2 segments")
     p.add_argument("--solver0", default="", help="solver of fine-tuning segments (default --solver2)")
@@ -65,8 +72,9 @@ def build_parser():
                    help="start DispNetC's stage 1 from this model file (e.g. the authors' DispNetC "
                         "release converted by crl convert), as the paper's DispNetC rows did; "
                         "default: from scratch like every other model")
-    p.add_argument("--real", action="append", default=None, metavar="DATASET",
-                   help="real pairs to evaluate on too, repeatable (default motorcycle)")
+    p.add_argument("--real", action="append", default=None, metavar="DATASET[:SPLIT]",
+                   help="real pairs to evaluate on too, repeatable (default motorcycle; SPLIT "
+                        "default test, e.g. middlebury0506:val for its validation families)")
     p.add_argument("--no-real", action="store_true", help="evaluate on the held-out split only")
     p.add_argument("--eval-samples", type=int, default=0,
                    help="held-out samples to evaluate on (0: the whole split)")
@@ -90,7 +98,31 @@ def recipe_from_args(args, extra):
     return Recipe(letter=letter, data_root=str(Path(root).resolve()) if root else "",
                   divide=args.divide, min_channels=args.min_channels, iters=iters,
                   crop=args.crop or "", solvers=solvers, nproc=args.nproc, extra=tuple(extra),
-                  dispnetc_weights=str(Path(args.dispnetc_weights).resolve()) if args.dispnetc_weights else "")
+                  dispnetc_weights=str(Path(args.dispnetc_weights).resolve()) if args.dispnetc_weights else "",
+                  divide2=args.divide2, stage1_from=stage1_source(args.stage1_from))
+
+
+def stage1_source(text):
+    """--stage1-from: a model file's absolute path ('default': the shipped model), or ''."""
+    if not text:
+        return ""
+    from crl.models import resolve_model
+
+    path = Path(resolve_model(text, "--stage1-from"))
+    if not path.is_file():
+        raise AblationError(f"--stage1-from {text}: no such file")
+    return str(path.resolve())
+
+
+def stage1_nets(args, recipe):
+    """The stage-1 nets whose five models this run trains."""
+    if not recipe.stage1_from:
+        return args.stage1 or list(STAGE1_NETS)
+    net, _ = adopted_spec(recipe.stage1_from)
+    if args.stage1 and args.stage1 != [net]:
+        raise AblationError(f"--stage1 {' '.join(args.stage1)}: the --stage1-from file's stage 1 is "
+                            f"{STAGE_NAMES[net]}, so only its models can run")
+    return [net]
 
 
 def check_evaluation(args):
@@ -105,15 +137,21 @@ def check_evaluation(args):
     device = args.device or ("cuda" if torch.cuda.is_available() else "cpu")
     resolve_device(device, "--device")
     real = [] if args.no_real else (args.real or ["motorcycle"])
-    unknown = [name for name in real if name not in dataset_names()]
+    unknown = [name for name in real if real_dataset(name)[0] not in dataset_names()]
     if unknown:
         raise AblationError(f"--real {unknown[0]}: not a dataset; known: {', '.join(dataset_names())}")
     return device, real
 
 
 def describe(recipe, out, seeds):
-    width = "full width" if recipe.divide == 1 else f"1/{recipe.divide} width" + (
-        f", at least {recipe.min_channels} channels a layer" if recipe.min_channels > 1 else "")
+    def width_text(divide):
+        return "full width" if divide == 1 else f"1/{divide} width"
+
+    width = width_text(recipe.divide)
+    if recipe.stage2_divide != recipe.divide:
+        width = f"stage 1 {width}, stage 2 {width_text(recipe.stage2_divide)}"
+    if recipe.min_channels > 1:
+        width += f", at least {recipe.min_channels} channels a layer"
     iters = ", ".join(f"{stage}{recipe.letter} {count or 'solver max_iter'}"
                       for stage, count in recipe.iters.items())
     solvers = ", ".join(f"{stage}{recipe.letter} `{Path(path).name}`"
@@ -124,7 +162,10 @@ def describe(recipe, out, seeds):
              f"seeds {', '.join(map(str, seeds))}."]
     if recipe.extra:
         lines.append(f"crl train flags: `{' '.join(recipe.extra)}`.")
-    if recipe.dispnetc_weights:
+    if recipe.stage1_from:
+        lines.append(f"Stage 1 not trained: the stage 1 of `{recipe.stage1_from}` is the stage-1 row "
+                     f"and, frozen, every cascade's; every stage 2 was trained from scratch.")
+    elif recipe.dispnetc_weights:
         lines.append(f"DispNetC's stage 1 started from `{recipe.dispnetc_weights}`, as the paper's "
                      f"started from the released DispNetC; every other model from scratch.")
     else:
@@ -140,8 +181,9 @@ def run(args, extra):
     device, real = check_evaluation(args)
     out = Path(args.out or f"runs/ablation_{recipe.letter}")
     sets = [HELD_OUT, *real]
-    record = recipe_record(recipe, spec_texts(recipe.divide, recipe.min_channels))
-    models = [model for model in TABLE3 if model.stage1 in args.stage1]
+    record = recipe_record(recipe, recipe_texts(recipe))
+    nets = stage1_nets(args, recipe)
+    models = [model for model in TABLE3 if model.stage1 in nets]
     own = {(model.key, seed) for model in models for seed in args.seeds}
     merged = read_results(args.merge, record, [model.key for model in TABLE3], own, sets)
     workspace = prepare(recipe, out)
@@ -176,7 +218,7 @@ def main(argv=None):
     previous = stop_on_sigterm()
     try:
         run(args, extra)
-    except (AblationError, ImportError, OSError, ValueError) as error:
+    except (AblationError, AdoptError, ImportError, OSError, ValueError) as error:
         print(f"{PROG}: error: {error}", file=sys.stderr)
         return 2
     except (KeyboardInterrupt, Terminated):

@@ -59,6 +59,12 @@ def pooled_metrics(predictor, dataset, max_samples=0):
             "samples": count}
 
 
+def real_dataset(text):
+    """--real NAME[:SPLIT] -> (name, split); the split defaults to 'test'."""
+    name, _, split = text.partition(":")
+    return name, split or "test"
+
+
 def _stamp(path):
     stat = Path(path).stat()
     return [stat.st_size, stat.st_mtime_ns]
@@ -67,7 +73,7 @@ def _stamp(path):
 def evaluate_model(checkpoint, real=("motorcycle",), max_samples=0, device="cpu"):
     """({set: metrics + "description"}, whether any was computed rather than reused) for the
     held-out split (key "val", at most `max_samples` samples, 0: all) and each real dataset in
-    `real` (whole)."""
+    `real` (whole; "NAME" or "NAME:SPLIT", the key as given)."""
     from crl.data import make_dataset
     from crl.inference import load_predictor
 
@@ -89,7 +95,8 @@ def evaluate_model(checkpoint, real=("motorcycle",), max_samples=0, device="cpu"
             options = json.loads((checkpoint.parent / "options.json").read_text())
             dataset, description = held_out_dataset(options)
         else:
-            dataset, description = make_dataset(name, None, "test"), name
+            dataset_name, split = real_dataset(name)
+            dataset, description = make_dataset(dataset_name, None, split), name
         results[name] = {**pooled_metrics(predictor, dataset, cap), "description": description,
                          "max_samples": cap}
         cache["sets"][name] = results[name]

@@ -1,9 +1,11 @@
 """What the ten models of one ablation share, and the files derived from it in its folder.
 
-Every model gets the same dataset, width, iterations per segment kind, crop, solvers and
-extra crl train flags (seeds aside: each seed repeats all ten). The folder records the
-recipe in `ablation.json`; a rerun with another recipe is refused, since its finished models
-would not be comparable with the new ones.
+Every model gets the same dataset, widths, iterations per segment kind, crop, solvers and
+extra crl train flags (seeds aside: each seed repeats all ten). Stage 2 may have its own
+width (`divide2`), and the stage 1 may be a model trained elsewhere (`stage1_from`: its
+stage 1, frozen, under every cascade; crl.ablation.adopt). The folder records the recipe in
+`ablation.json`; a rerun with another recipe is refused, since its finished models would not
+be comparable with the new ones.
 """
 
 import hashlib
@@ -11,7 +13,7 @@ import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from crl.ablation.models import STAGE1_NETS, STAGE_NAMES
+from crl.ablation.models import STAGE1_NETS, STAGE2_NETS, STAGE_NAMES
 from crl.ablation.solvers import solver_for_net, solver_text, spec_loss_weights
 from crl.proto.narrow import narrow
 from crl.train.schedule import DATASETS
@@ -54,10 +56,20 @@ class Recipe:
     nproc: int = 1
     extra: tuple = ()
     dispnetc_weights: str = ""  # a crl model file DispNetC's stage-1 segment starts from
+    divide2: int = 0            # width divisor of the stage-2 specs (0: divide)
+    stage1_from: str = ""       # a crl model file whose stage 1 is every cascade's, frozen
 
     @property
     def dataset(self):
         return DATASETS[self.letter]
+
+    @property
+    def stage2_divide(self):
+        return self.divide2 or self.divide
+
+    def divides(self):
+        """{net name: width divisor of its spec}."""
+        return {name: self.stage2_divide if name in STAGE2_NETS else self.divide for name in STAGE_NAMES}
 
 
 def check_recipe(recipe, seeds=(1,)):
@@ -78,9 +90,16 @@ def check_recipe(recipe, seeds=(1,)):
         raise AblationError(f"--data {recipe.letter}={recipe.data_root}: no such folder")
     if recipe.dispnetc_weights and not Path(recipe.dispnetc_weights).is_file():
         raise AblationError(f"--dispnetc-weights {recipe.dispnetc_weights}: no such file")
-    if recipe.divide < 1 or recipe.min_channels < 1:
-        raise AblationError(f"--divide and --min-channels must be positive, got {recipe.divide} "
-                            f"and {recipe.min_channels}")
+    if recipe.divide < 1 or recipe.min_channels < 1 or recipe.divide2 < 0:
+        raise AblationError(f"--divide, --divide2 and --min-channels must be positive, got "
+                            f"{recipe.divide}, {recipe.divide2} and {recipe.min_channels}")
+    if recipe.stage1_from:
+        if recipe.dispnetc_weights:
+            raise AblationError("--stage1-from and --dispnetc-weights: the stage 1 is the "
+                                "--stage1-from file's and is not trained; give one of them")
+        if not recipe.crop:
+            raise AblationError("--stage1-from needs --crop: the adopted stage 1 is evaluated on "
+                                "the held-out split the cascades train beside, at that crop")
     if any(count < 0 for count in recipe.iters.values()):
         raise AblationError(f"iteration counts must be >= 0 (0: the solver's max_iter), got "
                             f"{recipe.iters}")
@@ -101,9 +120,12 @@ def check_recipe(recipe, seeds=(1,)):
 
 
 def spec_texts(divide, min_channels):
-    """{net name: spec text} at 1/divide width (the specs of prototxt/ themselves for 1)."""
+    """{net name: spec text} at 1/divide width (the specs of prototxt/ themselves for 1);
+    `divide` is one divisor for all four nets or {net name: divisor}."""
+    divides = divide if isinstance(divide, dict) else dict.fromkeys(STAGE_NAMES, divide)
     texts = {}
     for name in STAGE_NAMES:
+        divide = divides[name]
         source = SPEC_DIR / f"{name}.prototxt"
         text = source.read_text()
         if divide > 1:
@@ -119,9 +141,31 @@ def _digest(text):
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
+def _file_digest(path):
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()[:16]
+
+
+def recipe_texts(recipe):
+    """{net name: spec text} of the recipe's four nets; with `stage1_from`, its stage-1 net is
+    the file's own spec (crl.ablation.adopt)."""
+    from crl.ablation.adopt import adopted_spec
+
+    texts = spec_texts(recipe.divides(), recipe.min_channels)
+    if recipe.stage1_from:
+        name, text = adopted_spec(recipe.stage1_from)
+        texts[name] = text
+    return texts
+
+
 def recipe_record(recipe, texts):
-    """What must not change between runs into one folder, as JSON-able data."""
-    return {
+    """What must not change between runs into one folder, as JSON-able data. Entries that
+    ablations without them lack are there only when set, so those folders stay valid."""
+    optional = {}
+    if recipe.divide2:
+        optional["divide2"] = recipe.divide2
+    if recipe.stage1_from:
+        optional["stage1_from"] = _file_digest(recipe.stage1_from)
+    return {**optional,
         "dataset": recipe.letter, "data_root": recipe.data_root, "divide": recipe.divide,
         "min_channels": recipe.min_channels, "crop": recipe.crop, "nproc": recipe.nproc,
         "iters": {str(k): v for k, v in recipe.iters.items()}, "extra": list(recipe.extra),
@@ -159,11 +203,11 @@ def prepare(recipe, out):
     """Check `out` against the recipe, write the narrow specs and DispNetC's stage-1 solver
     (crl.ablation.solvers) there, record the recipe; returns the Workspace."""
     out = Path(out)
-    texts = spec_texts(recipe.divide, recipe.min_channels)
+    texts = recipe_texts(recipe)
     record = recipe_record(recipe, texts)
     check_record(out, record)
     out.mkdir(parents=True, exist_ok=True)
-    if recipe.divide > 1:
+    if recipe.divide > 1 or recipe.stage2_divide > 1 or recipe.stage1_from:
         (out / "specs").mkdir(exist_ok=True)
         specs = {name: out / "specs" / f"{name}.prototxt" for name in texts}
         for name, path in specs.items():

@@ -128,9 +128,45 @@ def paper_claims():
             ("(iii) overall fine-tuning helps DispResNet", three_r)]
 
 
+# Two-sided 95% quantiles of Student's t for 1 to 30 degrees of freedom; beyond, the normal's.
+T_95 = (12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228,
+        2.201, 2.179, 2.160, 2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086,
+        2.080, 2.074, 2.069, 2.064, 2.060, 2.056, 2.052, 2.048, 2.045, 2.042)
+
+
+def paired_difference(summary, better, worse, name, metric="epe"):
+    """The paper's claim `better` < `worse` on set `name`, as worse minus better over the
+    seeds both models have (each seed's pair trained from the same seed, the cascades of one
+    seed on the same stage 1): (mean, 95% t-interval (low, high) or None for one seed, seeds)."""
+    worse_values = summary[(worse.key, name, metric)][0]
+    better_values = summary[(better.key, name, metric)][0]
+    seeds = [seed for seed in worse_values if seed in better_values]
+    if not seeds:
+        return None, None, seeds
+    differences = [worse_values[seed] - better_values[seed] for seed in seeds]
+    mean, spread = mean_and_spread(differences)
+    if spread is None:
+        return mean, None, seeds
+    quantile = T_95[len(seeds) - 2] if len(seeds) - 1 <= len(T_95) else 1.96
+    half = quantile * spread / math.sqrt(len(seeds))
+    return mean, (mean - half, mean + half), seeds
+
+
+def verdict(interval):
+    if interval is None:
+        return "cannot tell: one seed, no interval"
+    low, high = interval
+    if low > 0:
+        return "holds"
+    if high < 0:
+        return "does not hold"
+    return "cannot tell at this noise"
+
+
 def claim_lines(summary, name):
-    """Markdown table: each of the paper's pairwise claims on set `name`'s mean EPE."""
-    lines = ["| claim | the paper: lower EPE first | ours: EPE | difference | noise | holds |",
+    """Markdown table: each of the paper's pairwise claims on set `name`: the two models' mean
+    EPE, the seed-paired difference with its 95% interval, and the verdict."""
+    lines = ["| claim | the paper: lower EPE first | ours: EPE | difference (95% interval) | seeds | verdict |",
              "|---|---|---|---:|---:|---|"]
     for claim, pairs in paper_claims():
         for index, (better, worse) in enumerate(pairs):
@@ -140,16 +176,16 @@ def claim_lines(summary, name):
                 lines.append(f"| {lead} | {better.label} < {worse.label} | - | - | - | "
                              f"not measured: {' and '.join(missing)} not trained |")
                 continue
-            _, low, low_spread = summary[(better.key, name, "epe")]
-            _, high, high_spread = summary[(worse.key, name, "epe")]
-            difference = high - low
-            noise = None if None in (low_spread, high_spread) else math.hypot(low_spread, high_spread)
-            verdict = "yes" if difference > 0 else "no"
-            if noise is not None and abs(difference) <= noise:
-                verdict += ", within noise"
-            cells = [lead, f"{better.label} < {worse.label}",
-                     f"{low:.2f} vs {high:.2f}", f"{difference:+.2f}",
-                     "-" if noise is None else f"{noise:.2f}", verdict]
+            low, high = summary[(better.key, name, "epe")][1], summary[(worse.key, name, "epe")][1]
+            difference, interval, seeds = paired_difference(summary, better, worse, name)
+            if difference is None:
+                lines.append(f"| {lead} | {better.label} < {worse.label} | {low:.2f} vs {high:.2f} | - | 0 | "
+                             f"not measured: no seed has both |")
+                continue
+            shown = f"{difference:+.2f}" + ("" if interval is None else
+                                            f" ({interval[0]:+.2f} to {interval[1]:+.2f})")
+            cells = [lead, f"{better.label} < {worse.label}", f"{low:.2f} vs {high:.2f}", shown,
+                     str(len(seeds)), verdict(interval)]
             lines.append("| " + " | ".join(cells) + " |")
     return lines
 
@@ -163,7 +199,7 @@ def set_heading(results, models, seeds, name):
 
 def markdown(results, models, seeds, sets, preamble=()):
     """The whole Markdown report: `preamble` lines, one table per set (the paper's numbers
-    beside the held-out split), then the claims on the held-out split."""
+    beside the held-out split), then the paper's claims on each set."""
     summary = summarise(results, models, seeds, sets)
     spread = ("mean ± sample standard deviation over seeds " + ", ".join(map(str, seeds))
               if len(seeds) > 1 else f"seed {seeds[0]}")
@@ -179,7 +215,11 @@ def markdown(results, models, seeds, sets, preamble=()):
     for name in sets:
         lines += [f"## {set_heading(results, models, seeds, name)}", "",
                   *set_table(summary, models, seeds, name, with_paper=name == HELD_OUT), ""]
-    lines += [f"## The paper's claims on {set_heading(results, models, seeds, HELD_OUT)}", "",
-              "Noise: the two rows' seed spreads combined (square root of the sum of squares).", "",
-              *claim_lines(summary, HELD_OUT), ""]
+    lines += ["## The paper's claims", "",
+              "Difference: the worse row's EPE minus the better one's, seed by seed, averaged; its "
+              "95% interval is Student's t over those seeds. A claim holds where the interval lies "
+              "above 0, does not hold where it lies below, and cannot be told apart otherwise.", ""]
+    for name in sets:
+        lines += [f"### On {set_heading(results, models, seeds, name)}", "",
+                  *claim_lines(summary, name), ""]
     return "\n".join(lines)

@@ -13,6 +13,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+from crl.ablation.adopt import adopt_stage1
 from crl.ablation.models import final_checkpoint, model_dir
 from crl.ablation.recipe import ROOT, AblationError
 
@@ -93,6 +94,10 @@ def train_model(recipe, workspace, model, seed, run=run_command):
         if not final_checkpoint(out, seed, earlier, letter).is_file():
             raise AblationError(f"{model.label} (seed {seed}) extends {earlier.label}, which is not "
                                 f"trained yet")
+    if recipe.stage1_from and not model.stage2:
+        adopt_stage1(recipe, final.parent)
+        print(f"== {model.label}, seed {seed}: stage 1 of {recipe.stage1_from}, not trained", flush=True)
+        return False
     link_shared_segments(out, seed, model, letter)
     command = train_command(recipe, workspace, model, seed)
     print(f"== {model.label}, seed {seed}: {' '.join(command)}", flush=True)

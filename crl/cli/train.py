@@ -85,20 +85,13 @@ def parse_mix(text):
 
 
 def parse_key_values(items):
-    """['length=8', 'height=128'] -> {'length': 8, 'height': 128} (ints / floats when they parse)."""
-    result = {}
-    for item in items:
-        key, sep, value = item.partition("=")
-        if not sep:
-            raise CommandError(f"--data-option expects KEY=VALUE, got {item!r}")
-        for kind in (int, float):
-            try:
-                value = kind(value)
-                break
-            except ValueError:
-                continue
-        result[key] = value
-    return result
+    """['length=8', 'height=128'] -> {'length': 8, 'height': 128} (crl.util.key_values)."""
+    from crl.util.key_values import parse_key_values as parse
+
+    try:
+        return parse(items)
+    except ValueError as error:
+        raise CommandError(str(error)) from None
 
 
 def add_arguments(p):
