@@ -33,7 +33,7 @@ def run(args) -> int:
 
     def forward():
         with torch.no_grad():
-            predictor._run(left, right)
+            predictor.stage_maps(left, right)
 
     forward()  # warm-up
     for weights in args.weights:

@@ -151,7 +151,7 @@ def photometric_loss(left, right, disparity, mask, scales):
 def encoder_parameters(stage):
     """The weights of a stage's encoder: its layers before the first deconvolution, in the
     spec's order (the contracting half of DispFulNet, DispNetC, DispResNet and DispNetS)."""
-    for step in stage._steps:
+    for step in stage.steps:
         if getattr(step.module, "transposed", False):
             return
         yield from step.module.parameters()

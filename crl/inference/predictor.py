@@ -159,8 +159,9 @@ class Predictor:
                                for view in (net_left, net_right))
         return net_left, net_right, fit
 
-    def _run(self, net_left, net_right):
-        """{stage blob: float map} at the net's input: in bands when the pass is too large."""
+    def stage_maps(self, net_left, net_right):
+        """{stage blob: float map} for views already fitted to the net (multiples of 64, on the
+        device): one pass, in bands when it is too large. Gradients are not switched off."""
         height, width = net_left.shape[-2:]
         if self.max_pixels is not None and height * width > self.max_pixels:
             outputs = run_in_bands(self._forward, net_left, net_right,
@@ -183,11 +184,11 @@ class Predictor:
         if adapt is not None:
             return self._predict_adapted(left, right, net_left, net_right, fit, adapt, batched)
         with torch.no_grad():
-            maps = self._run(net_left, net_right)
+            maps = self.stage_maps(net_left, net_right)
             right_map = None
             if both_views:
                 right_map = right_view_disparity(
-                    lambda a, b: self._run(a, b)[self.stage_blobs[-1]], net_left, net_right)
+                    lambda a, b: self.stage_maps(a, b)[self.stage_blobs[-1]], net_left, net_right)
             prediction = self._prediction(maps, fit, batched)
             if right_map is not None:
                 proxy = known = None

@@ -107,6 +107,11 @@ class CaffeNet(nn.Module):
         self._steps: list = []
         self._plan: tuple = self._graph_plan()  # rebuilt by add_step
 
+    @property
+    def steps(self) -> tuple:
+        """The layers in the spec's order, each a Step (module, bottoms, tops, detach)."""
+        return tuple(self._steps)
+
     def forward(self, blobs=None, **inputs) -> dict:
         """Run the net on input blobs given by name (N x C x H x W tensors).
 
