@@ -148,7 +148,9 @@ def describe(recipe, out, seeds):
         return "full width" if divide == 1 else f"1/{divide} width"
 
     width = width_text(recipe.divide)
-    if recipe.stage2_divide != recipe.divide:
+    if recipe.stage1_from:
+        width = f"stage 1 the file's, stage 2 {width_text(recipe.stage2_divide)}"
+    elif recipe.stage2_divide != recipe.divide:
         width = f"stage 1 {width}, stage 2 {width_text(recipe.stage2_divide)}"
     if recipe.min_channels > 1:
         width += f", at least {recipe.min_channels} channels a layer"
