@@ -16,6 +16,7 @@ from pathlib import Path
 import torch
 
 from crl.ablation.models import STAGE1_NETS
+from crl.ablation.recipe import AblationError
 from crl.io.model_file import atomic_torch_save, atomic_write_text, model_payload, read_model_file
 from crl.train.checkpoint import split_stages
 from crl.util.key_values import parse_key_values
@@ -23,18 +24,13 @@ from crl.util.key_values import parse_key_values
 ADOPTED_FROM = "adopted_from"  # the options.json entry naming the source file
 
 
-class AdoptError(ValueError):
-    """A --stage1-from file that cannot serve as the ablation's stage 1."""
-
-
 def stage1_of(path):
     """(spec name, spec text, plain state_dict) of the first stage of model file `path`."""
     try:
         payload = read_model_file(path)
     except (OSError, ValueError) as error:
-        raise AdoptError(f"--stage1-from {path}: {error}") from None
-    names = list(payload["spec_text"])
-    name = names[0]
+        raise AblationError(f"--stage1-from {path}: {error}") from None
+    name = next(iter(payload["spec_text"]))  # the stages' specs are kept in stage order
     state = split_stages(payload["model"], payload["stage_prefixes"])[0]
     return name.split(":", 1)[-1], payload["spec_text"][name], state
 
@@ -43,7 +39,7 @@ def net_of(spec_name, path):
     """Which of the stage-1 nets a spec named `spec_name` is ('dispfulnet_w2' -> 'dispfulnet')."""
     found = [net for net in STAGE1_NETS if spec_name.lower().startswith(net)]
     if len(found) != 1:
-        raise AdoptError(f"--stage1-from {path}: its stage 1 is {spec_name!r}, not named after "
+        raise AblationError(f"--stage1-from {path}: its stage 1 is {spec_name!r}, not named after "
                          f"{' or '.join(STAGE1_NETS)}")
     return found[0]
 

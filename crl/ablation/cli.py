@@ -10,7 +10,7 @@ import signal
 import sys
 from pathlib import Path
 
-from crl.ablation.adopt import AdoptError, adopted_spec
+from crl.ablation.adopt import adopted_spec
 from crl.ablation.evaluation import HELD_OUT, evaluate_model, real_dataset
 from crl.ablation.merge import RESULTS, read_results, write_results
 from crl.ablation.models import STAGE1_NETS, STAGE_NAMES, TABLE3, final_checkpoint
@@ -220,7 +220,7 @@ def main(argv=None):
     previous = stop_on_sigterm()
     try:
         run(args, extra)
-    except (AblationError, AdoptError, ImportError, OSError, ValueError) as error:
+    except (AblationError, ImportError, OSError, ValueError) as error:
         print(f"{PROG}: error: {error}", file=sys.stderr)
         return 2
     except (KeyboardInterrupt, Terminated):

@@ -176,15 +176,17 @@ def claim_lines(summary, name):
                 lines.append(f"| {lead} | {better.label} < {worse.label} | - | - | - | "
                              f"not measured: {' and '.join(missing)} not trained |")
                 continue
-            low, high = summary[(better.key, name, "epe")][1], summary[(worse.key, name, "epe")][1]
+            better_mean = summary[(better.key, name, "epe")][1]
+            worse_mean = summary[(worse.key, name, "epe")][1]
+            means = f"{better_mean:.2f} vs {worse_mean:.2f}"
             difference, interval, seeds = paired_difference(summary, better, worse, name)
             if difference is None:
-                lines.append(f"| {lead} | {better.label} < {worse.label} | {low:.2f} vs {high:.2f} | - | 0 | "
+                lines.append(f"| {lead} | {better.label} < {worse.label} | {means} | - | 0 | "
                              f"not measured: no seed has both |")
                 continue
             shown = f"{difference:+.2f}" + ("" if interval is None else
                                             f" ({interval[0]:+.2f} to {interval[1]:+.2f})")
-            cells = [lead, f"{better.label} < {worse.label}", f"{low:.2f} vs {high:.2f}", shown,
+            cells = [lead, f"{better.label} < {worse.label}", means, shown,
                      str(len(seeds)), verdict(interval)]
             lines.append("| " + " | ".join(cells) + " |")
     return lines
